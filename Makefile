@@ -1,0 +1,67 @@
+# Single entry point for users and CI.  `make run` and `make test` do all the set-up.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+BIN := $(VENV)/bin
+HOST ?= 127.0.0.1
+PORT ?= 8000
+export OPENBLAS_NUM_THREADS ?= 1
+
+.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench demo clean
+
+$(VENV)/.installed: pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e .
+	touch $@
+
+$(VENV)/.installed-dev: $(VENV)/.installed
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $@
+
+install: $(VENV)/.installed
+install-dev: $(VENV)/.installed-dev
+
+FRONTEND_SRC := $(shell find frontend/src frontend/index.html frontend/package.json frontend/vite.config.ts -type f 2>/dev/null)
+frontend/dist/index.html: $(FRONTEND_SRC)
+	cd frontend && npm ci --no-audit --no-fund && npm run build
+
+frontend: frontend/dist/index.html
+
+migrate: install
+	$(PY) -m backend migrate
+
+## Start the service with the embedded default: SQLite + stored files under ./data, jobs in
+## local worker processes, a simulated demo recording processed on first start.
+run: install frontend
+	$(PY) -m backend migrate
+	DEMO=$${DEMO:-1} $(PY) -m backend serve --host $(HOST) --port $(PORT)
+
+lint: install-dev
+	$(BIN)/ruff check .
+
+typecheck: install-dev
+	$(BIN)/mypy fusion
+
+## Everything: lint, types, frontend unit tests, then every pytest layer (numerics, API on
+## SQLite and PostgreSQL when TEST_POSTGRES_URL is set, Celery when REDIS_URL is set, browser
+## tests in Chromium when /usr/bin/chromium exists). Skipped tests are listed with the reason.
+test: install-dev frontend
+	$(BIN)/ruff check .
+	$(BIN)/mypy fusion
+	cd frontend && npm test
+	$(BIN)/pytest -ra
+
+unit: install-dev
+	$(BIN)/pytest -ra tests/fusion tests/backend
+
+bench: install-dev
+	$(PY) scripts/bench_kalman.py
+	$(PY) scripts/bench_chain.py
+
+demo: install
+	$(PY) -m fusion.simulate data/demo-run --seed 7
+
+clean:
+	rm -rf $(VENV) frontend/node_modules frontend/dist .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,331 @@
+"""Upload of a recording: stream multipart parts to DATA_DIR/tmp, validate with fusion, store.
+
+Nothing of a rejected upload stays behind: the staging folder is always removed, blobs created
+by a failed transaction are removed again and no rows are committed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO
+
+from python_multipart.multipart import MultipartParser, parse_options_header
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from starlette.requests import Request
+
+from backend import blobs
+from backend.config import Settings
+from backend.db import Database
+from backend.errors import AppError
+from backend.models import Job, JobKind, Recording, RecordingFile, RecordingStatus
+
+RUN_JSON = "run.json"
+MAX_FIELD_BYTES = 1024 * 1024
+
+
+def too_large(limit_mb: float) -> AppError:
+    return AppError(413, "payload_too_large",
+                    f"upload exceeds the limit of {limit_mb:g} MB (MAX_UPLOAD_MB)")
+
+
+def safe_basename(raw: str) -> str:
+    """Only the base name of a client file name; refuse names that cannot be a plain file."""
+    name = raw.replace("\\", "/").rsplit("/", 1)[-1].strip()
+    if not name or name in (".", "..") or "\x00" in name or len(name) > 255:
+        raise AppError(422, "input_format", f"invalid file name {raw!r}",
+                       [{"file": raw, "message": "invalid file name"}])
+    return name
+
+
+@dataclass
+class StagedFile:
+    name: str
+    path: Path
+    sha256: str
+    size_bytes: int
+
+
+@dataclass
+class StagedUpload:
+    root: Path
+    run_dir: Path
+    files: dict[str, StagedFile] = field(default_factory=dict)
+    fields: dict[str, str] = field(default_factory=dict)
+
+    def cleanup(self) -> None:
+        shutil.rmtree(self.root, ignore_errors=True)
+
+    def add_bytes(self, name: str, data: bytes) -> None:
+        if name in self.files:
+            raise AppError(422, "input_format", f"duplicate file {name!r} in the upload",
+                           [{"file": name, "message": "duplicate file name"}])
+        p = self.run_dir / name
+        p.write_bytes(data)
+        self.files[name] = StagedFile(name, p, hashlib.sha256(data).hexdigest(), len(data))
+
+
+def new_staging(settings: Settings) -> StagedUpload:
+    settings.tmp_dir.mkdir(parents=True, exist_ok=True)
+    root = settings.tmp_dir / f"upload-{uuid.uuid4().hex}"
+    run_dir = root / "run"
+    run_dir.mkdir(parents=True)
+    return StagedUpload(root=root, run_dir=run_dir)
+
+
+class _PartSink:
+    """Receives the parser's callbacks; writes file parts straight to disk, hashing them."""
+
+    def __init__(self, staged: StagedUpload, limit_bytes: int, limit_mb: float) -> None:
+        self.staged = staged
+        self.limit_bytes = limit_bytes
+        self.limit_mb = limit_mb
+        self.total = 0
+        self._hname = b""
+        self._hval = b""
+        self._headers: dict[bytes, bytes] = {}
+        self._field: str | None = None
+        self._fname: str | None = None
+        self._fh: BinaryIO | None = None
+        self._hash: Any = None
+        self._size = 0
+        self._buf = bytearray()
+
+    def callbacks(self) -> dict[str, Any]:
+        return {
+            "on_part_begin": self.part_begin,
+            "on_header_field": lambda d, s, e: self._hf(d[s:e]),
+            "on_header_value": lambda d, s, e: self._hv(d[s:e]),
+            "on_header_end": self.header_end,
+            "on_headers_finished": self.headers_finished,
+            "on_part_data": self.part_data,
+            "on_part_end": self.part_end,
+        }
+
+    def _hf(self, b: bytes) -> None:
+        self._hname += b
+
+    def _hv(self, b: bytes) -> None:
+        self._hval += b
+
+    def part_begin(self) -> None:
+        self._headers = {}
+        self._field = self._fname = None
+        self._fh = None
+        self._buf = bytearray()
+
+    def header_end(self) -> None:
+        self._headers[self._hname.lower()] = self._hval
+        self._hname = self._hval = b""
+
+    def headers_finished(self) -> None:
+        _, params = parse_options_header(self._headers.get(b"content-disposition", b""))
+        self._field = params.get(b"name", b"").decode("utf-8", "replace")
+        fname = params.get(b"filename")
+        if fname is not None:
+            name = safe_basename(fname.decode("utf-8", "replace"))
+            if name in self.staged.files:
+                raise AppError(422, "input_format", f"duplicate file {name!r} in the upload",
+                               [{"file": name, "message": "duplicate file name"}])
+            self._fname = name
+            self._fh = open(self.staged.run_dir / name, "wb")  # noqa: SIM115
+            self._hash = hashlib.sha256()
+            self._size = 0
+
+    def part_data(self, data: bytes, start: int, end: int) -> None:
+        n = end - start
+        self.total += n
+        if self.total > self.limit_bytes:
+            raise too_large(self.limit_mb)
+        chunk = data[start:end]
+        if self._fh is not None:
+            self._fh.write(chunk)
+            self._hash.update(chunk)
+            self._size += n
+        else:
+            self._buf += chunk
+            if len(self._buf) > MAX_FIELD_BYTES:
+                raise AppError(413, "payload_too_large",
+                               f"form field {self._field!r} exceeds {MAX_FIELD_BYTES} bytes")
+
+    def part_end(self) -> None:
+        if self._fh is not None and self._fname is not None:
+            self._fh.close()
+            self.staged.files[self._fname] = StagedFile(
+                self._fname, self.staged.run_dir / self._fname, self._hash.hexdigest(),
+                self._size)
+            self._fh = None
+        elif self._field:
+            self.staged.fields[self._field] = self._buf.decode("utf-8", "replace")
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+
+
+async def receive_multipart(request: Request, settings: Settings) -> StagedUpload:
+    """Stream the request body into a staging folder (file parts on disk, fields in memory)."""
+    limit = settings.max_upload_bytes
+    clen = request.headers.get("content-length")
+    if clen is not None and clen.isdigit() and int(clen) > limit:
+        raise too_large(settings.MAX_UPLOAD_MB)
+    ctype, params = parse_options_header(request.headers.get("content-type", ""))
+    if ctype != b"multipart/form-data" or b"boundary" not in params:
+        raise AppError(415, "unsupported_media_type",
+                       "expected multipart/form-data with files[] of the run folder")
+    staged = new_staging(settings)
+    sink = _PartSink(staged, limit, settings.MAX_UPLOAD_MB)
+    parser = MultipartParser(params[b"boundary"], sink.callbacks())  # type: ignore[arg-type]
+    try:
+        async for chunk in request.stream():
+            parser.write(chunk)
+        parser.finalize()
+    except AppError:
+        sink.close()
+        staged.cleanup()
+        raise
+    except Exception as exc:  # malformed multipart
+        sink.close()
+        staged.cleanup()
+        raise AppError(400, "bad_request", f"malformed multipart body: {exc}") from exc
+    sink.close()
+    return staged
+
+
+def parse_tags(raw: str | None) -> list[str]:
+    if raw is None or not raw.strip():
+        return []
+    raw = raw.strip()
+    if raw.startswith("["):
+        try:
+            val = json.loads(raw)
+        except json.JSONDecodeError as exc:
+            raise AppError(422, "validation_error", f"tags: not a JSON list ({exc.msg})",
+                           [{"field": "tags", "message": "not a JSON list"}]) from exc
+        if not isinstance(val, list) or not all(isinstance(t, str) for t in val):
+            raise AppError(422, "validation_error", "tags: must be a list of strings",
+                           [{"field": "tags", "message": "must be a list of strings"}])
+        tags = val
+    else:
+        tags = raw.split(",")
+    return sorted({t.strip() for t in tags if t.strip()})
+
+
+def bundle_hash(files: dict[str, StagedFile]) -> str:
+    """sha256 over the sorted (name, sha256) pairs of the bundle."""
+    h = hashlib.sha256()
+    for name in sorted(files):
+        h.update(f"{name}\t{files[name].sha256}\n".encode())
+    return h.hexdigest()
+
+
+def file_roles(run_doc: dict[str, Any]) -> dict[str, str]:
+    roles = {RUN_JSON: "run_json"}
+    if isinstance(run_doc.get("daq_file"), str):
+        roles[run_doc["daq_file"]] = "daq"
+    if isinstance(run_doc.get("calibration_file"), str):
+        roles[run_doc["calibration_file"]] = "calibration"
+    gps = run_doc.get("gps_files")
+    if isinstance(gps, dict):
+        for per_kind in gps.values():
+            if isinstance(per_kind, dict):
+                for fname in per_kind.values():
+                    if isinstance(fname, str):
+                        roles[fname] = "gps"
+    return roles
+
+
+def validate_staged(staged: StagedUpload) -> dict[str, Any]:
+    """Check the bundle with fusion.pipeline.load_recording; return the run.json document."""
+    from fusion.errors import InputFormatError
+    from fusion.pipeline import load_recording
+
+    if "run_json" in staged.fields and staged.fields["run_json"].strip():
+        staged.add_bytes(RUN_JSON, staged.fields["run_json"].encode("utf-8"))
+    if RUN_JSON not in staged.files:
+        raise InputFormatError("run.json is missing: add it to files[] or send the form field "
+                               "run_json", file=RUN_JSON)
+    try:
+        run_doc = json.loads(staged.files[RUN_JSON].path.read_text("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        line = getattr(exc, "lineno", None)
+        raise InputFormatError(f"not valid JSON: {exc}", file=RUN_JSON, line=line) from exc
+    if not isinstance(run_doc, dict):
+        raise InputFormatError("must be a JSON object", file=RUN_JSON, line=1)
+    load_recording(staged.run_dir, {n: n for n in staged.files})
+    return run_doc
+
+
+def store_recording(db: Database, settings: Settings, staged: StagedUpload,
+                    run_doc: dict[str, Any], name: str | None,
+                    tags: list[str]) -> tuple[str, bool]:
+    """Move blobs into the store and create the rows + processing job in one transaction.
+
+    Returns (recording id, created). A bundle uploaded before returns its existing id.
+    """
+    bhash = bundle_hash(staged.files)
+    with db.session() as s:
+        existing = s.scalar(select(Recording.id).where(Recording.bundle_sha256 == bhash))
+    if existing is not None:
+        return existing, False
+    roles = file_roles(run_doc)
+    created_blobs: list[str] = []
+    try:
+        for f in staged.files.values():
+            if blobs.put(settings.blobs_dir, f.path, f.sha256):
+                created_blobs.append(f.sha256)
+        with db.session() as s:
+            rec = Recording(
+                name=(name or run_doc.get("name") or staged.fields.get("folder") or "recording"),
+                tags=tags, status=RecordingStatus.pending, bundle_sha256=bhash,
+                run_json=run_doc, series_names=[],
+            )
+            rec.files = [RecordingFile(name=f.name, sha256=f.sha256, size_bytes=f.size_bytes,
+                                       role=roles.get(f.name, "other"))
+                         for f in sorted(staged.files.values(), key=lambda f: f.name)]
+            s.add(rec)
+            s.flush()
+            s.add(Job(kind=JobKind.process, target_id=rec.id, recording_id=rec.id,
+                      timeout_s=settings.JOB_TIMEOUT_S))
+            rec_id = rec.id
+        return rec_id, True
+    except IntegrityError:
+        # the same bundle was stored concurrently: return that one
+        _drop_unreferenced(db, settings, created_blobs)
+        with db.session() as s:
+            existing = s.scalar(select(Recording.id).where(Recording.bundle_sha256 == bhash))
+        if existing is None:
+            raise
+        return existing, False
+    except BaseException:
+        _drop_unreferenced(db, settings, created_blobs)
+        raise
+
+
+def _drop_unreferenced(db: Database, settings: Settings, shas: list[str]) -> None:
+    if not shas:
+        return
+    with db.session() as s:
+        used = set(s.scalars(select(RecordingFile.sha256).where(RecordingFile.sha256.in_(shas))))
+    for sha in shas:
+        if sha not in used:
+            blobs.remove(settings.blobs_dir, sha)
+
+
+def ingest_folder(db: Database, settings: Settings, folder: Path, name: str | None = None,
+                  tags: list[str] | None = None) -> tuple[str, bool]:
+    """Ingest a run folder from disk through the same path as an upload (demo, CLI)."""
+    staged = new_staging(settings)
+    try:
+        for p in sorted(folder.iterdir()):
+            if p.is_file():
+                staged.add_bytes(p.name, p.read_bytes())
+        run_doc = validate_staged(staged)
+        return store_recording(db, settings, staged, run_doc, name or folder.name, tags or [])
+    finally:
+        staged.cleanup()

@@ -1,0 +1,141 @@
+"""Series tables on disk (Parquet via pyarrow) and their JSON view for the API.
+
+    DATA_DIR/processed/<recording_id>/<series>.parquet   preprocessed series of a recording
+    DATA_DIR/results/<solution_id>/series.parquet        per-IMU-sample solution table
+                                  /gps.parquet, /innovations.parquet,
+                                  /trajectory_fused.parquet, /trajectory_ins.parquet
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import uuid
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from backend.decimate import minmax_indices, window
+from backend.errors import AppError
+
+T = "t_gps_s"
+TRAJECTORY_COLUMNS = ["gps_week", "gps_sow", "north_m", "east_m", "v_north_m_s", "v_east_m_s",
+                      "heading_deg", "sd_north_m", "sd_east_m", "sd_heading_deg"]
+
+
+def json_safe(x: Any) -> Any:
+    """NaN/inf -> None, numpy scalars/arrays -> Python, recursively."""
+    if isinstance(x, dict):
+        return {str(k): json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [json_safe(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return json_safe(x.tolist())
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, float | np.floating):
+        f = float(x)
+        return f if math.isfinite(f) else None
+    return x
+
+
+def table_from_columns(cols: Mapping[str, Any]) -> pa.Table:
+    arrays = {}
+    n = None
+    for k, v in cols.items():
+        a = np.asarray(v)
+        if a.ndim != 1:
+            raise ValueError(f"column {k!r} is not one-dimensional (shape {a.shape})")
+        if n is not None and len(a) != n:
+            raise ValueError(f"column {k!r} has {len(a)} rows, expected {n}")
+        n = len(a)
+        arrays[k] = a
+    return pa.table(arrays)
+
+
+def write_tables(final_dir: Path, tables: Mapping[str, Mapping[str, Any]]) -> None:
+    """Write {file stem: columns} into ``final_dir`` atomically (temp folder, then rename)."""
+    tmp = final_dir.with_name(f".{final_dir.name}.{uuid.uuid4().hex}")
+    tmp.mkdir(parents=True)
+    try:
+        for stem, cols in tables.items():
+            pq.write_table(table_from_columns(cols), tmp / f"{stem}.parquet", compression="zstd")
+        if final_dir.exists():
+            shutil.rmtree(final_dir)
+        os.replace(tmp, final_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def parquet_columns(path: Path) -> tuple[list[str], int]:
+    meta = pq.read_metadata(path)
+    return list(meta.schema.names), meta.num_rows
+
+
+def read_series(path: Path, fields: list[str] | None, t0: float | None, t1: float | None,
+                max_points: int) -> dict[str, Any]:
+    """The API's Series object for a Parquet table with a t_gps_s column."""
+    names, _ = parquet_columns(path)
+    if fields:
+        unknown = [f for f in fields if f not in names]
+        if unknown:
+            raise AppError(422, "validation_error",
+                           f"fields: unknown column {unknown[0]!r} (available: "
+                           f"{', '.join(n for n in names if n != T)})",
+                           [{"field": "fields", "message": f"unknown column {u!r}"}
+                            for u in unknown])
+        cols = [f for f in fields if f != T]
+    else:
+        cols = [n for n in names if n != T]
+    tbl = pq.read_table(path, columns=[T, *cols])
+    t = tbl.column(T).to_numpy(zero_copy_only=False).astype(np.float64)
+    sl = window(t, t0, t1)
+    data = {c: tbl.column(c).to_numpy(zero_copy_only=False).astype(np.float64)[sl] for c in cols}
+    t = t[sl]
+    n_total = len(t)
+    idx = minmax_indices(list(data.values()) or [t], max_points)
+    decimated = len(idx) < n_total
+    return {
+        T: _list(t[idx]),
+        "fields": {c: _list(v[idx]) for c, v in data.items()},
+        "n_total": n_total,
+        "decimated": decimated,
+    }
+
+
+def _list(a: np.ndarray) -> list[float | None]:
+    out: list[float | None] = a.tolist()
+    if not np.isfinite(a).all():
+        bad = ~np.isfinite(a)
+        for i in np.flatnonzero(bad):
+            out[i] = None
+    return out
+
+
+def csv_lines(path: Path, columns: list[str], batch_rows: int = 4096) -> Iterator[bytes]:
+    """Stream a Parquet table as CSV (header first), batch by batch."""
+    yield (",".join(columns) + "\n").encode()
+    pf = pq.ParquetFile(path)
+    for batch in pf.iter_batches(batch_size=batch_rows, columns=columns):
+        arrs = [batch.column(c).to_numpy(zero_copy_only=False) for c in columns]
+        lines = []
+        for row in zip(*arrs, strict=True):
+            lines.append(",".join(_fmt(v) for v in row))
+        yield ("\n".join(lines) + "\n").encode()
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, np.integer | int):
+        return str(int(v))
+    f = float(v)
+    if not math.isfinite(f):
+        return ""
+    return repr(f) if abs(f) >= 1e5 else f"{f:.6f}".rstrip("0").rstrip(".") or "0"

@@ -1,0 +1,192 @@
+"""Pydantic request/response models (one per entity: Create / Update / Public / Page)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Generic, Literal, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+T = TypeVar("T")
+
+
+class ErrorDetail(BaseModel):
+    file: str | None = None
+    line: int | None = None
+    epoch: int | None = None
+    field: str | None = None
+    message: str
+
+
+class ErrorBody(BaseModel):
+    code: str
+    message: str
+    details: list[ErrorDetail] = Field(default_factory=list)
+
+
+class ErrorEnvelope(BaseModel):
+    error: ErrorBody
+
+
+class Page(BaseModel, Generic[T]):
+    items: list[T]
+    total: int
+    limit: int
+    offset: int
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    database: str
+
+
+class Info(BaseModel):
+    name: str
+    version: str
+    code_version: str
+    mode: str
+    job_backend: str
+    max_upload_mb: float
+
+
+class ConfigDefaults(BaseModel):
+    config: dict[str, Any]
+    descriptions: dict[str, str]
+
+
+JobStatusLit = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+class JobPublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: str
+    kind: Literal["process", "solve"]
+    target_id: str
+    recording_id: str
+    solution_id: str | None
+    status: JobStatusLit
+    phase: str | None
+    progress: float
+    error: ErrorBody | None
+    attempt: int
+    retry_of: str | None
+    cancel_requested: bool
+    worker_id: str | None
+    heartbeat_at: datetime | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+
+
+class RecordingFilePublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    name: str
+    sha256: str
+    size_bytes: int
+    role: Literal["run_json", "daq", "calibration", "gps", "other"]
+
+
+class RecordingPublic(BaseModel):
+    id: str
+    name: str
+    tags: list[str]
+    created_at: datetime
+    owner_id: str | None
+    status: Literal["pending", "processing", "ready", "failed"]
+    bundle_sha256: str
+    duration_s: float | None
+    start_t_gps_s: float | None
+    files: list[RecordingFilePublic]
+    series: list[str]
+    report: dict[str, Any] | None
+    error: ErrorBody | None
+    job: JobPublic | None
+    n_solutions: int
+
+
+class RecordingUpdate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str | None = Field(default=None, min_length=1, max_length=200)
+    tags: list[str] | None = None
+
+
+class SolutionCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str | None = Field(default=None, max_length=200)
+    config: dict[str, Any] | None = None
+
+
+class SolutionBatchCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    configs: list[SolutionCreate] = Field(min_length=1, max_length=50)
+
+
+class SolutionPublic(BaseModel):
+    id: str
+    recording_id: str
+    name: str
+    config: dict[str, Any]
+    code_version: str
+    status: JobStatusLit
+    metrics: dict[str, Any] | None
+    error: ErrorBody | None
+    created_at: datetime
+    job: JobPublic | None
+
+
+class SolutionList(BaseModel):
+    items: list[SolutionPublic]
+
+
+class Series(BaseModel):
+    t_gps_s: list[float | None]
+    fields: dict[str, list[float | None]]
+    n_total: int
+    decimated: bool
+
+
+class SeriesColumns(BaseModel):
+    columns: list[str]
+    n_rows: int
+
+
+class ComparisonCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    solution_ids: list[str] = Field(min_length=1, max_length=50)
+    baseline_id: str | None = None
+
+
+class ComparisonSolution(BaseModel):
+    id: str
+    name: str
+    recording_id: str
+    status: JobStatusLit
+    config: dict[str, Any]
+    metrics: dict[str, Any] | None
+
+
+class MetricsRow(BaseModel):
+    solution_id: str
+    name: str
+    values: dict[str, float | None]
+    delta_vs_baseline: dict[str, float | None]
+
+
+class MetricsTable(BaseModel):
+    columns: list[str]
+    rows: list[MetricsRow]
+
+
+class ComparisonPublic(BaseModel):
+    id: str
+    created_at: datetime
+    baseline_id: str
+    solutions: list[ComparisonSolution]
+    config_differences: dict[str, dict[str, Any]]
+    metrics: MetricsTable

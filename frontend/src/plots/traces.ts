@@ -1,0 +1,77 @@
+import type { Data } from 'plotly.js';
+import { HELPER_PREFIX } from './types';
+
+export interface TraceOpts {
+  color: string;
+  mode?: 'lines' | 'markers' | 'lines+markers';
+  width?: number;
+  size?: number;
+  dash?: 'solid' | 'dot' | 'dash';
+  visible?: boolean | 'legendonly';
+  /** Unit shown on hover, e.g. "m". */
+  unit?: string;
+}
+
+/** A WebGL scatter trace; the default for every time series and trajectory. */
+export function glTrace(name: string, x: number[], y: number[], o: TraceOpts): Data {
+  const mode = o.mode ?? 'lines';
+  const t: Data = {
+    type: 'scattergl',
+    name,
+    x,
+    y,
+    mode,
+    hovertemplate: `${name}: %{y:.3f}${o.unit ? ' ' + o.unit : ''}<extra></extra>`,
+  };
+  if (mode !== 'markers') t.line = { color: o.color, width: o.width ?? 1.5, dash: o.dash ?? 'solid' };
+  if (mode !== 'lines') t.marker = { color: o.color, size: o.size ?? 4 };
+  if (o.visible !== undefined) t.visible = o.visible;
+  return t;
+}
+
+/** +-k sigma band drawn as two traces (lower, then upper filled to it). */
+export function bandTraces(x: number[], sd: number[], k: number, color: string, label: string): Data[] {
+  const upper = sd.map((s) => k * s);
+  const lower = sd.map((s) => -k * s);
+  return [
+    {
+      type: 'scattergl',
+      name: `${HELPER_PREFIX}${label} lower`,
+      x,
+      y: lower,
+      mode: 'lines',
+      line: { color, width: 0.5 },
+      showlegend: false,
+      hoverinfo: 'skip',
+    },
+    {
+      type: 'scattergl',
+      name: label,
+      x,
+      y: upper,
+      mode: 'lines',
+      line: { color, width: 0.5 },
+      fill: 'tonexty',
+      fillcolor: color,
+      hoverinfo: 'skip',
+    },
+  ];
+}
+
+/** The hover cursor on the trajectory (a single big marker), not exported. */
+export function cursorTrace(color: string): Data {
+  return {
+    type: 'scatter',
+    name: `${HELPER_PREFIX}cursor`,
+    x: [],
+    y: [],
+    mode: 'markers',
+    marker: { color, size: 12, symbol: 'circle-open', line: { width: 3, color } },
+    showlegend: false,
+    hoverinfo: 'skip',
+  };
+}
+
+export function col(c: Record<string, number[]> | null | undefined, key: string): number[] {
+  return (c && c[key]) || [];
+}

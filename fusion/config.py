@@ -1,0 +1,225 @@
+"""Filter configuration: validated at the boundary, with the paper's values as defaults.
+
+A configuration is a JSON object. Every key is optional; unknown keys are refused by name.
+
+    {
+      "gps_solution": "carrier_phase" | "pseudorange",
+      "update": {"every_s": 1} | {"random_sigma_s": 4, "seed": 1} | {"all_epochs": true},
+      "observations": ["position"] | ["position", "velocity", "heading"] | any subset,
+      "outages_gps_sow": [[start, end], ...],
+      "loop": "closed" | "open",
+      "velocity_method": "central" | "spline" | "backward",
+      "use_reported_sd": true,
+      "noise": {q_position_m, q_velocity_m_s, q_heading_rad,      (section V: Q0 "sigmas")
+                r_position_m, r_velocity_m_s, r_heading_rad,      (R_k)
+                p0_position_m, p0_velocity_m_s, p0_heading_rad}   (P0^-)
+    }
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from fusion.errors import ConfigError
+
+OBSERVATIONS = ("position", "velocity", "heading")
+GPS_SOLUTIONS = ("carrier_phase", "pseudorange")
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    # section V: Q0 = diag(5^2, 5^2, 2^2, 2^2, 0.01^2) taken as the continuous spectral density
+    q_position_m: float = 5.0
+    q_velocity_m_s: float = 2.0
+    q_heading_rad: float = 0.01
+    # R_k = diag(0.01^2, 0.01^2, 0.01^2, 0.01^2, 0.001^2)
+    r_position_m: float = 0.01
+    r_velocity_m_s: float = 0.01
+    r_heading_rad: float = 0.001
+    # P0^- = diag(0.01, 0.01, 0.0001, 0.0001, 0.00001)
+    p0_position_m: float = 0.1
+    p0_velocity_m_s: float = 0.01
+    p0_heading_rad: float = math.sqrt(1e-5)
+
+
+NOISE_HELP = {
+    "q_position_m": "process noise of the position error states (paper: 5 m)",
+    "q_velocity_m_s": "process noise of the velocity error states (paper: 2 m/s)",
+    "q_heading_rad": "process noise of the heading error state (paper: 0.01 rad)",
+    "r_position_m": "GPS position observation sigma (paper: 0.01 m)",
+    "r_velocity_m_s": "GPS velocity observation sigma (paper: 0.01 m/s)",
+    "r_heading_rad": "GPS baseline heading observation sigma (paper: 0.001 rad)",
+    "p0_position_m": "initial position sigma (paper: P0 = 0.01 m^2)",
+    "p0_velocity_m_s": "initial velocity sigma (paper: P0 = 0.0001 m^2/s^2)",
+    "p0_heading_rad": "initial heading sigma (paper: P0 = 0.00001 rad^2)",
+}
+
+
+@dataclass(frozen=True)
+class UpdateSchedule:
+    every_s: float | None = 1.0
+    random_sigma_s: float | None = None
+    seed: int = 1
+    all_epochs: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        if self.all_epochs:
+            return {"all_epochs": True}
+        if self.random_sigma_s is not None:
+            return {"random_sigma_s": self.random_sigma_s, "seed": self.seed}
+        return {"every_s": self.every_s}
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    gps_solution: str = "carrier_phase"
+    update: UpdateSchedule = field(default_factory=UpdateSchedule)
+    observations: tuple[str, ...] = ("position",)
+    outages_gps_sow: tuple[tuple[float, float], ...] = ()
+    loop: str = "closed"
+    velocity_method: str = "central"
+    use_reported_sd: bool = True
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "gps_solution": self.gps_solution,
+            "update": self.update.to_dict(),
+            "observations": list(self.observations),
+            "outages_gps_sow": [list(o) for o in self.outages_gps_sow],
+            "loop": self.loop,
+            "velocity_method": self.velocity_method,
+            "use_reported_sd": self.use_reported_sd,
+            "noise": asdict(self.noise),
+        }
+
+
+TOP_KEYS = set(FilterConfig.__dataclass_fields__)
+
+
+def _num(key: str, v: Any, lo: float, hi: float, *, lo_open: bool = True) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ConfigError(key, f"must be a number, got {v!r}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise ConfigError(key, f"must be finite, got {v!r}")
+    if (x <= lo if lo_open else x < lo) or x > hi:
+        bracket = "(" if lo_open else "["
+        raise ConfigError(key, f"must be in {bracket}{lo:g}, {hi:g}], got {x:g}")
+    return x
+
+
+def _parse_update(doc: Any) -> UpdateSchedule:
+    if not isinstance(doc, dict):
+        raise ConfigError("update", f"must be an object, got {doc!r}")
+    allowed = {"every_s", "random_sigma_s", "seed", "all_epochs"}
+    for k in doc:
+        if k not in allowed:
+            raise ConfigError(f"update.{k}", f"unknown key (allowed: {', '.join(sorted(allowed))})")
+    kinds = [k for k in ("every_s", "random_sigma_s", "all_epochs") if k in doc]
+    if len(kinds) != 1:
+        raise ConfigError("update", "give exactly one of every_s, random_sigma_s, all_epochs")
+    if "every_s" in doc:
+        if "seed" in doc:
+            raise ConfigError("update.seed", "only with random_sigma_s")
+        return UpdateSchedule(every_s=_num("update.every_s", doc["every_s"], 0.0, 3600.0))
+    if "random_sigma_s" in doc:
+        seed = doc.get("seed", 1)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError("update.seed", f"must be a non-negative integer, got {seed!r}")
+        return UpdateSchedule(
+            every_s=None,
+            random_sigma_s=_num("update.random_sigma_s", doc["random_sigma_s"], 0.0, 3600.0),
+            seed=seed,
+        )
+    if doc["all_epochs"] is not True:
+        raise ConfigError("update.all_epochs", "must be true when given")
+    return UpdateSchedule(every_s=None, all_epochs=True)
+
+
+def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
+    """Validate a configuration document; defaults are the paper's values."""
+    if doc is None:
+        return FilterConfig()
+    if not isinstance(doc, dict):
+        raise ConfigError("config", f"must be a JSON object, got {type(doc).__name__}")
+    for k in doc:
+        if k not in TOP_KEYS:
+            raise ConfigError(k, f"unknown key (allowed: {', '.join(sorted(TOP_KEYS))})")
+    kw: dict[str, Any] = {}
+    if "gps_solution" in doc:
+        if doc["gps_solution"] not in GPS_SOLUTIONS:
+            raise ConfigError("gps_solution", f"must be one of {GPS_SOLUTIONS}, got "
+                              f"{doc['gps_solution']!r}")
+        kw["gps_solution"] = doc["gps_solution"]
+    if "update" in doc:
+        kw["update"] = _parse_update(doc["update"])
+    if "observations" in doc:
+        obs = doc["observations"]
+        if not isinstance(obs, list) or not obs:
+            raise ConfigError("observations", "must be a non-empty list")
+        for o in obs:
+            if o not in OBSERVATIONS:
+                raise ConfigError("observations", f"unknown observation {o!r} "
+                                  f"(allowed: {', '.join(OBSERVATIONS)})")
+        if len(set(obs)) != len(obs):
+            raise ConfigError("observations", "duplicated entries")
+        kw["observations"] = tuple(o for o in OBSERVATIONS if o in obs)
+    if "outages_gps_sow" in doc:
+        outs = doc["outages_gps_sow"]
+        if not isinstance(outs, list):
+            raise ConfigError("outages_gps_sow", "must be a list of [start, end] pairs")
+        parsed = []
+        for i, o in enumerate(outs):
+            key = f"outages_gps_sow[{i}]"
+            if not isinstance(o, list | tuple) or len(o) != 2:
+                raise ConfigError(key, f"must be [start, end], got {o!r}")
+            a = _num(key, o[0], 0.0, 604800.0, lo_open=False)
+            b = _num(key, o[1], 0.0, 604800.0, lo_open=False)
+            if b <= a:
+                raise ConfigError(key, f"end {b:g} must be after start {a:g}")
+            parsed.append((a, b))
+        kw["outages_gps_sow"] = tuple(parsed)
+    if "loop" in doc:
+        if doc["loop"] not in ("closed", "open"):
+            raise ConfigError("loop", f"must be 'closed' or 'open', got {doc['loop']!r}")
+        kw["loop"] = doc["loop"]
+    if "velocity_method" in doc:
+        if doc["velocity_method"] not in ("central", "spline", "backward"):
+            raise ConfigError("velocity_method", "must be 'central', 'spline' or 'backward'")
+        kw["velocity_method"] = doc["velocity_method"]
+    if "use_reported_sd" in doc:
+        if not isinstance(doc["use_reported_sd"], bool):
+            raise ConfigError("use_reported_sd", "must be true or false")
+        kw["use_reported_sd"] = doc["use_reported_sd"]
+    if "noise" in doc:
+        nd = doc["noise"]
+        if not isinstance(nd, dict):
+            raise ConfigError("noise", "must be an object")
+        nk: dict[str, float] = {}
+        for k, v in nd.items():
+            if k not in NOISE_HELP:
+                raise ConfigError(f"noise.{k}", f"unknown key (allowed: {', '.join(NOISE_HELP)})")
+            nk[k] = _num(f"noise.{k}", v, 0.0, 1e4)
+        kw["noise"] = NoiseConfig(**nk)
+    return FilterConfig(**kw)
+
+
+def default_config_dict() -> dict[str, Any]:
+    """The default configuration with a description of each noise value (for the UI)."""
+    d = FilterConfig().to_dict()
+    d["_help"] = {
+        "gps_solution": "which DGPS solution aids the filter",
+        "update": "every_s: N seconds; random_sigma_s: random intervals with that mean and "
+        "standard deviation (exponential), seeded; all_epochs: every GPS epoch",
+        "observations": "position (the paper's CUPT), velocity, heading (two antennas)",
+        "outages_gps_sow": "GPS masked in these [start, end] seconds-of-week windows",
+        "loop": "closed: corrections fed back into the strapdown; open: INS left free",
+        "velocity_method": "GPS velocity: central differences, spline derivative, or eq. (6) "
+        "backward differences",
+        "use_reported_sd": "R = max(configured sigma, the solution's reported sd)^2",
+        **{f"noise.{k}": v for k, v in NOISE_HELP.items()},
+    }
+    return d

@@ -1,0 +1,498 @@
+"""Recording + configuration -> solution. What the service's jobs and the CLI call.
+
+    rec = load_recording(run_dir)            # readers: InputFormatError names file/line/field
+    pre = preprocess(rec)                    # sync, calibration, GPS tracks: ProcessingError
+    cfg = parse_config({...})                # fusion.config: ConfigError names the key
+    sol = solve(pre, cfg, truth=None)        # LKF (section V) + INS alone + metrics
+
+``pre.report`` / ``sol.metrics`` are JSON-safe dicts; ``pre.series`` and ``sol.series`` /
+``sol.gps`` / ``sol.innovations`` are dicts of equal-length numpy columns, each with
+``t_gps_s``. Column names are listed in docs/formats-out.md and in the functions below.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from fusion import __version__
+from fusion.calibration import CalibratedImu, calibrate_imu
+from fusion.config import FilterConfig
+from fusion.config import default_config_dict as default_config_dict  # re-export
+from fusion.config import parse_config as parse_config  # re-export
+from fusion.errors import InputFormatError, ProcessingError
+from fusion.gps import (
+    GpsTrack,
+    single_antenna_track,
+    two_antenna_track,
+    velocity_backward_difference,
+    velocity_central_difference,
+    velocity_spline,
+)
+from fusion.io import (
+    Calibration,
+    DaqRecord,
+    PosSolution,
+    RunMeta,
+    read_calibration,
+    read_daq,
+    read_pos,
+    read_run,
+)
+from fusion.io.truth import Truth, read_truth_csv
+from fusion.kalman import LkfResult, run_lkf
+from fusion.metrics import error_metrics, wrap_pi
+from fusion.schedule import select_update_epochs
+from fusion.strapdown import integrate
+from fusion.timebase import t_gps_s_to_week_sow, week_sow_to_t_gps_s
+from fusion.timesync import ClockSync, synchronise
+
+FloatArray = npt.NDArray[np.float64]
+Progress = Callable[[str, float], None]
+
+__all__ = [
+    "Recording", "Preprocessed", "Solution", "load_recording", "preprocess", "solve",
+    "parse_config", "default_config_dict", "trajectory_columns", "load_truth",
+    "TRAJECTORY_COLUMNS",
+]
+
+TRAJECTORY_COLUMNS = (
+    "gps_week", "gps_sow", "north_m", "east_m", "v_north_m_s", "v_east_m_s", "heading_deg",
+    "sd_north_m", "sd_east_m", "sd_heading_deg",
+)
+IMU_CHANNELS = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "temperature")
+
+
+def _noop(phase: str, fraction: float) -> None:
+    return None
+
+
+# --------------------------------------------------------------------------- recording
+
+
+@dataclass(frozen=True)
+class Recording:
+    run: RunMeta
+    daq: DaqRecord
+    calibration: Calibration
+    gps: dict[str, dict[str, PosSolution]]  # kind -> antenna_1/antenna_2 -> solution
+    display_names: dict[str, str] = field(default_factory=dict)
+
+
+def _named(run_dir: Path, name: str, display_names: dict[str, str], field_: str) -> tuple[Path, str]:
+    if Path(name).is_absolute() or ".." in Path(name).parts:
+        raise InputFormatError(f"file name {name!r} must be relative to run.json's folder",
+                               file="run.json", field=field_)
+    p = run_dir / name
+    if not p.is_file():
+        raise InputFormatError(f"names {name!r}, which is not among the recording's files",
+                               file="run.json", field=field_)
+    return p, display_names.get(name, name)
+
+
+def load_recording(run_dir: Path | str, display_names: dict[str, str] | None = None) -> Recording:
+    """Read run.json and every file it names; every format error names file, line, field."""
+    run_dir = Path(run_dir)
+    names = dict(display_names or {})
+    run_path = run_dir / "run.json"
+    if not run_path.is_file():
+        raise InputFormatError("run.json is missing: the recording's metadata file is required",
+                               file="run.json")
+    run = read_run(run_path, display_name=names.get("run.json", "run.json"))
+    p, shown = _named(run_dir, run.daq_file, names, "daq_file")
+    daq = read_daq(p, encoding=run.daq_encoding, channels=run.daq_channels, display_name=shown)
+    p, shown = _named(run_dir, run.calibration_file, names, "calibration_file")
+    cal = read_calibration(p, display_name=shown)
+    gps: dict[str, dict[str, PosSolution]] = {}
+    for kind, ants in run.gps_files.items():
+        gps[kind] = {}
+        for ant, fname in ants.items():
+            p, shown = _named(run_dir, fname, names, f"gps_files.{kind}.{ant}")
+            gps[kind][ant] = read_pos(p, display_name=shown)
+    return Recording(run=run, daq=daq, calibration=cal, gps=gps, display_names=names)
+
+
+def load_truth(path: Path | str) -> Truth:
+    return read_truth_csv(path)
+
+
+# --------------------------------------------------------------------------- preprocessing
+
+
+@dataclass(frozen=True)
+class Preprocessed:
+    run: RunMeta
+    sync: ClockSync
+    t_gps_s: FloatArray
+    imu: CalibratedImu
+    tracks: dict[str, GpsTrack]
+    report: dict[str, Any]
+    series: dict[str, dict[str, FloatArray]]
+
+
+def _track_series(tr: GpsTrack) -> dict[str, FloatArray]:
+    out: dict[str, FloatArray] = {
+        "t_gps_s": tr.t_gps_s,
+        "north_m": tr.p_ned_m[:, 0],
+        "east_m": tr.p_ned_m[:, 1],
+        "down_m": tr.p_ned_m[:, 2],
+        "heading_deg": np.degrees(tr.psi_rad) % 360.0,
+        "q": tr.q.astype(np.float64),
+        "sd_north_m": tr.sd_n_m,
+        "sd_east_m": tr.sd_e_m,
+    }
+    if tr.ant1_ned_m is not None:
+        out["ant1_north_m"] = tr.ant1_ned_m[:, 0]
+        out["ant1_east_m"] = tr.ant1_ned_m[:, 1]
+    if tr.ant2_ned_m is not None:
+        out["ant2_north_m"] = tr.ant2_ned_m[:, 0]
+        out["ant2_east_m"] = tr.ant2_ned_m[:, 1]
+    if tr.baseline_error_m is not None:
+        out["baseline_length_m"] = tr.baseline_length_m
+        out["baseline_error_m"] = tr.baseline_error_m
+    return out
+
+
+def preprocess(rec: Recording, progress: Progress | None = None) -> Preprocessed:
+    """Time sync (PPS/marker), calibration with turn-on biases, and the GPS tracks."""
+    progress = progress or _noop
+    run = rec.run
+    daq_name = rec.display_names.get(run.daq_file, run.daq_file)
+    progress("sync", 0.05)
+    try:
+        sync = synchronise(rec.daq.channel("time_reference"), run.sample_rate_hz, run.marker_utc)
+    except ProcessingError as exc:
+        raise ProcessingError(exc.message, file=daq_name) from exc
+    n = rec.daq.n_scans
+    t_gps_s = sync.t_gps_s(n)
+    progress("calibration", 0.3)
+    volts = {ch: rec.daq.channel(ch) for ch in IMU_CHANNELS if ch in rec.daq.channels}
+    try:
+        imu = calibrate_imu(volts, t_gps_s - t_gps_s[0], rec.calibration, sync.rate_hz,
+                            run.base_llh[0])
+    except ProcessingError as exc:
+        raise ProcessingError(exc.message, file=daq_name) from exc
+    progress("gps", 0.6)
+    tracks: dict[str, GpsTrack] = {}
+    for kind, ants in rec.gps.items():
+        if "antenna_2" in ants:
+            tr = two_antenna_track(ants["antenna_1"], ants["antenna_2"], run.base_llh,
+                                   run.antenna_baseline_m, run.antenna_1_to_2_azimuth_in_body_deg)
+        else:
+            tr = single_antenna_track(ants["antenna_1"], run.base_llh)
+        t0, t1 = t_gps_s[0], t_gps_s[-1]
+        inside = (tr.t_gps_s >= t0) & (tr.t_gps_s <= t1)
+        if not np.any(inside):
+            fname = rec.display_names.get(run.gps_files[kind]["antenna_1"],
+                                          run.gps_files[kind]["antenna_1"])
+            raise ProcessingError(
+                f"the {kind} solution ({tr.t_gps_s[0]:.0f}..{tr.t_gps_s[-1]:.0f} s GPS) does not "
+                f"overlap the DAQ recording ({t0:.0f}..{t1:.0f} s GPS)", file=fname)
+        tracks[kind] = tr
+    progress("report", 0.9)
+    week0, sow0 = t_gps_s_to_week_sow(t_gps_s[0])
+    report: dict[str, Any] = {
+        "recording": {
+            "n_samples": int(n),
+            "duration_s": float(t_gps_s[-1] - t_gps_s[0]),
+            "start_t_gps_s": float(t_gps_s[0]),
+            "start_gps_week": int(week0),
+            "start_gps_sow": float(sow0),
+            "sample_rate_hz": float(run.sample_rate_hz),
+            "base_llh": list(run.base_llh),
+            "marker_utc": run.marker_utc.isoformat().replace("+00:00", "Z"),
+            "gps_solutions": sorted(tracks),
+            "fusion_version": __version__,
+        },
+        "sync": sync.to_dict(),
+        "calibration": imu.report,
+        "gps": {kind: tr.to_dict() for kind, tr in tracks.items()},
+    }
+    imu_series: dict[str, FloatArray] = {"t_gps_s": t_gps_s}
+    for ch, v in volts.items():
+        imu_series[f"{ch}_V"] = v
+    for i, ax in enumerate("xyz"):
+        imu_series[f"f_{ax}_m_s2"] = imu.f_b_m_s2[:, i]
+        imu_series[f"omega_{ax}_deg_s"] = imu.omega_b_deg_s[:, i]
+    imu_series["temperature_degC"] = imu.temperature_degC
+    series: dict[str, dict[str, FloatArray]] = {
+        "imu": imu_series,
+        "time_reference": {"t_gps_s": t_gps_s,
+                           "time_reference_V": rec.daq.channel("time_reference")},
+    }
+    for kind, tr in tracks.items():
+        series[f"gps_{kind}"] = _track_series(tr)
+    progress("done", 1.0)
+    return Preprocessed(run=run, sync=sync, t_gps_s=t_gps_s, imu=imu, tracks=tracks,
+                        report=report, series=series)
+
+
+# --------------------------------------------------------------------------- solving
+
+
+@dataclass(frozen=True)
+class Solution:
+    config: dict[str, Any]
+    series: dict[str, FloatArray]
+    gps: dict[str, FloatArray]
+    innovations: dict[str, FloatArray]
+    metrics: dict[str, Any]
+    lkf: LkfResult | None = None
+
+
+def _circmean(a: FloatArray) -> float:
+    return float(np.arctan2(np.nanmean(np.sin(a)), np.nanmean(np.cos(a))))
+
+
+def _initial_state(pre: Preprocessed, tr: GpsTrack) -> tuple[FloatArray, int]:
+    """Align from GPS at the end of the rest phase (position and baseline heading)."""
+    i0 = pre.imu.rest.end_idx
+    t_end = pre.t_gps_s[i0]
+    t_begin = pre.t_gps_s[pre.imu.rest.start_idx]
+    ok = np.isfinite(tr.p_ned_m[:, 0])
+    at_rest = ok & (tr.t_gps_s >= t_begin) & (tr.t_gps_s <= t_end)
+    best_q = tr.q[at_rest].min() if np.any(at_rest) else None
+    if best_q is not None:
+        sel = at_rest & (tr.q == best_q)
+        # the last 60 s of the rest phase at the best quality available
+        sel &= tr.t_gps_s >= max(t_end - 60.0, tr.t_gps_s[sel].min())
+        p = np.mean(tr.p_ned_m[sel, :2], axis=0)
+        psi_ok = sel & np.isfinite(tr.psi_rad)
+        if np.any(psi_ok):
+            return np.array([p[0], p[1], 0.0, 0.0, _circmean(tr.psi_rad[psi_ok])]), i0
+    # no GPS at rest (or no baseline heading): start at the first epoch with a heading
+    after = ok & np.isfinite(tr.psi_rad) & (tr.t_gps_s > t_end)
+    if not np.any(after):
+        raise ProcessingError("no GPS epoch with a heading after the rest phase: cannot align")
+    k = int(np.argmax(after))
+    i = int(np.searchsorted(pre.t_gps_s, tr.t_gps_s[k]))
+    v = tr.v_ned_m_s[k, :2] if tr.v_ned_m_s is not None else np.zeros(2)
+    v = np.where(np.isfinite(v), v, 0.0)
+    dt = pre.t_gps_s[i] - tr.t_gps_s[k]
+    p = tr.p_ned_m[k, :2] + v * dt
+    return np.array([p[0], p[1], v[0], v[1], tr.psi_rad[k]]), i
+
+
+def _gps_velocity(tr: GpsTrack, method: str) -> FloatArray:
+    p = tr.p_ned_m[:, :2]
+    if method == "backward":
+        return velocity_backward_difference(tr.t_gps_s, p)
+    if method == "spline":
+        return velocity_spline(tr.t_gps_s, p)
+    if tr.v_ned_m_s is not None:
+        return tr.v_ned_m_s[:, :2]
+    return velocity_central_difference(tr.t_gps_s, p)
+
+
+def _outage_windows(pre: Preprocessed, cfg: FilterConfig) -> list[tuple[float, float]]:
+    week0, _ = t_gps_s_to_week_sow(pre.t_gps_s[0])
+    out = []
+    for a, b in cfg.outages_gps_sow:
+        ta = float(week_sow_to_t_gps_s(week0, a))
+        tb = float(week_sow_to_t_gps_s(week0, b))
+        if tb < pre.t_gps_s[0]:  # the run crossed into the next week
+            ta, tb = ta + 604800.0, tb + 604800.0
+        out.append((ta, tb))
+    return out
+
+
+def _reference(pre: Preprocessed, truth: Truth | None) -> tuple[str, FloatArray, FloatArray]:
+    """Reference at every IMU sample: (kind, (n,4) north/east/v_n/v_e, (n,) psi)."""
+    t = pre.t_gps_s
+    if truth is not None:
+        cols = [truth.north_m, truth.east_m, truth.v_north_m_s, truth.v_east_m_s]
+        ref = np.column_stack([np.interp(t, truth.t_gps_s, c, left=np.nan, right=np.nan)
+                               for c in cols])
+        psi_t = np.unwrap(np.radians(truth.heading_deg))
+        psi = np.interp(t, truth.t_gps_s, psi_t, left=np.nan, right=np.nan)
+        return "truth", ref, psi
+    if "carrier_phase" not in pre.tracks:
+        return "none", np.full((t.size, 4), np.nan), np.full(t.size, np.nan)
+    from scipy.interpolate import CubicSpline
+
+    tr = pre.tracks["carrier_phase"]
+    ref = np.full((t.size, 4), np.nan)
+    psi = np.full(t.size, np.nan)
+    good = np.isfinite(tr.p_ned_m[:, 0]) & (tr.q == 1)
+    tt = tr.t_gps_s[good]
+    if tt.size >= 4:
+        # cubic spline per gap-free segment of fixed epochs (linear interpolation of 1 s
+        # epochs cuts tight turns by decimetres)
+        gaps = np.flatnonzero(np.diff(tt) > 1.5 * np.median(np.diff(tt))) + 1
+        pn, pe = tr.p_ned_m[good, 0], tr.p_ned_m[good, 1]
+        ps = np.unwrap(tr.psi_rad[good])
+        for seg in np.split(np.arange(tt.size), gaps):
+            if seg.size < 4:
+                continue
+            lo, hi = tt[seg[0]], tt[seg[-1]]
+            m = (t >= lo) & (t <= hi)
+            for j, y in enumerate((pn, pe)):
+                cs = CubicSpline(tt[seg], y[seg])
+                ref[m, j] = cs(t[m])
+                ref[m, j + 2] = cs(t[m], 1)
+            if np.all(np.isfinite(ps[seg])):
+                psi[m] = CubicSpline(tt[seg], ps[seg])(t[m])
+    return "carrier_phase", ref, psi
+
+
+def solve(
+    pre: Preprocessed,
+    cfg: FilterConfig,
+    truth: Truth | None = None,
+    progress: Progress | None = None,
+) -> Solution:
+    """Run the paper's LKF (section V) on a preprocessed recording."""
+    progress = progress or _noop
+    if cfg.gps_solution not in pre.tracks:
+        raise ProcessingError(
+            f"the recording has no {cfg.gps_solution} solution (it has: "
+            f"{', '.join(sorted(pre.tracks))})")
+    tr = pre.tracks[cfg.gps_solution]
+    t = pre.t_gps_s
+    n = t.size
+    progress("align", 0.05)
+    nav0, i0 = _initial_state(pre, tr)
+    dt = np.empty(n)
+    dt[:-1] = np.diff(t)
+    dt[-1] = dt[-2] if n > 1 else 0.0
+    f_b = np.ascontiguousarray(pre.imu.f_b_m_s2[:, :2])
+    omega = np.ascontiguousarray(pre.imu.omega_z_nav_rad_s)
+
+    # --- measurements: the schedule, outages, and the exact GPS time of each fix
+    outages = _outage_windows(pre, cfg)
+    usable = np.isfinite(tr.p_ned_m[:, 0]) & (tr.t_gps_s > t[i0]) & (tr.t_gps_s <= t[-1])
+    for a, b in outages:
+        usable &= ~((tr.t_gps_s >= a) & (tr.t_gps_s <= b))
+    sel = select_update_epochs(tr.t_gps_s, usable, cfg.update)
+    k_ep = np.flatnonzero(sel)
+    idx = np.searchsorted(t, tr.t_gps_s[k_ep], side="left").astype(np.int64)
+    shift = t[idx] - tr.t_gps_s[k_ep]
+    nz = cfg.noise
+    z = np.full((k_ep.size, 5), np.nan)
+    R = np.full((k_ep.size, 5), np.nan)
+    sd_pos = np.maximum(tr.sd_n_m, tr.sd_e_m)[k_ep] if cfg.use_reported_sd else 0.0
+    if "position" in cfg.observations:
+        z[:, 0:2] = tr.p_ned_m[k_ep, :2]
+        R[:, 0:2] = (np.maximum(nz.r_position_m, np.nan_to_num(sd_pos)) ** 2)[..., None] \
+            if cfg.use_reported_sd else nz.r_position_m**2
+    if "velocity" in cfg.observations:
+        v = _gps_velocity(tr, cfg.velocity_method)
+        z[:, 2:4] = v[k_ep]
+        R[:, 2:4] = nz.r_velocity_m_s**2
+    if "heading" in cfg.observations:
+        z[:, 4] = tr.psi_rad[k_ep]
+        sd_psi = np.nan_to_num(tr.sd_psi_rad[k_ep], nan=0.0) if cfg.use_reported_sd else 0.0
+        R[:, 4] = np.maximum(nz.r_heading_rad, sd_psi) ** 2
+    R = np.where(np.isfinite(z), R, 1.0)
+    keep = np.any(np.isfinite(z), axis=1)
+    idx, shift, z, R, k_ep = idx[keep], shift[keep], z[keep], R[keep], k_ep[keep]
+
+    P0 = np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
+                   nz.p0_velocity_m_s, nz.p0_heading_rad]) ** 2
+    qc = np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s,
+                   nz.q_velocity_m_s, nz.q_heading_rad]) ** 2
+    progress("filter", 0.2)
+    res = run_lkf(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
+                  closed_loop=(cfg.loop == "closed"))
+    progress("ins", 0.7)
+    ins = integrate(nav0, f_b, omega, dt, start=i0)
+
+    progress("metrics", 0.8)
+    ref_kind, ref, ref_psi = _reference(pre, truth)
+    fused = res.nav
+    sd = np.sqrt(np.maximum(res.P_diag, 0.0))
+    series: dict[str, FloatArray] = {"t_gps_s": t}
+    for prefix, nav in (("ins", ins), ("fused", fused)):
+        series[f"{prefix}_north_m"] = nav[:, 0]
+        series[f"{prefix}_east_m"] = nav[:, 1]
+        series[f"{prefix}_v_north_m_s"] = nav[:, 2]
+        series[f"{prefix}_v_east_m_s"] = nav[:, 3]
+        series[f"{prefix}_heading_deg"] = np.degrees(nav[:, 4]) % 360.0
+    series["sd_north_m"] = sd[:, 0]
+    series["sd_east_m"] = sd[:, 1]
+    series["sd_v_north_m_s"] = sd[:, 2]
+    series["sd_v_east_m_s"] = sd[:, 3]
+    series["sd_heading_deg"] = np.degrees(sd[:, 4])
+    series["ref_north_m"] = ref[:, 0]
+    series["ref_east_m"] = ref[:, 1]
+    series["ref_heading_deg"] = np.degrees(ref_psi) % 360.0
+    series["err_north_m"] = fused[:, 0] - ref[:, 0]
+    series["err_east_m"] = fused[:, 1] - ref[:, 1]
+    series["err_horizontal_m"] = np.hypot(series["err_north_m"], series["err_east_m"])
+    series["err_heading_deg"] = np.degrees(wrap_pi(fused[:, 4] - ref_psi))
+
+    used = np.zeros(tr.t_gps_s.size)
+    used[k_ep] = 1.0
+    gps: dict[str, FloatArray] = {
+        "t_gps_s": tr.t_gps_s,
+        "north_m": tr.p_ned_m[:, 0],
+        "east_m": tr.p_ned_m[:, 1],
+        "heading_deg": np.degrees(tr.psi_rad) % 360.0,
+        "q": tr.q.astype(np.float64),
+        "used": used,
+    }
+    nan_ep = np.full(tr.t_gps_s.size, np.nan)
+    for j, key in ((1, "ant1"), (2, "ant2")):
+        a = tr.ant1_ned_m if j == 1 else tr.ant2_ned_m
+        gps[f"{key}_north_m"] = a[:, 0] if a is not None else nan_ep
+        gps[f"{key}_east_m"] = a[:, 1] if a is not None else nan_ep
+    gps["baseline_error_m"] = tr.baseline_error_m if tr.baseline_error_m is not None else nan_ep
+
+    names = ("north_m", "east_m", "v_north_m_s", "v_east_m_s", "heading_deg")
+    innov: dict[str, FloatArray] = {"t_gps_s": tr.t_gps_s[k_ep]}
+    for j, nm in enumerate(names):
+        scale = np.degrees(1.0) if j == 4 else 1.0
+        innov[f"innov_{nm}"] = res.innov[:, j] * scale
+        innov[f"sd_innov_{nm}"] = np.sqrt(res.S_diag[:, j]) * scale
+    innov["nis"] = res.nis
+    innov["dof"] = np.sum(np.isfinite(z), axis=1).astype(np.float64)
+
+    speed_ref = np.hypot(ref[:, 2], ref[:, 3])
+    driving = speed_ref > 1.0
+    after = np.arange(n) >= i0
+    metrics = error_metrics(
+        fused=fused, ins=ins, ref=ref, ref_psi=ref_psi, mask=driving & after,
+        t_gps_s=t, outages=outages,
+    )
+    metrics.update({
+        "reference": ref_kind,
+        "while_driving": True,
+        "n_updates": int(k_ep.size),
+        "filter_start_t_gps_s": float(t[i0]),
+        "gps_solution": cfg.gps_solution,
+        "nis_mean": float(np.nanmean(res.nis)) if res.nis.size else None,
+        "fusion_version": __version__,
+    })
+    if ref_kind == "carrier_phase":
+        metrics["note"] = ("no truth: errors are against the carrier-phase DGPS solution, "
+                           "which is also the aiding when gps_solution is carrier_phase")
+    progress("done", 1.0)
+    return Solution(config=cfg.to_dict(), series=series, gps=gps, innovations=innov,
+                    metrics=metrics, lkf=res)
+
+
+def trajectory_columns(sol: Solution, which: str = "fused") -> dict[str, npt.NDArray[Any]]:
+    """The CLI's trajectory table: one row per IMU sample."""
+    if which not in ("fused", "ins"):
+        raise ValueError(f"which must be 'fused' or 'ins', got {which!r}")
+    s = sol.series
+    week, sow = t_gps_s_to_week_sow(s["t_gps_s"])
+    nan = np.full(s["t_gps_s"].size, np.nan)
+    fused = which == "fused"
+    return {
+        "gps_week": week,
+        "gps_sow": sow,
+        "north_m": s[f"{which}_north_m"],
+        "east_m": s[f"{which}_east_m"],
+        "v_north_m_s": s[f"{which}_v_north_m_s"],
+        "v_east_m_s": s[f"{which}_v_east_m_s"],
+        "heading_deg": s[f"{which}_heading_deg"],
+        "sd_north_m": s["sd_north_m"] if fused else nan,
+        "sd_east_m": s["sd_east_m"] if fused else nan,
+        "sd_heading_deg": s["sd_heading_deg"] if fused else nan,
+    }
