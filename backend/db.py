@@ -103,7 +103,7 @@ def migration_state(engine: Engine) -> tuple[set[str], set[str]]:
     return current, heads
 
 
-class DatabaseNotAtHead(RuntimeError):
+class DatabaseNotAtHeadError(RuntimeError):
     pass
 
 
@@ -112,7 +112,7 @@ def check_at_head(engine: Engine) -> None:
     current, heads = migration_state(engine)
     if current != heads:
         now = ", ".join(sorted(current)) or "empty (no tables)"
-        raise DatabaseNotAtHead(
+        raise DatabaseNotAtHeadError(
             f"database {engine.url.render_as_string(hide_password=True)} is at revision {now}, "
             f"the code needs {', '.join(sorted(heads))}. Run `make migrate` "
             "(or `alembic upgrade head`, or `python -m backend migrate`) first."

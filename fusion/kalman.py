@@ -45,6 +45,7 @@ __all__ = [
     "PAPER_R_DIAG",
     "STATE_FIELDS",
     "LkfResult",
+    "align_fixes",
     "discrete_q",
     "error_dynamics",
     "run_lkf",
@@ -382,18 +383,19 @@ def _lkf_core(nav0, start, f_b, omega, dt, P0, qc, meas_idx, meas_shift, meas_z,
         dx[1] += h * dx[3]
         dx[2] += b1 * h * dx[4]
         dx[3] += b2 * h * dx[4]
+        # P = Phi P Phi^T + Q with Phi = I + F dt (only 4 off-diagonal entries)
+        for p in range(5):
+            A[0, p] = P[0, p] + h * P[2, p]
+            A[1, p] = P[1, p] + h * P[3, p]
+            A[2, p] = P[2, p] + b1 * h * P[4, p]
+            A[3, p] = P[3, p] + b2 * h * P[4, p]
+            A[4, p] = P[4, p]
         for i in range(5):
-            for p in range(5):
-                acc = 0.0
-                for q in range(5):
-                    acc += Phi[i, q] * P[q, p]
-                A[i, p] = acc
-        for i in range(5):
-            for p in range(5):
-                acc = Q[i, p]
-                for q in range(5):
-                    acc += A[i, q] * Phi[p, q]
-                P[i, p] = acc
+            P[i, 0] = A[i, 0] + h * A[i, 2] + Q[i, 0]
+            P[i, 1] = A[i, 1] + h * A[i, 3] + Q[i, 1]
+            P[i, 2] = A[i, 2] + b1 * h * A[i, 4] + Q[i, 2]
+            P[i, 3] = A[i, 3] + b2 * h * A[i, 4] + Q[i, 3]
+            P[i, 4] = A[i, 4] + Q[i, 4]
         _symmetrise(P)
         if store:
             Phi_out[k, :, :] = Phi
@@ -461,12 +463,33 @@ def _prepare(nav0, start, f_b_m_s2, omega_z_rad_s, dt_s, P0_diag, qc_diag, meas_
         if not np.all(np.isfinite(shift)):
             j = int(np.flatnonzero(~np.isfinite(shift))[0])
             raise ValueError(f"meas_shift_s is not finite at measurement {j}")
-        bad = ~np.isnan(z) & ~(np.isfinite(R) & (R > 0.0))
-        if np.any(bad | np.isinf(z)):
-            j, i = np.argwhere(bad | np.isinf(z))[0]
+        bad_zr = (~np.isnan(z) & ~(np.isfinite(R) & (R > 0.0))) | np.isinf(z)
+        if np.any(bad_zr):
+            j, i = np.argwhere(bad_zr)[0]
             raise ValueError(f"measurement {j}, component {STATE_FIELDS[i]}: z={z[j, i]} needs "
                              f"a finite z and a finite variance > 0, got R={R[j, i]}")
     return nav0_a, start, f_b, omega, dt, P0, qc, idx, shift, z, R
+
+
+def align_fixes(t_sample_gps_s: NDArray, t_fix_gps_s: NDArray
+                ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Map fix times to ``(meas_idx, meas_shift_s, inside)`` for ``run_lkf``.
+
+    Each fix goes to the first IMU sample at or after it (``meas_shift_s = t_sample - t_fix``,
+    in [0, one sample interval)); ``inside`` marks the fixes within the sample span (apply
+    ``meas_idx[inside]`` etc.). Both time arrays must be increasing.
+    """
+    t = np.asarray(t_sample_gps_s, dtype=np.float64)
+    t_fix = np.asarray(t_fix_gps_s, dtype=np.float64)
+    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) <= 0.0):
+        raise ValueError("t_sample_gps_s must be 1-D, non-empty and strictly increasing")
+    if t_fix.ndim != 1 or np.any(np.diff(t_fix) < 0.0):
+        raise ValueError("t_fix_gps_s must be 1-D and increasing")
+    idx = np.searchsorted(t, t_fix, side="left").astype(np.int64)
+    inside = (t_fix >= t[0]) & (idx < t.size)
+    idx_c = np.minimum(idx, t.size - 1)
+    shift = np.where(inside, t[idx_c] - t_fix, np.nan)
+    return idx_c, shift, inside
 
 
 def _empty_result(n: int, m: int, start: int, closed_loop: bool, store: bool) -> LkfResult:
@@ -540,7 +563,11 @@ def run_lkf_filterpy(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s
                     meas_shift_s, meas_z, meas_R_diag)
     nav0_a, start, f_b, omega, dt, P0, qc, idx, shift, z, R = args
     n, m = omega.shape[0], idx.shape[0]
-    res = _empty_result(n, m, start, bool(closed_loop), bool(store_smoother))
+    res = _empty_result(n, m, start, bool(closed_loop), False)
+    nav_prior = np.empty((n, 5))
+    P_prior = np.empty((n, 5, 5))
+    P_post = np.empty((n, 5, 5))
+    Phi_all = np.empty((n, 5, 5))
     step = mechanise_step.py_func
     G = np.diag(np.sqrt(qc))
     kf = KalmanFilter(dim_x=5, dim_z=5)
@@ -551,16 +578,14 @@ def run_lkf_filterpy(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s
     res.nav[:start] = nav0_a
     res.ref[:start] = nav0_a
     res.P_diag[:start] = P0
-    if store_smoother:
-        res.nav_prior[:start] = nav0_a
-        res.P_prior[:start] = np.diag(P0)
-        res.P_post[:start] = np.diag(P0)
-        res.Phi[:start] = eye5
+    nav_prior[:start] = nav0_a
+    P_prior[:start] = np.diag(P0)
+    P_post[:start] = np.diag(P0)
+    Phi_all[:start] = eye5
     j = int(np.searchsorted(idx, start, side="left"))
     for k in range(start, n):
-        if store_smoother:
-            res.nav_prior[k] = ref + kf.x[:, 0]
-            res.P_prior[k] = kf.P
+        nav_prior[k] = ref + kf.x[:, 0]
+        P_prior[k] = kf.P
         while j < m and idx[j] == k:
             obs = np.flatnonzero(~np.isnan(z[j]))
             if obs.size == 0:
@@ -587,9 +612,8 @@ def run_lkf_filterpy(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s
         res.nav[k] = ref + kf.x[:, 0]
         res.ref[k] = ref
         res.P_diag[k] = np.diag(kf.P)
-        if store_smoother:
-            res.P_post[k] = kf.P
-            res.Phi[k] = eye5
+        P_post[k] = kf.P
+        Phi_all[k] = eye5
         if k == n - 1:
             break
         C = np.array([[np.cos(ref[4]), -np.sin(ref[4])], [np.sin(ref[4]), np.cos(ref[4])]])
@@ -601,7 +625,8 @@ def run_lkf_filterpy(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s
         kf.Q = Q
         kf.predict()
         kf.P = 0.5 * (kf.P + kf.P.T)
-        if store_smoother:
-            res.Phi[k] = Phi
+        Phi_all[k] = Phi
         step(ref, f_b[k, 0], f_b[k, 1], omega[k], dt[k])
+    if store_smoother:
+        res.nav_prior, res.P_prior, res.P_post, res.Phi = nav_prior, P_prior, P_post, Phi_all
     return res

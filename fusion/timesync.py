@@ -67,9 +67,9 @@ class Pulses:
     fall_fraction: NDArray[np.float64]
     rise_seen: NDArray[np.bool_]
     fall_seen: NDArray[np.bool_]
-    low_V: float
-    high_V: float
-    noise_V: float
+    low_V: float  # noqa: N815
+    high_V: float  # noqa: N815
+    noise_V: float  # noqa: N815
     edge_floor: float
     n_samples: int
 
@@ -228,6 +228,19 @@ class ClockSync:
     rise_tau_s: float = float("nan")
     edge_model: str = "first-order"
     n_pulses_ignored: int = 0
+    n_edges_on_rise: int = 0
+    n_phase_wraps: int = 0
+
+    @property
+    def timing_note(self) -> str | None:
+        """A warning when the PPS edges hold little sub-sample information."""
+        if self.edge_model == "first-order" and self.n_edges_on_rise == 0:
+            return ("no PPS edge sample fell on the analog rise: the edge phase is known only "
+                    "to an interval, time errors up to about half a sample are possible")
+        if self.edge_model == "first-order" and self.n_phase_wraps < 2:
+            return ("the PPS edge phase wrapped fewer than twice over the run: the clock rate "
+                    "rests on the assumed rise time of the edges")
+        return None
 
     def t_gps_s(self, n_samples: int) -> NDArray[np.float64]:
         """GPS time of samples 0 .. n_samples - 1."""
@@ -269,6 +282,9 @@ class ClockSync:
             "residual_max_abs_s": float(np.max(np.abs(res))) if res.size else 0.0,
             "rise_tau_s": None if not math.isfinite(self.rise_tau_s) else float(self.rise_tau_s),
             "edge_model": self.edge_model,
+            "n_edges_on_rise": int(self.n_edges_on_rise),
+            "n_phase_wraps": int(self.n_phase_wraps),
+            "timing_note": self.timing_note,
         }
 
 
@@ -287,10 +303,12 @@ def _number_pps(rise_idx: NDArray[np.float64], nominal_rate_hz: float) -> NDArra
     return k
 
 
-def _hinge_fit(
+def _edge_fit(
     k: NDArray[np.float64],
     e: NDArray[np.float64],
-    fr: NDArray[np.float64],
+    n_s: NDArray[np.float64],
+    j_s: NDArray[np.int64],
+    f_s: NDArray[np.float64],
     floor: float,
     noise_frac: float,
     a0: float,
@@ -298,39 +316,40 @@ def _hinge_fit(
     tau_prior: float,
     tau_prior_sigma_ln: float,
 ) -> tuple[float, float, float, float]:
-    """Least squares of x_k = a + b k over PPS edges with the first-order rise model.
+    """Least squares of the PPS edge line x_k = a + b k (sample units) on the raw samples.
 
-    Edges whose edge sample is on the rise give a point x = e + tau ln(1 - f) with the sigma
-    of the voltage noise through the model; saturated edges give x in [e - 1, e - tau ln(1/floor)]
-    as a squared hinge. Returns (a, b, tau, cost).
+    Every sample n near edge j (``n_s``, edge ``j_s``, fraction of the step ``f_s``) is compared
+    with the first-order rise f = 1 - exp(-(n - x_j) / tau) (0 before the edge) in voltage,
+    where the noise is known and does not depend on the parameters; no sample is selected by
+    its value (that would bias the fit near saturation). Hinges keep each edge between its
+    edge sample ``e`` (the first one above the noise floor) and the sample before, which gives
+    the optimiser a gradient where the model is flat. Returns (a, b, tau, cost).
 
-    tau (in samples) carries a log-normal prior (``tau_prior``, ``tau_prior_sigma_ln``): with a
-    single wrap of the edge phase over the run, the data fit a whole family (tau * c, phase * c,
-    clock ppm * c) equally well (the rise shape scales with tau), and only the hardware's rise
-    time picks one member. With two or more wraps the data decide and the prior is irrelevant.
+    tau (in samples) carries a log-normal prior (``tau_prior``, ``tau_prior_sigma_ln``): while
+    the edge phase does not wrap more than once over the run, the data fit a whole family
+    (tau * c, phase * c, clock ppm * c) equally well because the rise shape scales with tau, and
+    only the hardware's rise time picks one member. With two or more wraps the data decide.
     """
-    inter = fr < 1.0 - floor
-    sat = ~inter
-    ln1f = np.log1p(-np.clip(fr, 0.0, 1.0 - floor))
-    ln_floor = math.log(1.0 / floor)
-    sig_hinge = 1e-3  # samples: a saturated edge outside its interval is a hard violation
+    sig_f = max(noise_frac, 1e-4)
+    sig_hinge = 1e-3  # samples
+    lnf = -math.log1p(-floor)
 
     def resid(p: NDArray[np.float64]) -> NDArray[np.float64]:
         a, b, ltau = p
         tau = math.exp(ltau)
         x = a + b * k
-        # point residual, sigma = tau * sigma_f / (1 - f) plus a small model floor
-        sig = np.hypot(tau * noise_frac / (1.0 - np.clip(fr[inter], 0.0, 1.0 - floor)), 2e-4)
-        r_pt = (x[inter] - (e[inter] + tau * ln1f[inter])) / sig
-        lo = e[sat] - 1.0
-        hi = e[sat] - tau * ln_floor
-        xs = x[sat]
-        r_h = (np.maximum(xs - hi, 0.0) + np.maximum(lo - xs, 0.0)) / sig_hinge
+        dt = np.maximum(n_s - x[j_s], 0.0)
+        r_v = (f_s + np.expm1(-dt / tau)) / sig_f
+        hi = e - tau * lnf  # f(e) > floor
+        lo = e - 1.0 - tau * lnf  # f(e - 1) <= floor
+        r_h = (np.maximum(x - hi, 0.0) + np.maximum(lo - x, 0.0)) / sig_hinge
         r_prior = (ltau - math.log(tau_prior)) / tau_prior_sigma_ln
-        return np.concatenate([r_pt, r_h, [r_prior]])
+        return np.concatenate([r_v, r_h, [r_prior]])
 
     best: tuple[float, float, float, float] | None = None
-    tries = [tau_prior] if tau_prior_sigma_ln < 1e-3 else [tau_prior, 0.3 * tau_prior, 3 * tau_prior]
+    tries = [tau_prior]
+    if tau_prior_sigma_ln >= 1e-3:
+        tries += [0.3 * tau_prior, 3.0 * tau_prior]
     for tau_try in tries:
         sol = least_squares(
             resid,
@@ -338,6 +357,10 @@ def _hinge_fit(
             bounds=([-np.inf, 0.5 * b0, math.log(1e-4)], [np.inf, 2.0 * b0, math.log(3.0)]),
             x_scale=np.array([0.1, 1e-4, 0.1]),
             method="trf",
+            ftol=1e-14,
+            xtol=1e-14,
+            gtol=1e-14,
+            max_nfev=2000,
         )
         cand = (float(sol.x[0]), float(sol.x[1]), float(math.exp(sol.x[2])), float(sol.cost))
         if best is None or cand[3] < best[3]:
@@ -364,6 +387,20 @@ def _edge_residuals(
     return out
 
 
+def _rise_is_pps_edge(
+    pulses: Pulses, j: int, x_pps: float, tau: float, noise_frac: float
+) -> bool:
+    """Is the rise of pulse j the edge of the PPS predicted at sample position x_pps?"""
+    e = float(pulses.rise_sample[j])
+    if not math.isfinite(tau):  # mid-level edges: within half a sample
+        return abs(float(pulses.rise_idx[j]) - x_pps) < 0.5
+    lnf = -math.log1p(-pulses.edge_floor)
+    if not (e - 1.0 - tau * lnf - 0.05 < x_pps < e - tau * lnf + 0.05):
+        return False
+    f_pred = -math.expm1(-max(e - x_pps, 0.0) / tau)
+    return abs(float(pulses.rise_fraction[j]) - f_pred) < 8.0 * noise_frac + 0.02
+
+
 def _marker_utc_second(marker_utc: datetime | str) -> datetime:
     if isinstance(marker_utc, str):
         marker_utc = datetime.fromisoformat(marker_utc.replace("Z", "+00:00"))
@@ -382,7 +419,7 @@ def synchronise(
     marker_duration_s: float = MARKER_DURATION_S,
     rise_tau_s: float | None = None,
     rise_tau_prior_s: float = RISE_TAU_PRIOR_S,
-    rise_tau_prior_sigma_ln: float = 0.5,
+    rise_tau_prior_sigma_ln: float = 0.3,
     file: str | None = None,
 ) -> ClockSync:
     """Fit DAQ sample index -> GPS time from the PPS/marker channel (paper section II).
@@ -393,7 +430,7 @@ def synchronise(
 
     The analog rise of the edges is modelled as first order with time constant tau, fitted
     with a log-normal prior (``rise_tau_prior_s``, sigma of ln tau ``rise_tau_prior_sigma_ln``)
-    or fixed to ``rise_tau_s`` when the hardware's value is known. See ``_hinge_fit`` for why a
+    or fixed to ``rise_tau_s`` when the hardware's value is known. See ``_edge_fit`` for why a
     prior is needed when the edge phase wraps only once over the run.
     """
     v = np.asarray(time_ref_V, dtype=np.float64).ravel()
@@ -456,19 +493,38 @@ def synchronise(
     fr = p0.rise_fraction[pps_j]
     floor = p0.edge_floor
     noise_frac = p0.noise_V / (p0.high_V - p0.low_V)
-    n_inter = int(np.count_nonzero(fr < 1.0 - floor))
+    n_on_rise = int(np.count_nonzero(fr < 1.0 - floor))
     edge_model = "mid-level"
     tau_s = float("nan")
     a, b = float(a0), float(b0)
-    if n_inter >= 3:
+    if rise_tau_s is None or rise_tau_s > 0:
         if rise_tau_s is not None:
             tau_p, sig_ln = float(rise_tau_s) * nominal, 1e-6
         else:
             tau_p, sig_ln = float(rise_tau_prior_s) * nominal, float(rise_tau_prior_sigma_ln)
-        a1, b1, tau1, _ = _hinge_fit(kf, e, fr, floor, noise_frac, a0, b0, tau_p, sig_ln)
-        if 1.5e-4 < tau1 < 2.9:
-            a, b, tau_s = a1, b1, tau1
-            edge_model = "first-order"
+        # start from the edges the prior's rise time gives (saturated edges: the middle of
+        # their interval)
+        p_prior = detect_pulses(v, high_V=high_V, rise_tau_samples=tau_p)
+        b0, a0 = np.polyfit(kf, p_prior.rise_idx[pps_j], 1)
+        # the samples around each edge: from the one before the edge sample to the one after,
+        # never past the pulse's fall
+        frac_all = (v - p0.low_V) / (p0.high_V - p0.low_V)
+        n_list, j_list = [], []
+        for jj, pj in enumerate(pps_j):
+            last = int(p0.fall_sample[pj]) - 1
+            for nn in range(int(e[jj]) - 1, int(e[jj]) + 2):
+                if 0 <= nn <= last:
+                    n_list.append(nn)
+                    j_list.append(jj)
+        n_s = np.asarray(n_list, dtype=np.int64)
+        a, b, tau_s, _ = _edge_fit(kf, e, n_s.astype(np.float64), np.asarray(j_list),
+                                   frac_all[n_s], floor, noise_frac, a0, b0, tau_p, sig_ln)
+        edge_model = "first-order"
+    # how often the edge phase against the sample grid wraps over the run: with two or more
+    # wraps the data fix the rise time and the clock rate
+    phi0 = float((a + b * kf[0]) % 1.0)
+    sweep = (b - nominal) * float(kf[-1] - kf[0])
+    n_wraps = abs(math.floor(phi0 + sweep) - math.floor(phi0))
     if edge_model == "first-order":
         pulses = detect_pulses(v, high_V=high_V, rise_tau_samples=tau_s)
         res_samples = _edge_residuals(a + b * kf, e, fr, floor, tau_s)
@@ -482,16 +538,22 @@ def synchronise(
         return (np.asarray(idx, dtype=np.float64) - a) / b + kc
 
     mk = np.flatnonzero(is_marker)
+    pps_slots = set(k.tolist())
+    on_pps = np.zeros(mk.size, dtype=bool)
     starts_rel = []
-    for j in mk:
+    for i, j in enumerate(mk):
         r = float(rel_s(pulses.rise_idx[j]))
-        s = r
         slot = round(r)
-        if abs(r - slot) * rate < 0.5 and slot not in set(k.tolist()) and pulses.fall_seen[j]:
-            # the merged pulse starts on a PPS edge: the marker started while that PPS was high
-            # (or at its edge); take its start from its end, within the PPS's 0.1 s.
+        on_pps[i] = slot not in pps_slots and _rise_is_pps_edge(
+            pulses, int(j), a + b * (slot - kc), tau_s, noise_frac)
+        s = r
+        if on_pps[i] and pulses.fall_seen[j]:
+            # the merged pulse rises on the PPS edge: the marker started while that PPS was
+            # high; take its start from its end, within the PPS's 0.1 s.
             f_rel = float(rel_s(pulses.fall_idx[j])) - marker_duration_s
             s = min(max(f_rel, slot + 1e-6), slot + pps_duration_s)
+        elif on_pps[i]:
+            s = slot + 1e-6
         starts_rel.append(s)
     starts = np.asarray(starts_rel)
     # GPS second of relative PPS 0: marker start in [M, M + 1)  ->  T0 = ceil(M - s)
@@ -512,8 +574,8 @@ def synchronise(
     slots = np.arange(int(k[0]), int(k[-1]) + 1)
     absent = np.setdiff1d(slots, k)
     swallowed = 0
-    for j in mk:
-        r0 = float(rel_s(pulses.rise_idx[j])) - 1e-3
+    for i, j in enumerate(mk):
+        r0 = round(float(rel_s(pulses.rise_idx[j]))) if on_pps[i] else float(starts[i])
         r1 = float(rel_s(pulses.fall_idx[j])) if pulses.fall_seen[j] else math.inf
         swallowed += int(np.count_nonzero((absent >= r0) & (absent <= r1)))
     pps_rise = pulses.rise_idx[pps_j] if edge_model == "first-order" else p0.rise_idx[pps_j]
@@ -538,4 +600,6 @@ def synchronise(
         rise_tau_s=float(tau_s / nominal) if math.isfinite(tau_s) else float("nan"),
         edge_model=edge_model,
         n_pulses_ignored=n_ignored,
+        n_edges_on_rise=n_on_rise,
+        n_phase_wraps=n_wraps,
     )

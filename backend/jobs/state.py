@@ -31,7 +31,7 @@ from backend.models import (
 MAX_AUTO_ATTEMPTS = 3
 
 
-class JobLost(Exception):
+class JobLostError(Exception):
     """The job is no longer running under this worker (cancelled, recovered, deleted)."""
 
 
@@ -96,7 +96,7 @@ def claim_next(db: Database, worker_id: str, kinds: tuple[str, ...] | None = Non
 
 def heartbeat(db: Database, job_id: str, worker_id: str, phase: str | None = None,
               progress: float | None = None) -> bool:
-    """Record liveness (and progress); returns cancel_requested. Raises JobLost."""
+    """Record liveness (and progress); returns cancel_requested. Raises JobLostError."""
     values: dict[str, Any] = {"heartbeat_at": utcnow()}
     if phase is not None:
         values["phase"] = phase[:64]
@@ -110,7 +110,7 @@ def heartbeat(db: Database, job_id: str, worker_id: str, phase: str | None = Non
             .execution_options(synchronize_session=False)
         )
         if res.rowcount != 1:  # type: ignore[attr-defined]
-            raise JobLost(job_id)
+            raise JobLostError(job_id)
         return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
 
 

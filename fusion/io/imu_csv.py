@@ -167,8 +167,10 @@ def _build(
                 line=int(lines[i]),
                 field=key,
             )
-    if "\r" in raw.decode("utf-8", "replace") and raw.count(b"\n") != text.count("\n"):
-        raise InputFormatError("lone CR line ends: byte offsets would be wrong", file=name)
+    if b"\r" in raw and raw.count(b"\n") != text.count("\n"):
+        raise InputFormatError(
+            "lone CR line ends: byte offsets cannot be matched to lines", file=name
+        )
     offsets = _line_end_offsets(raw, data_idx)
     arrays = [f, w, offsets, lines, *times.values()]
     for a in arrays:

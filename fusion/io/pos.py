@@ -19,7 +19,14 @@ import numpy.typing as npt
 import pymap3d as pm
 
 from fusion.errors import InputFormatError
-from fusion.io._common import PathLike, decode_text, display, parse_table_lines, read_bytes
+from fusion.io._common import (
+    _TO_BLANK,
+    PathLike,
+    decode_text,
+    display,
+    parse_table_lines,
+    read_bytes,
+)
 from fusion.io._pos_time import calendar_to_t_gps_s, to_gps_scale, week_tow_to_t_gps_s
 
 F64 = npt.NDArray[np.float64]
@@ -146,7 +153,7 @@ def _parse_header(lines: list[str], name: str) -> _Header:
         elif lower.startswith("ref pos") and ":" in text:
             head.ref_llh = _ref_pos(text.split(":", 1)[1].split(), name, i + 1)
         else:
-            tokens = text.split()
+            tokens = text.translate(_TO_BLANK).split()
             if tokens and tokens[0] in TIME_SYSTEMS and len(tokens) > 1:
                 head.time_system, head.columns, head.column_line = tokens[0], tokens[1:], i + 1
     return head
@@ -173,6 +180,44 @@ def _layout(columns: list[str], name: str, line: int | None) -> tuple[str, bool]
         line=line,
         field="columns",
     )
+
+
+_DATE_RE = re.compile(r"\d{4}/\d{1,2}/\d{1,2}")
+_TIME_RE = re.compile(r"\d{1,2}:\d{1,2}:\d{1,2}(\.\d*)?")
+
+
+def _prescan(lines: list[str], head: _Header, calendar: bool, dms: bool, name: str) -> None:
+    """Field count and date/time form of every data line, in the file's own fields (date
+    and time as 2 columns); the numbers are checked by the table parse after this."""
+    assert head.columns is not None
+    names = (
+        [f"{head.time_system} date", f"{head.time_system} time"] if calendar else ["week", "tow"]
+    )
+    for c in head.columns:
+        names += [c] * (3 if dms and _key(c) in ("latitude", "longitude") else 1)
+    for i, s in enumerate(lines):
+        if not s.strip() or s.lstrip().startswith("%"):
+            continue
+        tok = s.translate(_TO_BLANK).split()
+        if calendar and _DATE_RE.fullmatch(tok[0]) is None:
+            raise InputFormatError(
+                f"date {tok[0]!r} is not yyyy/mm/dd", file=name, line=i + 1, field=head.time_system
+            )
+        if calendar and len(tok) > 1 and _TIME_RE.fullmatch(tok[1]) is None:
+            raise InputFormatError(
+                f"time {tok[1]!r} is not hh:mm:ss.sss",
+                file=name,
+                line=i + 1,
+                field=head.time_system,
+            )
+        if len(tok) != len(names):
+            field = names[len(tok)] if len(tok) < len(names) else f"column {len(names) + 1}"
+            raise InputFormatError(
+                f"expected {len(names)} fields ({' '.join(names)}), found {len(tok)}",
+                file=name,
+                line=i + 1,
+                field=field,
+            )
 
 
 def _check_range(
@@ -222,6 +267,7 @@ def read_pos(path: PathLike, display_name: str | None = None) -> PosSolution:
     body = "\n".join("" if s.lstrip().startswith("%") else s for s in lines)
     if calendar:
         body = body.replace("/", " ").replace(":", " ")
+    _prescan(lines, head, calendar, dms, name)
     values, line_no = parse_table_lines(body, name=name, field_names=fields, what="values")
 
     ncol_time = 6 if calendar else 2
@@ -298,6 +344,7 @@ def _geodetic(
     """Positions, north/east/up sd and velocities of any layout."""
     for key in _SD_COLUMNS[layout]:
         _check_range(col[key] >= 0, line_no, name, full[key], "negative standard deviation")
+    vel: tuple[F64 | None, F64 | None, F64 | None]
     vkeys = _VEL_COLUMNS[layout]
     has_vel = all(k in col for k in vkeys)
     if layout == "llh":
@@ -336,7 +383,7 @@ def _geodetic(
     sd_n, sd_e, sd_u = _ecef_sd_to_neu(col, lat, lon)
     if has_vel:
         ve, vn, vu = pm.ecef2enuv(col["vx"], col["vy"], col["vz"], lat, lon)
-        vel: tuple[F64 | None, F64 | None, F64 | None] = (
+        vel = (
             np.asarray(vn),
             np.asarray(ve),
             np.asarray(vu),

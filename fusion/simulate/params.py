@@ -89,9 +89,9 @@ class SimParams:
     missing_pps: int = 0  # number of PPS pulses dropped at random
     pps_width_s: float = 0.1
     marker_width_s: float = 0.5
-    timeref_high_V: float = 5.0
-    timeref_tau_s: float = 0.002  # first-order analog rise / fall
-    timeref_noise_V: float = 0.010
+    timeref_high_V: float = 5.0  # noqa: N815
+    timeref_tau_s: float = 0.003  # first-order analog rise / fall (time constant)
+    timeref_noise_V: float = 0.010  # noqa: N815
 
     # Inertial sensors (input-referred errors)
     acc_noise_g: float = 7.0e-4  # white, per sample
@@ -100,10 +100,10 @@ class SimParams:
     gyro_noise_deg_s: float = 0.04
     gyro_bias_sigma_deg_s: float = 0.003
     gyro_bias_tau_s: float = 400.0
-    acc_turn_on_sd_V: float = 0.02  # calibration file k0 = true k0 + N(0, this)
-    gyro_turn_on_sd_V: float = 0.0006
-    temp_start_degC: float | None = None  # None: drawn in [20, 26]
-    temp_drift_degC: float = 3.0
+    acc_turn_on_sd_V: float = 0.02  # noqa: N815 (calibration file k0 = true k0 + N(0, this))
+    gyro_turn_on_sd_V: float = 0.0006  # noqa: N815
+    temp_start_degC: float | None = None  # noqa: N815 (None: drawn in [20, 26])
+    temp_drift_degC: float = 3.0  # noqa: N815
     temp_tau_s: float = 900.0
     g_m_s2: float = 9.80665  # gravity used by the physics and as the calibration's unit g
     earth_rate: bool = True  # gyros see the earth rate
@@ -138,7 +138,9 @@ class SimParams:
         if finite:
             raise ConfigError(finite[0], "must be finite")
         if self.rest0_s < 120.0:
-            raise ConfigError("rest0_s", f"{self.rest0_s} s: the run must start with >= 120 s at rest")
+            raise ConfigError(
+                "rest0_s", f"{self.rest0_s} s: the run must start with >= 120 s at rest"
+            )
         if self.rest1_s < 0.0:
             raise ConfigError("rest1_s", "must be >= 0")
         if self.sample_rate_hz <= 0.0:
@@ -181,7 +183,9 @@ class SimParams:
             raise ConfigError("missing_pps", "must be >= 0")
         for i, outage in enumerate(self.outages):
             if len(outage) != 2 or not outage[0] < outage[1]:
-                raise ConfigError(f"outages[{i}]", f"{outage}: expected [start_s, end_s], start < end")
+                raise ConfigError(
+                    f"outages[{i}]", f"{outage}: expected [start_s, end_s], start < end"
+                )
         if self.float_err_min_m > self.float_err_max_m:
             raise ConfigError("float_err_min_m", "must be <= float_err_max_m")
         if self.duration_s is not None and self.duration_s <= 0.0:

@@ -116,8 +116,9 @@ def _perturbed(
         if key == "k0_V":
             out[key] = float(value + rng.normal(0.0, k0_sd_V))
         elif isinstance(value, list):
-            out[key] = [float(v * (1.0 + rng.normal(0.0, 20 * rel)) + rng.normal(0.0, 2e-5))
-                        for v in value]
+            out[key] = [
+                float(v * (1.0 + rng.normal(0.0, 20 * rel)) + rng.normal(0.0, 2e-5)) for v in value
+            ]
         elif key.startswith("k41") or key.startswith("k42"):
             out[key] = float(value * (1.0 + rng.normal(0.0, 0.05)))
         else:
@@ -179,7 +180,9 @@ def accelerometer_volts(
     return u
 
 
-def gyroscope_volts(w_deg_s: FloatArray, temp_degC: FloatArray, coeffs: dict[str, Any]) -> FloatArray:
+def gyroscope_volts(
+    w_deg_s: FloatArray, temp_degC: FloatArray, coeffs: dict[str, Any]
+) -> FloatArray:
     """u = k0 + k1 w + k41 T + k42 T^2 per axis; w_deg_s shape (n, 3)."""
     u = np.empty_like(w_deg_s)
     for i, axis in enumerate(AXES):

@@ -66,11 +66,9 @@ def write_pos(path: Path, sol: Solution, base_llh: tuple[float, float, float]) -
     if len(sol.t_gps_s):
         for label, t in (("obs start", sol.t_gps_s[0]), ("obs end  ", sol.t_gps_s[-1])):
             week, sow = t_gps_s_to_week_sow(t)
-            lines.append(
-                f"% {label} : {_gpst(t, 1)} GPST (week{int(week):04d} {float(sow):.1f}s)"
-            )
+            lines.append(f"% {label} : {_gpst(t, 1)} GPST (week{int(week):04d} {float(sow):.1f}s)")
     lines.append(f"% pos mode  : {sol.mode}")
-    lines.append(f"% ref pos   : {base_llh[0]:13.9f} {base_llh[1]:13.9f} {base_llh[2]:10.4f}")
+    lines.append(f"% ref pos   :{base_llh[0]:14.9f} {base_llh[1]:14.9f} {base_llh[2]:10.4f}")
     lines.append("%")
     lines.append(POS_LEGEND)
     lines.append(POS_COLUMNS)
@@ -96,7 +94,7 @@ def write_truth_csv(
     week, sow = t_gps_s_to_week_sow(t_gps_s)
     heading_deg = np.mod(np.degrees(psi_rad), 360.0)
     heading_deg = np.where(heading_deg >= 360.0 - 5e-6, 0.0, heading_deg)
-    table = np.column_stack([week, sow, p_ne_m, v_ne_m_s, heading_deg])
+    table = np.column_stack([week, sow, p_ne_m, np.round(v_ne_m_s, 5) + 0.0, heading_deg])
     np.savetxt(
         path,
         table,

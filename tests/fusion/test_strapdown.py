@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -138,3 +140,45 @@ def test_shape_errors_name_the_argument() -> None:
         integrate(np.zeros(5), np.zeros((10, 3)), np.zeros(10), np.zeros(10))
     with pytest.raises(ValueError, match="dt_s"):
         integrate(np.zeros(5), np.zeros((10, 2)), np.zeros(10), np.zeros(9))
+
+
+# ---------------------------------------------------------------------------------------------
+# the shared simulated sample (skipped when /work/shared is absent)
+# ---------------------------------------------------------------------------------------------
+
+SAMPLE_DIR = Path("/work/shared/field-data/samples/theresienwiese-1998")
+
+
+@pytest.fixture
+def sample_truth() -> np.ndarray:
+    """truth.csv of the shared sample as (t_gps_s, p_n, p_e, v_n, v_e, psi_rad unwrapped)."""
+    path = SAMPLE_DIR / "truth.csv"
+    if not path.is_file():
+        pytest.skip(f"shared sample not available: {path}")
+    a = np.genfromtxt(path, delimiter=",", names=True)
+    t = a["gps_week"] * 604800.0 + a["gps_sow"]
+    return np.column_stack([t, a["north_m"], a["east_m"], a["v_north_m_s"], a["v_east_m_s"],
+                            np.unwrap(np.deg2rad(a["heading_deg"]))])
+
+
+def test_mechanisation_reproduces_the_sample_truth(sample_truth: np.ndarray) -> None:
+    t, nav_true = sample_truth[:, 0], sample_truth[:, 1:]
+    dt = np.diff(t, append=t[-1] + 0.04)
+    moving = np.hypot(nav_true[:, 2], nav_true[:, 3]) > 1.0
+    # the contract's heading convention: psi = atan2(v_e, v_n) when driving forward
+    d_psi = np.angle(np.exp(1j * (np.arctan2(nav_true[moving, 3], nav_true[moving, 2])
+                                  - nav_true[moving, 4])))
+    assert np.abs(d_psi).max() < 0.01
+    # body specific force and yaw rate that produce the truth's velocity and heading steps
+    omega = np.zeros(len(t))
+    omega[:-1] = np.diff(nav_true[:, 4]) / dt[:-1]
+    a_n = np.zeros((len(t), 2))
+    a_n[:-1] = np.diff(nav_true[:, 2:4], axis=0) / dt[:-1, None]
+    psi_mid = nav_true[:, 4] + 0.5 * omega * dt
+    c, s = np.cos(psi_mid), np.sin(psi_mid)
+    f_b = np.column_stack([c * a_n[:, 0] + s * a_n[:, 1], -s * a_n[:, 0] + c * a_n[:, 1]])
+    assert 2.0 < np.abs(f_b[:, 1]).max() < 5.0  # centripetal ~ v^2 / r in the circuit's bends
+    nav = integrate(nav_true[0], f_b, omega, dt)
+    # 12 minutes, 18,000 steps: only the truth file's 0.1 mm rounding and its integration remain
+    assert np.hypot(*(nav[:, :2] - nav_true[:, :2]).T).max() < 5e-3
+    np.testing.assert_allclose(nav[:, 2:], nav_true[:, 2:], atol=1e-9)

@@ -1,0 +1,1 @@
+"""Thin routes: parse the request, call backend.store / backend.jobs, return schemas."""

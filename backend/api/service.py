@@ -1,0 +1,36 @@
+"""Health, info, configuration defaults."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from sqlalchemy import text
+
+import fusion
+from backend.api.deps import DbDep, SettingsDep, err
+from backend.jobs.tasks import code_version
+from backend.schemas import ConfigDefaults, Health, Info
+
+router = APIRouter(tags=["service"])
+
+
+@router.get("/health", response_model=Health, responses=err(500))
+def health(db: DbDep) -> Health:
+    with db.session() as s:
+        s.execute(text("SELECT 1"))
+    return Health(status="ok", database="ok")
+
+
+@router.get("/info", response_model=Info)
+def info(settings: SettingsDep) -> Info:
+    return Info(name="imu-dgps-fieldrun", version=fusion.__version__, code_version=code_version(),
+                mode="local single-user", job_backend=settings.JOB_BACKEND,
+                max_upload_mb=settings.MAX_UPLOAD_MB)
+
+
+@router.get("/config/defaults", response_model=ConfigDefaults)
+def config_defaults() -> ConfigDefaults:
+    from fusion.config import default_config_dict
+
+    d = default_config_dict()
+    help_ = d.pop("_help", {}) or {}
+    return ConfigDefaults(config=d, descriptions={str(k): str(v) for k, v in help_.items()})

@@ -1,0 +1,143 @@
+"""Solutions: create (one or a batch), list, get, delete, series, CSV and Parquet downloads."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Query, Response
+from fastapi.responses import FileResponse, StreamingResponse
+
+from backend.api.deps import (
+    T0,
+    T1,
+    DbDep,
+    Fields,
+    Limit,
+    MaxPoints,
+    Offset,
+    SettingsDep,
+    err,
+    split_fields,
+)
+from backend.errors import AppError, fusion_error_body, not_found
+from backend.jobs.dispatch import notify
+from backend.jobs.tasks import code_version
+from backend.results import TRAJECTORY_COLUMNS, csv_lines, read_series
+from backend.schemas import (
+    Page,
+    Series,
+    SolutionBatchCreate,
+    SolutionCreate,
+    SolutionList,
+    SolutionPublic,
+)
+from backend.store import solutions as store
+
+router = APIRouter(tags=["solutions"])
+
+
+def _validated(items: list[SolutionCreate], batch: bool) -> list[tuple[str, dict[str, Any]]]:
+    from fusion.errors import ConfigError
+    from fusion.pipeline import parse_config
+
+    out = []
+    for i, it in enumerate(items):
+        try:
+            cfg = parse_config(it.config)
+        except ConfigError as exc:
+            inner = fusion_error_body(exc, prefix=f"configs[{i}]." if batch else "config.")
+            raise AppError(422, inner["code"], inner["message"], inner["details"]) from exc
+        out.append((it.name or "", cfg.to_dict()))
+    return out
+
+
+@router.post("/recordings/{rec_id}/solutions", response_model=SolutionPublic, status_code=202,
+             responses=err(404, 409, 422))
+def create_solution(rec_id: str, body: SolutionCreate, db: DbDep,
+                    settings: SettingsDep) -> SolutionPublic:
+    items = _validated([body], batch=False)
+    sols, job_ids = store.create_many(db, settings, rec_id, items, code_version())
+    notify(settings, job_ids)
+    return store.get(db, sols[0].id)
+
+
+@router.post("/recordings/{rec_id}/solutions:batch", response_model=SolutionList,
+             status_code=202, responses=err(404, 409, 422))
+def create_solutions(rec_id: str, body: SolutionBatchCreate, db: DbDep,
+                     settings: SettingsDep) -> SolutionList:
+    items = _validated(body.configs, batch=True)
+    sols, job_ids = store.create_many(db, settings, rec_id, items, code_version())
+    notify(settings, job_ids)
+    return SolutionList(items=[store.get(db, s.id) for s in sols])
+
+
+@router.get("/solutions", response_model=Page[SolutionPublic], responses=err(422))
+def list_solutions(
+    db: DbDep, limit: Limit = 50, offset: Offset = 0,
+    sort: Annotated[str, Query(description="created_at|name|metrics.<key>, '-' = descending")]
+    = "-created_at",
+    recording_id: str | None = None,
+    status: Annotated[str | None,
+                      Query(pattern="^(queued|running|succeeded|failed|cancelled)$")] = None,
+) -> Page[SolutionPublic]:
+    return store.list_(db, limit, offset, sort, recording_id, status)
+
+
+@router.get("/solutions/{sol_id}", response_model=SolutionPublic, responses=err(404))
+def get_solution(sol_id: str, db: DbDep) -> SolutionPublic:
+    return store.get(db, sol_id)
+
+
+@router.delete("/solutions/{sol_id}", status_code=204, response_class=Response,
+               responses=err(404))
+def delete_solution(sol_id: str, db: DbDep, settings: SettingsDep) -> Response:
+    store.delete(db, settings, sol_id)
+    return Response(status_code=204)
+
+
+def _table(db: DbDep, settings: SettingsDep, sol_id: str, stem: str) -> Path:
+    store.require_succeeded(db, sol_id)
+    p = settings.results_dir / sol_id / f"{stem}.parquet"
+    if not p.exists():
+        raise not_found("result table", stem)
+    return p
+
+
+def _series_route(stem: str):  # type: ignore[no-untyped-def]
+    def route(sol_id: str, db: DbDep, settings: SettingsDep, t0: T0 = None, t1: T1 = None,
+              max_points: MaxPoints = 2000, fields: Fields = None) -> Series:
+        path = _table(db, settings, sol_id, stem)
+        return Series.model_validate(read_series(path, split_fields(fields), t0, t1, max_points))
+
+    route.__name__ = f"get_solution_{stem}"
+    return route
+
+
+router.add_api_route("/solutions/{sol_id}/series", _series_route("series"), methods=["GET"],
+                     response_model=Series, responses=err(404, 422),
+                     summary="Per-IMU-sample solution table (decimated)")
+router.add_api_route("/solutions/{sol_id}/gps", _series_route("gps"), methods=["GET"],
+                     response_model=Series, responses=err(404, 422),
+                     summary="GPS epochs of the aiding solution (decimated)")
+router.add_api_route("/solutions/{sol_id}/innovations", _series_route("innovations"),
+                     methods=["GET"], response_model=Series, responses=err(404, 422),
+                     summary="Filter innovations per update (decimated)")
+
+
+@router.get("/solutions/{sol_id}/trajectory.csv", response_class=StreamingResponse,
+            responses={200: {"content": {"text/csv": {}}}, **err(404)})
+def trajectory_csv(sol_id: str, db: DbDep, settings: SettingsDep,
+                   which: Literal["fused", "ins"] = "fused") -> StreamingResponse:
+    path = _table(db, settings, sol_id, f"trajectory_{which}")
+    return StreamingResponse(
+        csv_lines(path, TRAJECTORY_COLUMNS), media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="{sol_id}_{which}.csv"'})
+
+
+@router.get("/solutions/{sol_id}/series.parquet", response_class=FileResponse,
+            responses={200: {"content": {"application/vnd.apache.parquet": {}}}, **err(404)})
+def series_parquet(sol_id: str, db: DbDep, settings: SettingsDep) -> FileResponse:
+    return FileResponse(_table(db, settings, sol_id, "series"),
+                        media_type="application/vnd.apache.parquet",
+                        filename=f"{sol_id}_series.parquet")

@@ -1,0 +1,102 @@
+"""python -m backend serve | migrate | worker | check"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+
+from backend.config import Settings
+
+
+def _serve(settings: Settings) -> int:
+    import uvicorn
+
+    from backend.db import Database, DatabaseNotAtHeadError, check_at_head
+    from backend.jobs import state
+    from backend.jobs.dispatch import requeue_all
+    from backend.main import create_app
+
+    db = Database(settings.DATABASE_URL)
+    try:
+        check_at_head(db.engine)
+    except DatabaseNotAtHeadError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    settings.ensure_dirs()
+    recovered = state.recover_stale(db, stale_after_s=settings.HEARTBEAT_STALE_S)
+    for old, new in recovered:
+        logging.info("job %s was left running by a dead worker: failed, new attempt %s", old, new)
+    pool = None
+    if settings.JOB_BACKEND == "local" and settings.WORKERS > 0:
+        from backend.jobs.local import LocalWorkerPool
+
+        pool = LocalWorkerPool(settings)
+        pool.start()
+    elif settings.JOB_BACKEND == "celery":
+        requeue_all(settings, db)
+    try:
+        if settings.DEMO:
+            from backend.demo import create_demo_if_empty
+
+            try:
+                rec = create_demo_if_empty(db, settings)
+                if rec:
+                    logging.info("demo recording %s created", rec)
+            except Exception:
+                logging.exception("could not create the demo recording")
+        uvicorn.run(create_app(settings, db), host=settings.HOST, port=settings.PORT)
+    finally:
+        if pool is not None:
+            pool.stop()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m backend")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    sp = sub.add_parser("serve", help="check migrations, recover jobs, start workers and the API")
+    sp.add_argument("--host")
+    sp.add_argument("--port", type=int)
+    sub.add_parser("migrate", help="alembic upgrade head on DATABASE_URL")
+    sub.add_parser("check", help="exit 0 when the database is at the latest migration")
+    wp = sub.add_parser("worker", help="run one local worker in the foreground")
+    wp.add_argument("--max-jobs", type=int)
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.INFO,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    settings = Settings()
+    if args.cmd == "serve":
+        if args.host:
+            settings.HOST = args.host
+        if args.port:
+            settings.PORT = args.port
+        return _serve(settings)
+    if args.cmd == "migrate":
+        from backend.db import upgrade_to_head
+
+        upgrade_to_head(settings.DATABASE_URL)
+        print(f"database at head: {settings.DATABASE_URL}")
+        return 0
+    if args.cmd == "check":
+        from backend.db import Database, DatabaseNotAtHeadError, check_at_head
+
+        try:
+            check_at_head(Database(settings.DATABASE_URL).engine)
+        except DatabaseNotAtHeadError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return 0
+    if args.cmd == "worker":
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+        from backend.jobs.local import worker_loop
+
+        settings.ensure_dirs()
+        worker_loop(settings, max_jobs=args.max_jobs)
+        return 0
+    return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

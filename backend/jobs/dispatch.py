@@ -1,0 +1,35 @@
+"""Tell the chosen queue backend that jobs are waiting (after their rows are committed)."""
+
+from __future__ import annotations
+
+import logging
+
+from sqlalchemy import select
+
+from backend.config import Settings
+from backend.db import Database
+from backend.models import Job, JobStatus
+
+log = logging.getLogger(__name__)
+
+
+def notify(settings: Settings, job_ids: list[str]) -> None:
+    """Local workers poll the database; Celery gets one message per job."""
+    if settings.JOB_BACKEND != "celery" or not job_ids:
+        return
+    from backend.jobs.celery_app import app
+
+    for job_id in job_ids:
+        try:
+            app.send_task("backend.run_job", args=[job_id])
+        except Exception:  # the job stays queued; `requeue_all` at the next start sends it again
+            log.exception("could not send job %s to the broker", job_id)
+
+
+def requeue_all(settings: Settings, db: Database) -> int:
+    """Rebuild the queue from the database: send every queued job again (Celery)."""
+    with db.session() as s:
+        ids = list(s.scalars(select(Job.id).where(Job.status == JobStatus.queued)
+                             .order_by(Job.created_at)))
+    notify(settings, ids)
+    return len(ids)

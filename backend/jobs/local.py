@@ -1,0 +1,161 @@
+"""Embedded job backend: worker processes (multiprocessing 'spawn') that claim queued jobs from
+the database with a conditional UPDATE, heartbeat, and record a final state.
+
+A supervisor thread in the server process restarts dead workers, fails the job of a worker that
+died or exceeded its time limit (killing that worker) and queues a new attempt.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import socket
+import threading
+import time
+from datetime import timedelta
+from multiprocessing.process import BaseProcess
+from typing import Any
+
+from sqlalchemy import select
+
+from backend.config import Settings
+from backend.db import Database
+from backend.jobs import state
+from backend.models import Job, JobStatus, utcnow
+
+log = logging.getLogger(__name__)
+
+POLL_S = 0.5
+SUPERVISE_EVERY_S = 2.0
+
+
+def worker_id_for(pid: int) -> str:
+    return f"local:{socket.gethostname()}:{pid}"
+
+
+def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = None) -> int:
+    """Claim and run jobs until ``stop`` is set (or ``max_jobs`` done). Returns jobs run."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    from backend.jobs.tasks import run_claimed
+
+    db = Database(settings.DATABASE_URL)
+    wid = worker_id_for(os.getpid())
+    done = 0
+    try:
+        while stop is None or not stop.is_set():
+            try:
+                job_id = state.claim_next(db, wid)
+            except Exception:
+                log.warning("claiming a job failed", exc_info=True)
+                job_id = None
+            if job_id is None:
+                if stop is not None:
+                    stop.wait(POLL_S)
+                else:
+                    time.sleep(POLL_S)
+                continue
+            run_claimed(db, settings, job_id, wid)
+            done += 1
+            if max_jobs is not None and done >= max_jobs:
+                break
+    finally:
+        db.dispose()
+    return done
+
+
+def _worker_main(settings_doc: dict[str, Any], stop: Any) -> None:
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    os.environ["OMP_NUM_THREADS"] = "1"
+    logging.basicConfig(level=logging.INFO)
+    worker_loop(Settings(**settings_doc), stop)
+
+
+class LocalWorkerPool:
+    """N spawned worker processes plus a supervisor thread."""
+
+    def __init__(self, settings: Settings, n_workers: int | None = None) -> None:
+        self.settings = settings
+        self.n = settings.WORKERS if n_workers is None else n_workers
+        self.ctx = mp.get_context("spawn")
+        self.stop_event = self.ctx.Event()
+        self.procs: list[BaseProcess] = []
+        self.db = Database(settings.DATABASE_URL)
+        self._sup_stop = threading.Event()
+        self._sup: threading.Thread | None = None
+
+    def _spawn(self) -> BaseProcess:
+        p = self.ctx.Process(target=_worker_main, name="fieldrun-worker",
+                             args=(self.settings.model_dump(), self.stop_event), daemon=True)
+        p.start()
+        log.info("started worker pid %s", p.pid)
+        return p
+
+    def start(self) -> None:
+        self.procs = [self._spawn() for _ in range(self.n)]
+        self._sup = threading.Thread(target=self._supervise, daemon=True, name="job-supervisor")
+        self._sup.start()
+
+    def pids(self) -> list[int]:
+        return [p.pid for p in self.procs if p.pid is not None]
+
+    def _supervise(self) -> None:
+        while not self._sup_stop.wait(SUPERVISE_EVERY_S):
+            try:
+                self.supervise_once()
+            except Exception:
+                log.warning("supervisor pass failed", exc_info=True)
+
+    def supervise_once(self) -> None:
+        # 1. jobs running past their time limit: kill the worker, fail the job
+        now = utcnow()
+        with self.db.session() as s:
+            running = list(s.execute(select(Job.id, Job.worker_id, Job.started_at, Job.timeout_s)
+                                     .where(Job.status == JobStatus.running)))
+        by_wid = {worker_id_for(p.pid): p for p in self.procs if p.pid is not None}
+        for job_id, wid, started, timeout_s in running:
+            limit = (timeout_s or self.settings.JOB_TIMEOUT_S) + 10.0
+            if started is None or now - started < timedelta(seconds=limit) or wid not in by_wid:
+                continue
+            p = by_wid[wid]
+            log.warning("job %s exceeded %.0f s: killing worker %s", job_id, limit, p.pid)
+            p.kill()
+            p.join(5)
+            with self.db.session() as s:
+                state.finish(s, job_id, JobStatus.failed,
+                             {"code": "timeout", "message": f"job exceeded its time limit of "
+                              f"{timeout_s or self.settings.JOB_TIMEOUT_S:g} s", "details": []})
+        # 2. dead workers: their running jobs are failed and requeued, the worker restarted
+        for i, p in enumerate(self.procs):
+            if not p.is_alive() and not self.stop_event.is_set():
+                wid = worker_id_for(p.pid) if p.pid else None
+                if wid:
+                    self._fail_jobs_of(wid)
+                self.procs[i] = self._spawn()
+        # 3. stale heartbeats (any worker, e.g. of a previous server run)
+        state.recover_stale(self.db, self.settings.HEARTBEAT_STALE_S)
+
+    def _fail_jobs_of(self, wid: str) -> None:
+        with self.db.session() as s:
+            jobs = list(s.scalars(select(Job).where(Job.status == JobStatus.running,
+                                                    Job.worker_id == wid)))
+        for job in jobs:
+            with self.db.session() as s:
+                if state.finish(s, job.id, JobStatus.failed,
+                                {"code": "worker_lost", "message": f"worker {wid} died",
+                                 "details": []}):
+                    s.flush()
+                    if job.attempt < state.MAX_AUTO_ATTEMPTS:
+                        state.new_attempt(s, job)
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        self._sup_stop.set()
+        self.stop_event.set()
+        deadline = time.monotonic() + timeout_s
+        for p in self.procs:
+            p.join(max(0.1, deadline - time.monotonic()))
+        for p in self.procs:
+            if p.is_alive():
+                p.terminate()
+                p.join(5)
+        self.db.dispose()

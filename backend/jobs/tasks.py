@@ -1,0 +1,241 @@
+"""The task functions: what a job does. The local workers and the Celery worker run these same
+functions; nothing here imports the API routes.
+
+    execute(db, settings, job_id, worker_id)   claim + run (Celery, tests)
+    run_claimed(db, settings, job_id, worker_id)  run a job this worker has claimed
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import subprocess
+import threading
+import time
+import traceback
+import uuid
+from collections.abc import Callable
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select, update
+
+from backend import blobs
+from backend.config import Settings
+from backend.db import Database
+from backend.errors import fusion_error_body
+from backend.jobs import state
+from backend.models import Job, JobKind, JobStatus, Recording, RecordingFile, Solution
+from backend.results import json_safe, write_tables
+
+log = logging.getLogger(__name__)
+
+HEARTBEAT_EVERY_S = 5.0
+PROGRESS_WRITE_EVERY_S = 0.5
+TRUTH_FILE = "truth.csv"
+
+
+class JobCancelledError(Exception):
+    pass
+
+
+class JobTimeoutError(Exception):
+    pass
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """fusion.__version__ plus the git commit of the checkout when there is one."""
+    import fusion
+
+    v = fusion.__version__
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], cwd=Path(fusion.__file__).parent,
+            capture_output=True, text=True, timeout=5, check=False,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        sha = ""
+    return f"{v}+g{sha}" if sha else v
+
+
+class Progress:
+    """The progress callback handed to fusion: records phase/fraction (throttled), checks the
+    cancel flag and the timeout; raises JobCancelledError / JobTimeoutError to stop it."""
+
+    def __init__(self, db: Database, job_id: str, worker_id: str, timeout_s: float | None,
+                 lo: float = 0.0, hi: float = 1.0) -> None:
+        self.db, self.job_id, self.worker_id = db, job_id, worker_id
+        self.deadline = time.monotonic() + timeout_s if timeout_s else None
+        self.timeout_s = timeout_s
+        self.lo, self.hi = lo, hi
+        self._last_write = 0.0
+        self._last_phase: str | None = None
+
+    def scaled(self, lo: float, hi: float) -> Progress:
+        p = Progress(self.db, self.job_id, self.worker_id, None, lo, hi)
+        p.deadline, p.timeout_s = self.deadline, self.timeout_s
+        return p
+
+    def __call__(self, phase: str, fraction: float) -> None:
+        if self.deadline is not None and time.monotonic() > self.deadline:
+            raise JobTimeoutError(f"job exceeded its time limit of {self.timeout_s:g} s")
+        now = time.monotonic()
+        if phase == self._last_phase and now - self._last_write < PROGRESS_WRITE_EVERY_S:
+            return
+        self._last_write, self._last_phase = now, phase
+        frac = self.lo + (self.hi - self.lo) * min(1.0, max(0.0, float(fraction)))
+        if state.heartbeat(self.db, self.job_id, self.worker_id, phase, frac):
+            raise JobCancelledError("cancelled on request")
+
+
+class _Heartbeat(threading.Thread):
+    """Keeps heartbeat_at fresh while the task computes between progress reports."""
+
+    def __init__(self, db: Database, job_id: str, worker_id: str) -> None:
+        super().__init__(daemon=True, name=f"heartbeat-{job_id[:8]}")
+        self.db, self.job_id, self.worker_id = db, job_id, worker_id
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.wait(HEARTBEAT_EVERY_S):
+            try:
+                state.heartbeat(self.db, self.job_id, self.worker_id)
+            except state.JobLostError:
+                return
+            except Exception:  # database briefly unavailable: try again later
+                log.warning("heartbeat of job %s failed", self.job_id, exc_info=True)
+
+
+def materialise(db: Database, settings: Settings, recording_id: str) -> Path:
+    """Lay the recording's files out under their original names in a temp folder."""
+    with db.session() as s:
+        files = list(s.execute(select(RecordingFile.name, RecordingFile.sha256)
+                               .where(RecordingFile.recording_id == recording_id)))
+    settings.tmp_dir.mkdir(parents=True, exist_ok=True)
+    d = settings.tmp_dir / f"job-{uuid.uuid4().hex}"
+    d.mkdir()
+    for name, sha in files:
+        src = blobs.blob_path(settings.blobs_dir, sha)
+        try:
+            os.link(src, d / name)
+        except OSError:
+            shutil.copyfile(src, d / name)
+    return d
+
+
+def _load_and_preprocess(run_dir: Path, progress: Callable[[str, float], None]) -> Any:
+    from fusion.pipeline import load_recording, preprocess
+
+    progress("load", 0.0)
+    names = {p.name: p.name for p in run_dir.iterdir()}
+    rec = load_recording(run_dir, names)
+    return preprocess(rec, progress=progress)
+
+
+def _process(db: Database, settings: Settings, job: Job, progress: Progress) -> None:
+    run_dir = materialise(db, settings, job.recording_id)
+    try:
+        pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.9))
+    finally:
+        shutil.rmtree(run_dir, ignore_errors=True)
+    progress("write", 0.92)
+    series = {name: cols for name, cols in pre.series.items() if cols}
+    out = settings.processed_dir / job.recording_id
+    write_tables(out, series)
+    report = json_safe(pre.report)
+    rec_info = report.get("recording", {}) if isinstance(report, dict) else {}
+    with db.session() as s:
+        if not state.finish(s, job.id, JobStatus.succeeded, worker_id=progress.worker_id):
+            raise state.JobLostError(job.id)
+        s.execute(update(Recording).where(Recording.id == job.recording_id).values(
+            report=report, series_names=sorted(series),
+            duration_s=rec_info.get("duration_s"), start_t_gps_s=rec_info.get("start_t_gps_s"),
+        ))
+
+
+def _solve(db: Database, settings: Settings, job: Job, progress: Progress) -> None:
+    from fusion.pipeline import load_truth, parse_config, solve, trajectory_columns
+
+    assert job.solution_id is not None
+    with db.session() as s:
+        sol_row = s.get(Solution, job.solution_id)
+        if sol_row is None:
+            raise state.JobLostError(job.id)
+        config_doc = dict(sol_row.config)
+    cfg = parse_config(config_doc)
+    run_dir = materialise(db, settings, job.recording_id)
+    try:
+        pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.3))
+        truth = load_truth(run_dir / TRUTH_FILE) if (run_dir / TRUTH_FILE).exists() else None
+    finally:
+        shutil.rmtree(run_dir, ignore_errors=True)
+    sol = solve(pre, cfg, truth=truth, progress=progress.scaled(0.3, 0.95))
+    progress("write", 0.96)
+    tables: dict[str, Any] = {"series": sol.series, "gps": sol.gps,
+                              "innovations": sol.innovations}
+    for which in ("fused", "ins"):
+        tables[f"trajectory_{which}"] = trajectory_columns(sol, which=which)
+    write_tables(settings.results_dir / job.solution_id, tables)
+    metrics = json_safe(sol.metrics)
+    with db.session() as s:
+        if not state.finish(s, job.id, JobStatus.succeeded, worker_id=progress.worker_id):
+            raise state.JobLostError(job.id)
+        s.execute(update(Solution).where(Solution.id == job.solution_id).values(metrics=metrics))
+
+
+TASKS = {JobKind.process: _process, JobKind.solve: _solve}
+
+
+def run_claimed(db: Database, settings: Settings, job_id: str, worker_id: str) -> str:
+    """Run a job this worker has claimed; always records a final state. Returns it."""
+    from fusion.errors import FusionError
+
+    with db.session() as s:
+        job = s.get(Job, job_id)
+    if job is None:
+        return "lost"
+    progress = Progress(db, job_id, worker_id, job.timeout_s or settings.JOB_TIMEOUT_S)
+    hb = _Heartbeat(db, job_id, worker_id)
+    hb.start()
+    final: JobStatus
+    error: dict[str, Any] | None
+    try:
+        TASKS[JobKind(job.kind)](db, settings, job, progress)
+        return JobStatus.succeeded
+    except state.JobLostError:
+        return "lost"
+    except JobCancelledError as exc:
+        final, error = JobStatus.cancelled, {"code": "cancelled", "message": str(exc),
+                                             "details": []}
+    except JobTimeoutError as exc:
+        final, error = JobStatus.failed, {"code": "timeout", "message": str(exc), "details": []}
+    except FusionError as exc:
+        final, error = JobStatus.failed, fusion_error_body(exc)
+    except Exception as exc:
+        log.exception("job %s failed", job_id)
+        tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
+        final, error = JobStatus.failed, {"code": "internal_error", "message": tb[:2000],
+                                          "details": []}
+    finally:
+        hb.stop.set()
+    with db.session() as s:
+        if not state.finish(s, job_id, final, error, worker_id=worker_id):
+            return "lost"
+    _cleanup_outputs(settings, job)
+    return final
+
+
+def _cleanup_outputs(settings: Settings, job: Job) -> None:
+    if job.kind == JobKind.solve and job.solution_id:
+        shutil.rmtree(settings.results_dir / job.solution_id, ignore_errors=True)
+
+
+def execute(db: Database, settings: Settings, job_id: str, worker_id: str | None = None) -> str:
+    """Claim a queued job and run it in this process; 'not_queued' when it could not be claimed."""
+    worker_id = worker_id or f"inline:{os.getpid()}"
+    if not state.claim(db, job_id, worker_id):
+        return "not_queued"
+    return run_claimed(db, settings, job_id, worker_id)

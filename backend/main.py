@@ -1,0 +1,67 @@
+"""create_app(): routers under /api/v1, the error envelope, the static frontend."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import APIRouter, FastAPI
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+import fusion
+from backend import errors
+from backend.api import comparisons, jobs, recordings, service, solutions
+from backend.config import Settings, get_settings
+from backend.db import Database, check_at_head
+
+API = "/api/v1"
+DEFAULT_DIST = Path(__file__).resolve().parent.parent / "frontend" / "dist"
+
+
+def create_app(settings: Settings | None = None, db: Database | None = None,
+               check_migrations: bool = True) -> FastAPI:
+    """The ASGI app. Refuses a database that is not at the latest migration."""
+    settings = settings or get_settings()
+    settings.ensure_dirs()
+    db = db or Database(settings.DATABASE_URL)
+    if check_migrations:
+        check_at_head(db.engine)
+
+    app = FastAPI(
+        title="IMU/DGPS field runs", version=fusion.__version__,
+        openapi_url=f"{API}/openapi.json", docs_url=f"{API}/docs", redoc_url=None,
+        description="Field recordings of a low-cost strapdown IMU and a two-antenna DGPS, "
+        "navigation solutions (Dorobantu & Zebhauser 1998), jobs and comparisons.",
+    )
+    app.state.settings = settings
+    app.state.db = db
+    errors.register(app)
+
+    api = APIRouter(prefix=API)
+    for r in (service.router, recordings.router, solutions.router, jobs.router,
+              comparisons.router):
+        api.include_router(r)
+    app.include_router(api)
+
+    @app.api_route(f"{API}/{{rest:path}}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
+                   include_in_schema=False)
+    def api_not_found(rest: str) -> JSONResponse:
+        return errors.envelope(404, errors.body("not_found", f"no API endpoint /{rest}"))
+
+    dist = settings.FRONTEND_DIST or DEFAULT_DIST
+    if (dist / "index.html").exists():
+        _mount_frontend(app, dist)
+    return app
+
+
+def _mount_frontend(app: FastAPI, dist: Path) -> None:
+    if (dist / "assets").is_dir():
+        app.mount("/assets", StaticFiles(directory=dist / "assets"), name="assets")
+    root = dist.resolve()
+
+    @app.get("/{path:path}", include_in_schema=False)
+    def spa(path: str) -> FileResponse:
+        candidate = (root / path).resolve()
+        if path and candidate.is_file() and candidate.is_relative_to(root):
+            return FileResponse(candidate)
+        return FileResponse(root / "index.html")

@@ -1,0 +1,1 @@
+"""Queries live here, not in routes. Rows are turned into schemas before they leave."""

@@ -1,0 +1,101 @@
+"""Solution queries."""
+
+from __future__ import annotations
+
+import shutil
+from typing import Any
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from backend.config import Settings
+from backend.db import Database
+from backend.errors import AppError, conflict, not_found
+from backend.models import Job, JobKind, JobStatus, Recording, RecordingStatus, Solution
+from backend.schemas import Page, SolutionPublic
+from backend.store.convert import solution_public
+
+
+def _get(s: Session, sol_id: str) -> Solution:
+    sol = s.get(Solution, sol_id)
+    if sol is None:
+        raise not_found("solution", sol_id)
+    return sol
+
+
+def get(db: Database, sol_id: str) -> SolutionPublic:
+    with db.session() as s:
+        return solution_public(s, _get(s, sol_id))
+
+
+def create_many(db: Database, settings: Settings, rec_id: str,
+                items: list[tuple[str, dict[str, Any]]], code_version: str
+                ) -> tuple[list[SolutionPublic], list[str]]:
+    """Create solutions (validated configs) and their solve jobs; returns them and job ids."""
+    with db.session() as s:
+        rec = s.get(Recording, rec_id)
+        if rec is None:
+            raise not_found("recording", rec_id)
+        if rec.status == RecordingStatus.failed:
+            raise conflict(f"recording {rec_id!r} failed processing; fix or retry it first")
+        out, job_ids = [], []
+        n = s.scalar(select(func.count()).select_from(Solution)
+                     .where(Solution.recording_id == rec_id)) or 0
+        for i, (name, cfg) in enumerate(items):
+            sol = Solution(recording_id=rec_id, name=name or f"solution {n + i + 1}", config=cfg,
+                           code_version=code_version, status=JobStatus.queued)
+            s.add(sol)
+            s.flush()
+            job = Job(kind=JobKind.solve, target_id=sol.id, recording_id=rec_id,
+                      solution_id=sol.id, timeout_s=settings.JOB_TIMEOUT_S)
+            s.add(job)
+            s.flush()
+            job_ids.append(job.id)
+            out.append(solution_public(s, sol))
+    return out, job_ids
+
+
+def list_(db: Database, limit: int, offset: int, sort: str, recording_id: str | None,
+          status: str | None) -> Page[SolutionPublic]:
+    desc = sort.startswith("-")
+    key = sort.lstrip("-")
+    if key == "created_at":
+        col: Any = Solution.created_at
+    elif key == "name":
+        col = Solution.name
+    elif key.startswith("metrics.") and len(key) > 8:
+        col = Solution.metrics[key[8:]].as_float()
+    else:
+        raise AppError(422, "validation_error",
+                       f"sort: unknown value {sort!r} (allowed: created_at, name, "
+                       "metrics.<key>, each optionally prefixed with '-')",
+                       [{"field": "sort", "message": f"unknown value {sort!r}"}])
+    with db.session() as s:
+        base = select(Solution)
+        if recording_id:
+            base = base.where(Solution.recording_id == recording_id)
+        if status:
+            base = base.where(Solution.status == status)
+        total = s.scalar(select(func.count()).select_from(base.subquery())) or 0
+        order = [col.is_(None), col.desc() if desc else col.asc(), Solution.id]
+        rows = s.scalars(base.order_by(*order).limit(limit).offset(offset)).all()
+        items = [solution_public(s, r) for r in rows]
+    return Page[SolutionPublic](items=items, total=total, limit=limit, offset=offset)
+
+
+def delete(db: Database, settings: Settings, sol_id: str) -> None:
+    with db.session() as s:
+        sol = _get(s, sol_id)
+        s.execute(Job.__table__.update().where(Job.solution_id == sol_id,
+                                               Job.status == JobStatus.running)
+                  .values(cancel_requested=True))
+        s.delete(sol)
+    shutil.rmtree(settings.results_dir / sol_id, ignore_errors=True)
+
+
+def require_succeeded(db: Database, sol_id: str) -> None:
+    with db.session() as s:
+        sol = _get(s, sol_id)
+        if sol.status != JobStatus.succeeded:
+            raise AppError(404, "not_found",
+                           f"solution {sol_id!r} has no results (status {sol.status})")

@@ -1,0 +1,60 @@
+/** A plot on the page: Plotly div plus "PNG" and "CSV" buttons. */
+import Plotly from 'plotly.js-gl2d-dist-min';
+import type { PlotlyHTMLElement } from 'plotly.js';
+import { specToCsv } from '../plots/csv';
+import type { PlotSpec } from '../plots/types';
+import { h } from './dom';
+
+export function downloadText(filename: string, text: string, mime = 'text/csv'): void {
+  const url = URL.createObjectURL(new Blob([text], { type: mime }));
+  const a = h('a', { href: url, download: filename });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 1000);
+}
+
+const CONFIG = { responsive: true, displaylogo: false, scrollZoom: false } as const;
+
+export class PlotPanel {
+  readonly el: HTMLElement;
+  readonly gd: HTMLDivElement;
+  spec: PlotSpec;
+
+  constructor(spec: PlotSpec) {
+    this.spec = spec;
+    this.gd = h('div', { class: 'plot', 'data-plot': spec.name, role: 'img', 'aria-label': titleOf(spec) });
+    const png = h('button', { type: 'button', class: 'small', onclick: () => void this.png() }, 'PNG');
+    png.setAttribute('aria-label', `Download ${spec.name} as PNG`);
+    const csv = h('button', { type: 'button', class: 'small', onclick: () => this.csv() }, 'CSV');
+    csv.setAttribute('aria-label', `Download ${spec.name} data as CSV`);
+    this.el = h('figure', { class: 'plot-panel' }, h('div', { class: 'plot-tools' }, png, csv), this.gd);
+  }
+
+  get plotly(): PlotlyHTMLElement {
+    return this.gd as unknown as PlotlyHTMLElement;
+  }
+
+  async render(spec: PlotSpec = this.spec): Promise<void> {
+    this.spec = spec;
+    this.gd.setAttribute('aria-label', titleOf(spec));
+    await Plotly.react(this.gd, spec.data, spec.layout, CONFIG);
+  }
+
+  async png(): Promise<void> {
+    await Plotly.downloadImage(this.plotly, { format: 'png', filename: this.spec.name, width: 1200, height: (this.spec.layout.height as number | undefined) ?? 500 });
+  }
+
+  csv(): void {
+    downloadText(`${this.spec.name}.csv`, specToCsv(this.spec));
+  }
+
+  destroy(): void {
+    Plotly.purge(this.gd);
+  }
+}
+
+function titleOf(spec: PlotSpec): string {
+  const t = spec.layout.title;
+  return typeof t === 'string' ? t : (t?.text ?? spec.name);
+}

@@ -1,0 +1,124 @@
+/**
+ * Compare two or more solutions: trajectories, errors and sigmas overlaid (one stable colour per
+ * solution), metrics side by side with deltas to the baseline, configuration differences
+ * (differences only by default), plots relative to the baseline.
+ */
+import { api } from '../api/client';
+import type { Recording, Solution } from '../api/types';
+import { configDiff, formatValue } from '../lib/diff';
+import { metricsMatrix } from '../lib/metrics_table';
+import { assignColors } from '../plots/colors';
+import { compareColumnSpec, compareTrajectorySpec, distanceToBaselineSpec, type CompareEntry } from '../plots/compare';
+import type { PlotSpec } from '../plots/types';
+import { fmt } from '../plots/util';
+import { href, idsParam } from '../router';
+import { h } from '../ui/dom';
+import { PlotPanel } from '../ui/plot';
+import { TimeLink, type Range } from '../ui/linked';
+import { currentTheme } from '../ui/theme';
+import { section, showError } from './common';
+
+const MAX_POINTS = 3000;
+
+const COLUMNS: { key: string; title: string; unit: string; name: string }[] = [
+  { key: 'err_horizontal_m', title: 'horizontal error', unit: 'm', name: 'compare_error' },
+  { key: 'err_heading_deg', title: 'heading error', unit: 'deg', name: 'compare_heading_error' },
+  { key: 'fused_heading_deg', title: 'fused heading', unit: 'deg', name: 'compare_heading' },
+  { key: 'sd_north_m', title: 'σ north', unit: 'm', name: 'compare_sd_north' },
+  { key: 'sd_east_m', title: 'σ east', unit: 'm', name: 'compare_sd_east' },
+  { key: 'sd_v_north_m_s', title: 'σ v north', unit: 'm/s', name: 'compare_sd_v_north' },
+  { key: 'sd_heading_deg', title: 'σ heading', unit: 'deg', name: 'compare_sd_heading' },
+];
+
+const FIELDS = ['fused_north_m', 'fused_east_m', ...COLUMNS.map((c) => c.key)];
+
+export async function compareView(root: HTMLElement, query: URLSearchParams, signal: AbortSignal): Promise<void> {
+  const ids = idsParam(query);
+  const baselineId = query.get('baseline') && ids.includes(query.get('baseline') ?? '') ? (query.get('baseline') as string) : (ids[0] ?? null);
+  const relative = query.get('rel') === '1';
+  const showAll = query.get('all') === '1';
+  const go = (patch: Record<string, string | string[] | undefined>) => {
+    location.hash = href('/compare', { ids, baseline: baselineId ?? undefined, rel: relative ? '1' : undefined, all: showAll ? '1' : undefined, ...patch });
+  };
+  root.append(h('h1', {}, 'Compare solutions'));
+  if (ids.length < 2) { root.append(h('p', {}, 'Choose two or more solutions on a recording page (URL: #/compare?ids=a,b&baseline=a).')); return; }
+  let sols: Solution[];
+  try { sols = await Promise.all(ids.map((i) => api.solution(i))); } catch (e) { showError(root, e); return; }
+  const recs = new Map<string, Recording>();
+  for (const rid of new Set(sols.map((s) => s.recording_id))) {
+    const r = await api.recording(rid).catch(() => null);
+    if (r) recs.set(rid, r);
+  }
+  const t0 = recs.get(sols[0]?.recording_id ?? '')?.start_t_gps_s ?? 0;
+  const colors = assignColors(ids);
+  const label = (s: Solution) => s.name || s.id.slice(0, 8);
+
+  // controls
+  const baseSel = h('select', { id: 'baseline-select' }, sols.map((s) => h('option', { value: s.id, selected: s.id === baselineId }, label(s))));
+  baseSel.addEventListener('change', () => go({ baseline: baseSel.value }));
+  const relCb = h('input', { type: 'checkbox', id: 'relative-toggle', checked: relative });
+  relCb.addEventListener('change', () => go({ rel: relCb.checked ? '1' : undefined }));
+  root.append(h('div', { class: 'toolbar' },
+    h('label', { for: 'baseline-select' }, 'Baseline'), baseSel,
+    h('label', { class: 'check', for: 'relative-toggle' }, relCb, ' plots relative to the baseline'),
+    h('span', { class: 'legend' }, sols.map((s) => h('span', { class: 'swatch-item' }, h('span', { class: 'swatch', style: `background:${colors.get(s.id)}` }), label(s), s.id === baselineId ? ' (baseline)' : '')))));
+
+  // metrics table
+  const mm = metricsMatrix(sols, baselineId);
+  root.append(section('Metrics', h('table', { class: 'data', id: 'metrics-table' },
+    h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'metric'), sols.map((s) => h('th', { scope: 'col', style: `border-bottom: 3px solid ${colors.get(s.id)}` }, h('a', { href: `#/solutions/${s.id}` }, label(s)))))),
+    h('tbody', {}, mm.map((row) => h('tr', {}, h('th', { scope: 'row' }, `${row.label}${row.unit ? ` (${row.unit})` : ''}`),
+      row.cells.map((c, i) => h('td', {}, fmt(c.value), sols[i]?.id !== baselineId && c.delta !== null ? h('span', { class: c.delta > 0 ? 'delta worse' : c.delta < 0 ? 'delta better' : 'delta' }, ` (${c.delta > 0 ? '+' : ''}${fmt(c.delta)})`) : null))))))));
+
+  // configuration differences
+  const rows = configDiff(sols.map((s) => s.config));
+  const shown = showAll ? rows : rows.filter((r) => r.differs);
+  const allCb = h('input', { type: 'checkbox', id: 'config-all', checked: showAll });
+  allCb.addEventListener('change', () => go({ all: allCb.checked ? '1' : undefined }));
+  root.append(section('Configuration', h('label', { class: 'check', for: 'config-all' }, allCb, ' show all keys (default: differences only)'),
+    shown.length === 0 ? h('p', {}, 'The configurations are identical.') :
+      h('table', { class: 'data', id: 'config-table' },
+        h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'key'), sols.map((s) => h('th', { scope: 'col' }, label(s))))),
+        h('tbody', {}, shown.map((r) => h('tr', { class: r.differs ? 'differs' : '' }, h('th', { scope: 'row' }, r.key), r.values.map((v) => h('td', {}, formatValue(v)))))))));
+
+  // plots
+  const load = async (r: Range): Promise<CompareEntry[]> => Promise.all(sols.map(async (s, i) => ({
+    id: s.id, label: label(s), color: colors.get(s.id) ?? '#000',
+    series: await api.solutionSeries(s.id, 'series', { max_points: MAX_POINTS, fields: FIELDS, ...(r ? { t0: r[0] + t0, t1: r[1] + t0 } : {}) }),
+    gps: i === 0 && !r ? await api.solutionSeries(s.id, 'gps', { max_points: MAX_POINTS, fields: ['north_m', 'east_m'] }).catch(() => null) : null,
+  })));
+  let entries: CompareEntry[];
+  try { entries = await load(null); } catch (e) { showError(root, e); return; }
+  if (signal.aborted) return;
+  const theme = currentTheme;
+  const trajHost = h('div', {});
+  const timeHost = h('div', { class: 'time-plots' });
+  root.append(section('Trajectories', trajHost), section(relative ? `Relative to ${baselineId ? label(sols.find((s) => s.id === baselineId) as Solution) : ''}` : 'Errors and sigmas', timeHost));
+  const traj = new PlotPanel(compareTrajectorySpec(entries, theme()));
+  trajHost.append(traj.el);
+  await traj.render();
+  const base = relative ? baselineId : null;
+  const builders: ((e: CompareEntry[]) => PlotSpec | null)[] = [
+    ...(base ? [(e: CompareEntry[]) => distanceToBaselineSpec(e, base, t0, theme())] : []),
+    ...COLUMNS.map((c) => (e: CompareEntry[]) => compareColumnSpec(e, c.key, { ...c, t0_gps_s: t0, baselineId: base }, theme())),
+  ];
+  const panels: { p: PlotPanel; build: (e: CompareEntry[]) => PlotSpec | null }[] = [];
+  let seq = 0;
+  const link = new TimeLink(async (r) => {
+    const my = ++seq;
+    try {
+      const e = await load(r);
+      if (my !== seq || signal.aborted) return;
+      for (const { p, build } of panels) { const s = build(e); if (s) await p.render(link.applyRange(s)); }
+    } catch { /* keep */ }
+  });
+  for (const build of builders) {
+    const spec = build(entries);
+    if (!spec) continue;
+    const p = new PlotPanel(spec);
+    timeHost.append(p.el);
+    await p.render();
+    link.add(p);
+    panels.push({ p, build });
+  }
+}

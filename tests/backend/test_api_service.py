@@ -1,0 +1,69 @@
+"""Service endpoints, the error envelope, OpenAPI."""
+
+from __future__ import annotations
+
+from fastapi.testclient import TestClient
+
+
+def _is_envelope(doc: dict, code: str) -> None:
+    assert set(doc) == {"error"}
+    err = doc["error"]
+    assert err["code"] == code and isinstance(err["message"], str) and err["message"]
+    assert isinstance(err["details"], list)
+    for d in err["details"]:
+        assert set(d) == {"file", "line", "epoch", "field", "message"}
+
+
+def test_health_info(client: TestClient) -> None:
+    assert client.get("/api/v1/health").json() == {"status": "ok", "database": "ok"}
+    info = client.get("/api/v1/info").json()
+    assert info["mode"] == "local single-user"
+    import fusion
+
+    assert info["version"] == fusion.__version__
+    assert info["code_version"].startswith(fusion.__version__)
+
+
+def test_config_defaults(client: TestClient) -> None:
+    from fusion.config import FilterConfig
+
+    doc = client.get("/api/v1/config/defaults").json()
+    assert doc["config"] == FilterConfig().to_dict()
+    assert "noise.q_position_m" in doc["descriptions"]
+
+
+def test_error_envelopes(client: TestClient) -> None:
+    r = client.get("/api/v1/recordings/nope")
+    assert r.status_code == 404
+    _is_envelope(r.json(), "not_found")
+    r = client.get("/api/v1/no/such/endpoint")
+    assert r.status_code == 404
+    _is_envelope(r.json(), "not_found")
+    r = client.get("/api/v1/recordings?limit=0")
+    assert r.status_code == 422
+    _is_envelope(r.json(), "validation_error")
+    assert r.json()["error"]["details"][0]["field"] == "query.limit"
+    r = client.get("/api/v1/recordings?sort=colour")
+    assert r.status_code == 422 and "colour" in r.json()["error"]["message"]
+    r = client.post("/api/v1/recordings", json={"x": 1})
+    assert r.status_code == 415
+    _is_envelope(r.json(), "unsupported_media_type")
+    r = client.delete("/api/v1/health")
+    assert r.status_code == 405
+    _is_envelope(r.json(), "method_not_allowed")
+    r = client.post("/api/v1/comparisons", json={"solution_ids": ["x"]})
+    assert r.status_code == 404
+    _is_envelope(r.json(), "not_found")
+
+
+def test_openapi_documents_responses(client: TestClient) -> None:
+    spec = client.get("/api/v1/openapi.json").json()
+    paths = spec["paths"]
+    for p in ("/api/v1/recordings", "/api/v1/recordings/{rec_id}/series/{series}",
+              "/api/v1/recordings/{rec_id}/solutions:batch", "/api/v1/solutions/{sol_id}/gps",
+              "/api/v1/jobs/{job_id}/events", "/api/v1/comparisons/{comp_id}"):
+        assert p in paths, p
+    up = paths["/api/v1/recordings"]["post"]
+    assert {"200", "201", "413", "422"} <= set(up["responses"])
+    assert "multipart/form-data" in up["requestBody"]["content"]
+    assert "ErrorEnvelope" in spec["components"]["schemas"]

@@ -1,0 +1,191 @@
+"""End to end through the API with jobs run synchronously (the task functions called directly):
+processing, series decimation, two solutions, trajectory CSV, comparison, cancel/retry."""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from fastapi.testclient import TestClient
+
+from backend.config import Settings
+from backend.db import Database
+from backend.jobs.tasks import execute
+
+from .conftest import folder_files
+
+TRAJ = ["gps_week", "gps_sow", "north_m", "east_m", "v_north_m_s", "v_east_m_s", "heading_deg",
+        "sd_north_m", "sd_east_m", "sd_heading_deg"]
+
+
+def _upload_and_process(client: TestClient, db: Database, settings: Settings,
+                        folder: Path) -> dict:
+    r = client.post("/api/v1/recordings", files=folder_files(folder))
+    assert r.status_code == 201, r.text
+    rec = r.json()
+    assert execute(db, settings, rec["job"]["id"]) == "succeeded"
+    rec = client.get(f"/api/v1/recordings/{rec['id']}").json()
+    assert rec["status"] == "ready", rec["error"]
+    return rec
+
+
+def _check_processed(client: TestClient, settings: Settings, rec: dict) -> None:
+    assert {"imu", "time_reference", "gps_carrier_phase"} <= set(rec["series"])
+    assert rec["duration_s"] > 100 and rec["report"]["recording"]["n_samples"] > 1000
+    assert rec["job"]["status"] == "succeeded" and rec["job"]["progress"] == 1.0
+    # series decimation against the full Parquet table
+    full = pq.read_table(settings.processed_dir / rec["id"] / "imu.parquet")
+    fz = full.column("omega_z_deg_s").to_numpy()
+    s = client.get(f"/api/v1/recordings/{rec['id']}/series/imu",
+                   params={"max_points": 300, "fields": "omega_z_deg_s,f_x_m_s2"}).json()
+    assert s["n_total"] == full.num_rows and s["decimated"] is True
+    assert len(s["t_gps_s"]) <= 300 and set(s["fields"]) == {"omega_z_deg_s", "f_x_m_s2"}
+    assert max(s["fields"]["omega_z_deg_s"]) == pytest.approx(float(np.nanmax(fz)))
+    assert min(s["fields"]["omega_z_deg_s"]) == pytest.approx(float(np.nanmin(fz)))
+    assert s["t_gps_s"] == sorted(s["t_gps_s"])
+    t = full.column("t_gps_s").to_numpy()
+    t0, t1 = float(t[100]), float(t[149])
+    w = client.get(f"/api/v1/recordings/{rec['id']}/series/imu",
+                   params={"t0": t0, "t1": t1, "fields": "f_x_m_s2"}).json()
+    assert w["n_total"] == 50 and w["decimated"] is False and w["t_gps_s"][0] == t0
+    bad = client.get(f"/api/v1/recordings/{rec['id']}/series/imu", params={"fields": "nope"})
+    assert bad.status_code == 422 and "nope" in bad.json()["error"]["message"]
+    assert client.get(f"/api/v1/recordings/{rec['id']}/series/unknown").status_code == 404
+    cols = client.get(f"/api/v1/recordings/{rec['id']}/series/imu/columns").json()
+    assert cols["n_rows"] == full.num_rows and "t_gps_s" in cols["columns"]
+
+
+def _run_two_solutions(client: TestClient, db: Database, settings: Settings,
+                       rec: dict) -> list[dict]:
+    r = client.post(f"/api/v1/recordings/{rec['id']}/solutions:batch", json={"configs": [
+        {"name": "cp 1 s", "config": {"update": {"every_s": 1}}},
+        {"name": "cp 4 s", "config": {"update": {"every_s": 4}}},
+    ]})
+    assert r.status_code == 202, r.text
+    sols = r.json()["items"]
+    assert [s["status"] for s in sols] == ["queued", "queued"]
+    for s in sols:
+        assert s["config"]["update"] == {"every_s": float(s["name"].split()[1])}
+        assert s["code_version"]
+        assert execute(db, settings, s["job"]["id"]) == "succeeded"
+    return [client.get(f"/api/v1/solutions/{s['id']}").json() for s in sols]
+
+
+def _check_solutions(client: TestClient, sols: list[dict]) -> None:
+    for s in sols:
+        assert s["status"] == "succeeded", s["error"]
+        assert s["metrics"]["horizontal_rms_m"] >= 0
+    one, four = sols
+    assert one["metrics"]["n_updates"] > four["metrics"]["n_updates"]
+    # series, gps, innovations
+    ser = client.get(f"/api/v1/solutions/{one['id']}/series",
+                     params={"fields": "fused_north_m,err_horizontal_m", "max_points": 500}).json()
+    assert len(ser["t_gps_s"]) <= 500 and ser["decimated"]
+    g = client.get(f"/api/v1/solutions/{one['id']}/gps", params={"fields": "north_m,used"})
+    assert g.status_code == 200 and g.json()["n_total"] > 0
+    inn = client.get(f"/api/v1/solutions/{one['id']}/innovations").json()
+    assert inn["n_total"] == pytest.approx(one["metrics"]["n_updates"], abs=1)
+    # trajectory CSV, both kinds
+    for which in ("fused", "ins"):
+        r = client.get(f"/api/v1/solutions/{one['id']}/trajectory.csv", params={"which": which})
+        assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+        rows = list(csv.reader(io.StringIO(r.text)))
+        assert rows[0] == TRAJ
+        assert len(rows) - 1 == ser["n_total"]
+        assert all(len(x) == len(TRAJ) for x in rows[1:50])
+        week = {x[0] for x in rows[1:]}
+        assert len(week) <= 2 and all(w.isdigit() for w in week)
+    fused = list(csv.reader(io.StringIO(client.get(
+        f"/api/v1/solutions/{one['id']}/trajectory.csv").text)))
+    ins = list(csv.reader(io.StringIO(client.get(
+        f"/api/v1/solutions/{one['id']}/trajectory.csv?which=ins").text)))
+    assert fused[-1][2] != ins[-1][2]  # fused and free INS differ at the end
+    pqr = client.get(f"/api/v1/solutions/{one['id']}/series.parquet")
+    assert pqr.status_code == 200
+    tbl = pq.read_table(io.BytesIO(pqr.content))
+    assert tbl.num_rows == ser["n_total"] and "fused_heading_deg" in tbl.column_names
+    # sort by a metric
+    lst = client.get("/api/v1/solutions", params={"sort": "metrics.n_updates"}).json()
+    assert [x["id"] for x in lst["items"]] == [four["id"], one["id"]]
+    lst = client.get("/api/v1/solutions", params={"sort": "-metrics.n_updates"}).json()
+    assert [x["id"] for x in lst["items"]] == [one["id"], four["id"]]
+    # comparison
+    r = client.post("/api/v1/comparisons", json={"solution_ids": [one["id"], four["id"]],
+                                                 "baseline_id": four["id"]})
+    assert r.status_code == 201, r.text
+    comp = r.json()
+    assert comp["config_differences"] == {"update.every_s": {one["id"]: 1.0, four["id"]: 4.0}}
+    rows = {x["solution_id"]: x for x in comp["metrics"]["rows"]}
+    assert rows[four["id"]]["delta_vs_baseline"]["n_updates"] == 0
+    assert rows[one["id"]]["delta_vs_baseline"]["n_updates"] == (
+        one["metrics"]["n_updates"] - four["metrics"]["n_updates"])
+    assert client.get(f"/api/v1/comparisons/{comp['id']}").json() == comp
+
+
+def test_simulated_recording_end_to_end(client: TestClient, db: Database, settings: Settings,
+                                        sim_dir: Path) -> None:
+    rec = _upload_and_process(client, db, settings, sim_dir)
+    _check_processed(client, settings, rec)
+    sols = _run_two_solutions(client, db, settings, rec)
+    _check_solutions(client, sols)
+    # delete one solution, then the recording: results and blobs go
+    assert client.delete(f"/api/v1/solutions/{sols[0]['id']}").status_code == 204
+    assert not (settings.results_dir / sols[0]["id"]).exists()
+    assert client.delete(f"/api/v1/recordings/{rec['id']}").status_code == 204
+    assert client.get(f"/api/v1/solutions/{sols[1]['id']}").status_code == 404
+    assert not (settings.results_dir / sols[1]["id"]).exists()
+    assert not (settings.processed_dir / rec["id"]).exists()
+    assert not any(p.is_file() for p in settings.blobs_dir.rglob("*"))
+
+
+def test_sample_end_to_end(client: TestClient, db: Database, settings: Settings,
+                           sample_dir: Path) -> None:
+    rec = _upload_and_process(client, db, settings, sample_dir)
+    _check_processed(client, settings, rec)
+    sols = _run_two_solutions(client, db, settings, rec)
+    _check_solutions(client, sols)
+    assert sols[0]["metrics"]["reference"] == "truth"  # truth.csv was uploaded with the run
+
+
+def test_bad_config_names_key(client: TestClient, sim_dir: Path) -> None:
+    rec = client.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
+    r = client.post(f"/api/v1/recordings/{rec['id']}/solutions",
+                    json={"config": {"noise": {"q_position_mm": 1}}})
+    assert r.status_code == 422
+    err = r.json()["error"]
+    assert err["code"] == "config_error" and err["details"][0]["field"] == "config.noise.q_position_mm"
+    r = client.post(f"/api/v1/recordings/{rec['id']}/solutions:batch",
+                    json={"configs": [{"config": {}}, {"config": {"loop": "sideways"}}]})
+    assert r.status_code == 422 and r.json()["error"]["details"][0]["field"] == "configs[1].loop"
+    assert client.get("/api/v1/solutions").json()["total"] == 0
+
+
+def test_cancel_retry_and_events(client: TestClient, db: Database, settings: Settings,
+                                 sim_dir: Path) -> None:
+    rec = client.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
+    job_id = rec["job"]["id"]
+    r = client.post(f"/api/v1/jobs/{job_id}/cancel")
+    assert r.status_code == 200 and r.json()["status"] == "cancelled"
+    assert client.get(f"/api/v1/recordings/{rec['id']}").json()["status"] == "failed"
+    assert client.post(f"/api/v1/jobs/{job_id}/cancel").status_code == 409
+    assert execute(db, settings, job_id) == "not_queued"
+    with client.stream("GET", f"/api/v1/jobs/{job_id}/events") as ev:
+        text = "".join(ev.iter_text())
+    assert text.startswith("event: end\n") and '"status": "cancelled"' in text
+    r = client.post(f"/api/v1/jobs/{job_id}/retry")
+    assert r.status_code == 202
+    new = r.json()
+    assert new["attempt"] == 2 and new["retry_of"] == job_id and new["status"] == "queued"
+    assert client.get(f"/api/v1/recordings/{rec['id']}").json()["job"]["id"] == new["id"]
+    t = time.monotonic()
+    assert execute(db, settings, new["id"]) == "succeeded"
+    assert time.monotonic() - t < 120
+    assert client.get(f"/api/v1/recordings/{rec['id']}").json()["status"] == "ready"
+    jobs = client.get("/api/v1/jobs", params={"recording_id": rec["id"]}).json()
+    assert jobs["total"] == 2
+    assert client.post(f"/api/v1/jobs/{new['id']}/retry").status_code == 409
