@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from fastapi import APIRouter, FastAPI
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 import fusion
@@ -43,11 +43,6 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
         api.include_router(r)
     app.include_router(api)
 
-    @app.api_route(f"{API}/{{rest:path}}", methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
-                   include_in_schema=False)
-    def api_not_found(rest: str) -> JSONResponse:
-        return errors.envelope(404, errors.body("not_found", f"no API endpoint /{rest}"))
-
     dist = settings.FRONTEND_DIST or DEFAULT_DIST
     if (dist / "index.html").exists():
         _mount_frontend(app, dist)
@@ -60,7 +55,9 @@ def _mount_frontend(app: FastAPI, dist: Path) -> None:
     root = dist.resolve()
 
     @app.get("/{path:path}", include_in_schema=False)
-    def spa(path: str) -> FileResponse:
+    def spa(path: str) -> Response:
+        if path == "api" or path.startswith("api/"):
+            return errors.envelope(404, errors.body("not_found", f"no API endpoint /{path}"))
         candidate = (root / path).resolve()
         if path and candidate.is_file() and candidate.is_relative_to(root):
             return FileResponse(candidate)

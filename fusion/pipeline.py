@@ -44,6 +44,7 @@ from fusion.io import (
     read_pos,
     read_run,
 )
+from fusion.io.run import check_relative_name
 from fusion.io.truth import Truth, read_truth_csv
 from fusion.kalman import LkfResult, run_lkf
 from fusion.metrics import error_metrics, wrap_pi
@@ -85,9 +86,7 @@ class Recording:
 
 
 def _named(run_dir: Path, name: str, display_names: dict[str, str], field_: str) -> tuple[Path, str]:
-    if Path(name).is_absolute() or ".." in Path(name).parts:
-        raise InputFormatError(f"file name {name!r} must be relative to run.json's folder",
-                               file="run.json", field=field_)
+    check_relative_name(name, source="run.json", field_name=field_)
     p = run_dir / name
     if not p.is_file():
         raise InputFormatError(f"names {name!r}, which is not among the recording's files",

@@ -121,17 +121,3 @@ def sim_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sim") / "sim-run"
     simulate_run(out, SimParams(seed=11, duration_s=300.0, rest0_s=150.0, rest1_s=20.0))
     return out
-
-
-def folder_files(folder: Path, exclude: tuple[str, ...] = ()) -> list[tuple[str, tuple]]:
-    return [("files", (p.name, p.read_bytes())) for p in sorted(folder.iterdir())
-            if p.is_file() and p.name not in exclude]
-
-
-def stored_files(settings: Settings) -> list[Path]:
-    """Every file under blobs/ and tmp/ (what an upload may leave behind)."""
-    out = []
-    for d in (settings.blobs_dir, settings.tmp_dir):
-        if d.exists():
-            out += [p for p in d.rglob("*") if p.is_file()]
-    return out

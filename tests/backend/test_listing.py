@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from backend_testutil import folder_files
 from fastapi.testclient import TestClient
 
 from backend.blobs import blob_path
 from backend.config import Settings
-
-from .conftest import folder_files
 
 
 def _upload(client: TestClient, sim_dir: Path, i: int, name: str, tags: str) -> dict:

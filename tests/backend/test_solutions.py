@@ -11,13 +11,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from backend_testutil import folder_files
 from fastapi.testclient import TestClient
 
 from backend.config import Settings
 from backend.db import Database
 from backend.jobs.tasks import execute
-
-from .conftest import folder_files
 
 TRAJ = ["gps_week", "gps_sow", "north_m", "east_m", "v_north_m_s", "v_east_m_s", "heading_deg",
         "sd_north_m", "sd_east_m", "sd_heading_deg"]
@@ -158,7 +157,8 @@ def test_bad_config_names_key(client: TestClient, sim_dir: Path) -> None:
                     json={"config": {"noise": {"q_position_mm": 1}}})
     assert r.status_code == 422
     err = r.json()["error"]
-    assert err["code"] == "config_error" and err["details"][0]["field"] == "config.noise.q_position_mm"
+    assert err["code"] == "config_error"
+    assert err["details"][0]["field"] == "config.noise.q_position_mm"
     r = client.post(f"/api/v1/recordings/{rec['id']}/solutions:batch",
                     json={"configs": [{"config": {}}, {"config": {"loop": "sideways"}}]})
     assert r.status_code == 422 and r.json()["error"]["details"][0]["field"] == "configs[1].loop"

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+from backend_testutil import folder_files, stored_files
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
@@ -15,8 +16,6 @@ from backend.config import Settings
 from backend.db import Database
 from backend.main import create_app
 from backend.models import Job, Recording, RecordingFile
-
-from .conftest import folder_files, stored_files
 
 
 def _count(db: Database, model) -> int:

@@ -1,0 +1,136 @@
+"""Browser tests: the real backend (uvicorn subprocess, temp DATA_DIR, SQLite) + real Chromium."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+CHROMIUM = Path("/usr/bin/chromium")
+SAMPLE = Path("/work/shared/field-data/samples/theresienwiese-1998")
+DIST = REPO / "frontend" / "dist"
+CHROMIUM_ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run",
+]
+
+pytestmark = pytest.mark.browser
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="session")
+def sample_dir() -> Path:
+    if not (SAMPLE / "run.json").is_file():
+        pytest.skip(f"sample recording not found at {SAMPLE} (shared field data absent)")
+    return SAMPLE
+
+
+@pytest.fixture(scope="session")
+def frontend_dist() -> Path:
+    if not (DIST / "index.html").is_file():
+        npm = shutil.which("npm")
+        if npm is None or not (REPO / "frontend" / "node_modules").is_dir():
+            pytest.skip("frontend/dist is not built (run: cd frontend && npm ci && npm run build)")
+        subprocess.run([npm, "run", "build"], cwd=REPO / "frontend", check=True,
+                       capture_output=True, timeout=300)
+    return DIST
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory, frontend_dist: Path) -> Iterator[str]:
+    """Start the backend on a free port with a fresh database; stop it by its pid."""
+    data = tmp_path_factory.mktemp("e2e-data")
+    env = {
+        **os.environ,
+        "DATA_DIR": str(data),
+        "DATABASE_URL": f"sqlite:///{data / 'app.db'}",
+        "DEMO": "0",
+        "JOB_BACKEND": "local",
+        "FRONTEND_DIST": str(frontend_dist),
+        "OPENBLAS_NUM_THREADS": "1",
+    }
+    bindir = Path(sys.executable).parent
+    subprocess.run([str(bindir / "alembic"), "upgrade", "head"], cwd=REPO, env=env, check=True,
+                   capture_output=True, timeout=120)
+    port = _free_port()
+    log = (data / "server.log").open("wb")
+    proc = subprocess.Popen(
+        [str(bindir / "uvicorn"), "backend.main:create_app", "--factory", "--host", "127.0.0.1",
+         "--port", str(port)],
+        cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT,
+    )
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(
+                    f"backend exited with {proc.returncode}; see {data / 'server.log'}")
+            try:
+                if httpx.get(f"{base}/api/v1/health", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"backend did not start within 60 s; see {data / 'server.log'}")
+            time.sleep(0.3)
+        yield base
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+        log.close()
+
+
+@pytest.fixture(scope="session")
+def browser():  # type: ignore[no-untyped-def]
+    if not CHROMIUM.exists():
+        pytest.skip(f"{CHROMIUM} not installed (apt-get install chromium)")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+@pytest.fixture()
+def page(browser, server: str):  # type: ignore[no-untyped-def]
+    ctx = browser.new_context(viewport={"width": 1500, "height": 1000}, base_url=server)
+    pg = ctx.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.errors = errors  # type: ignore[attr-defined]
+    try:
+        yield pg
+    finally:
+        ctx.close()
+
+
+@pytest.fixture()
+def screenshot_dir() -> Path | None:
+    """docs/screenshots when SCREENSHOTS=1, else None (no files written)."""
+    if os.environ.get("SCREENSHOTS") != "1":
+        return None
+    d = REPO / "docs" / "screenshots"
+    d.mkdir(parents=True, exist_ok=True)
+    return d

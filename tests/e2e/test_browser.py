@@ -1,0 +1,181 @@
+"""End to end in Chromium: upload the sample run, process, solve two configurations, look at a
+solution and at their comparison; a malformed file shows its error next to the file."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+RUN_FILES = ["run.json", "daq.txt", "calibration.json", "rover1_cp.pos", "rover2_cp.pos",
+             "rover1_pr.pos", "rover2_pr.pos", "truth.csv"]
+
+# JS: number of finite points per named trace of a plotly graph div
+POINTS_JS = """(sel) => {
+  const gd = document.querySelector(sel);
+  if (!gd || !gd.data) return null;
+  const out = {};
+  for (const t of gd.data) {
+    const y = Array.from(t.y || []);
+    out[t.name] = y.filter((v) => typeof v === 'number' && Number.isFinite(v)).length;
+  }
+  return out;
+}"""
+
+
+def _points(page, plot: str) -> dict[str, int]:  # type: ignore[no-untyped-def]
+    sel = f'[data-plot="{plot}"]'
+    page.wait_for_function(f"() => document.querySelector('{sel}')?.data?.length > 0",
+                           timeout=60_000)
+    return page.evaluate(POINTS_JS, sel)  # type: ignore[no-any-return]
+
+
+@pytest.fixture(scope="module")
+def recording_url(browser, server: str, sample_dir: Path) -> str:  # type: ignore[no-untyped-def]
+    """Upload the sample through the upload page and wait until it is processed."""
+    ctx = browser.new_context(base_url=server)
+    page = ctx.new_page()
+    try:
+        page.goto("/#/upload")
+        page.set_input_files("#file-input", [str(sample_dir / f) for f in RUN_FILES
+                                             if (sample_dir / f).exists()])
+        page.wait_for_selector('tr[data-file="daq.txt"]')
+        page.fill("#rec-tags", "sample, e2e")
+        page.click("#upload-submit")
+        page.wait_for_url(re.compile(r".*#/recordings/[0-9a-f]+$"), timeout=120_000)
+        url = page.url
+        # processing done: the solutions section and the sync report appear
+        page.wait_for_selector("#solutions", timeout=300_000)
+        return url
+    finally:
+        ctx.close()
+
+
+def test_list_shows_banner_and_recording(page, recording_url: str) -> None:  # type: ignore[no-untyped-def]
+    page.goto("/#/")
+    banner = page.locator("#banner")
+    banner.wait_for()
+    assert "single-user" in banner.inner_text().lower()
+    page.wait_for_selector("#rec-table table")
+    assert page.locator("#rec-table tbody tr").count() >= 1
+    assert "ready" in page.locator("#rec-table tbody tr").first.inner_text()
+
+
+def test_recording_sync_and_gps_plots(page, recording_url: str) -> None:  # type: ignore[no-untyped-def]
+    page.goto(recording_url)
+    tr = _points(page, "time_reference")
+    assert tr["time reference"] > 1000  # decimated overview of 18 000 samples, pulses kept
+    assert "marker" in tr
+    q = _points(page, "gps_quality_carrier_phase")
+    assert sum(q.values()) > 500  # ~720 epochs of 1 Hz over 12 min, minus outages
+    assert not page.errors  # type: ignore[attr-defined]
+
+
+def _start_two_and_wait(page, recording_url: str) -> list[str]:  # type: ignore[no-untyped-def]
+    page.goto(recording_url)
+    page.wait_for_selector("#configure-form .config-card")
+    page.click('button.preset[data-preset="cp 4 s"]')
+    assert page.locator("#configure-form .config-card").count() == 2
+    page.click("#start-configs")
+    page.wait_for_selector("#configure-form .ok", timeout=30_000)
+    page.wait_for_function(
+        "() => document.querySelectorAll("
+        "'#solutions-table tr[data-status=\"succeeded\"]').length >= 2",
+        timeout=600_000)
+    return page.eval_on_selector_all(
+        '#solutions-table tr[data-status="succeeded"]', "rows => rows.map(r => r.dataset.id)")
+
+
+def test_solution_and_comparison(  # type: ignore[no-untyped-def]
+        page, recording_url: str, screenshot_dir: Path | None) -> None:
+    ids = _start_two_and_wait(page, recording_url)
+    assert len(ids) >= 2
+
+    page.goto(f"/#/solutions/{ids[0]}")
+    traj = _points(page, "trajectory")
+    assert traj["fused (LKF)"] > 1000
+    assert traj["INS"] > 1000
+    assert traj["GPS centre"] > 300
+    heading = _points(page, "heading")
+    assert heading["fused (LKF)"] > 1000 and heading["GPS baseline"] > 300
+    sigma = _points(page, "sigma_position")
+    assert sigma["σ north"] > 1000 and sigma["σ east"] > 1000
+    _points(page, "north")
+    _points(page, "sigma_heading")
+    # zoom one time plot: the others follow, then the window is re-fetched at full detail
+    page.evaluate("""() => document.querySelector('[data-plot="north"]').emit(
+        'plotly_relayout', {'xaxis.range[0]': 300, 'xaxis.range[1]': 400})""")
+    page.wait_for_function("""() => {
+      const r = document.querySelector('[data-plot="heading"]').layout.xaxis.range;
+      return r && Math.abs(r[0] - 300) < 1e-6 && Math.abs(r[1] - 400) < 1e-6;
+    }""", timeout=10_000)
+    # 100 s at 25 Hz = 2500 samples fit under max_points: all of them come back
+    page.wait_for_function("""() => {
+      const gd = document.querySelector('[data-plot="sigma_position"]');
+      const x = gd.data[0].x; return x.length >= 2400 && x[0] >= 299 && x[x.length - 1] <= 401;
+    }""", timeout=30_000)
+    # hovering a time marks the position on the trajectory
+    page.evaluate("""() => document.querySelector('[data-plot="east"]').emit(
+        'plotly_hover', {points: [{x: 350}]})""")
+    page.wait_for_function("""() => {
+      const d = document.querySelector('[data-plot="trajectory"]').data;
+      return d[d.length - 1].x.length === 1;
+    }""", timeout=10_000)
+    if screenshot_dir is not None:
+        page.wait_for_timeout(500)
+        page.screenshot(path=str(screenshot_dir / "solution.png"), full_page=True)
+
+    # compare via the recording page selection
+    page.goto(recording_url)
+    page.wait_for_selector("#solutions-table")
+    for sid in ids[:2]:
+        page.check(f'#solutions-table tr[data-id="{sid}"] input[type="checkbox"]')
+    page.click("#compare-selected")
+    page.wait_for_url(re.compile(r".*#/compare\?ids=.*&baseline=.*"))
+    ct = _points(page, "compare_trajectory")
+    assert sum(1 for k, v in ct.items() if k != "GPS centre" and v > 1000) == 2
+    err = _points(page, "compare_error")
+    assert len([v for v in err.values() if v > 100]) == 2
+    page.wait_for_selector("#metrics-table")
+    # the configurations differ in the update interval only: shown by default
+    cfg = page.locator("#config-table").inner_text()
+    assert "update.every_s" in cfg
+    assert "noise.r_position_m" not in cfg
+    page.check("#config-all")
+    page.wait_for_function("() => document.querySelector('#config-table')"
+                           "?.innerText.includes('noise.r_position_m')")
+    # relative to baseline: the distance plot appears, baseline itself left out
+    page.check("#relative-toggle")
+    dist = _points(page, "distance_to_baseline")
+    assert len(dist) == 1 and next(iter(dist.values())) > 100
+    if screenshot_dir is not None:
+        page.uncheck("#relative-toggle")
+        _points(page, "compare_trajectory")
+        page.wait_for_timeout(500)
+        page.screenshot(path=str(screenshot_dir / "compare.png"), full_page=True)
+    assert not page.errors  # type: ignore[attr-defined]
+
+
+def test_bad_file_shows_its_error(page, server: str, sample_dir: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    lines = (sample_dir / "daq.txt").read_text().splitlines(keepends=True)
+    # drop the last value of the 40th data line: 7 instead of 8 channels
+    data_idx = [i for i, ln in enumerate(lines) if ln.strip() and ln.lstrip()[0] not in "#%"]
+    bad_i = data_idx[39]
+    parts = re.split(r"[\s,;]+", lines[bad_i].strip())
+    lines[bad_i] = " ".join(parts[:-1]) + "\n"
+    bad = tmp_path / "daq.txt"
+    bad.write_text("".join(lines))
+    files = [str(bad)] + [str(sample_dir / f) for f in RUN_FILES
+                          if f not in ("daq.txt", "truth.csv") and (sample_dir / f).exists()]
+    page.goto("/#/upload")
+    page.set_input_files("#file-input", files)
+    page.click("#upload-submit")
+    err = page.locator('tr[data-file="daq.txt"] .error-line')
+    err.wait_for(timeout=60_000)
+    text = err.inner_text()
+    assert f"line {bad_i + 1}" in text
+    assert page.locator("#upload-errors .error-box").count() == 1
+    assert "#/upload" in page.url
