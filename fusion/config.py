@@ -212,8 +212,8 @@ def default_config_dict() -> dict[str, Any]:
     d = FilterConfig().to_dict()
     d["_help"] = {
         "gps_solution": "which DGPS solution aids the filter",
-        "update": "every_s: N seconds; random_sigma_s: random intervals with that mean and "
-        "standard deviation (exponential), seeded; all_epochs: every GPS epoch",
+        "update": "every_s: N seconds; random_sigma_s: random intervals |N(0, sigma^2)| "
+        "rounded up to whole epochs, seeded; all_epochs: every GPS epoch",
         "observations": "position (the paper's CUPT), velocity, heading (two antennas)",
         "outages_gps_sow": "GPS masked in these [start, end] seconds-of-week windows",
         "loop": "closed: corrections fed back into the strapdown; open: INS left free",

@@ -248,22 +248,46 @@ def _circmean(a: FloatArray) -> float:
     return float(np.arctan2(np.nanmean(np.sin(a)), np.nanmean(np.cos(a))))
 
 
-def _initial_state(pre: Preprocessed, tr: GpsTrack) -> tuple[FloatArray, int]:
-    """Align from GPS at the end of the rest phase (position and baseline heading)."""
+@dataclass(frozen=True)
+class Alignment:
+    nav0: FloatArray  # [north, east, v_north, v_east, psi]
+    start_idx: int
+    sd: FloatArray  # (5,) one-sigma uncertainty of nav0
+    source: str
+
+
+def _effective_n(n: int, interval_s: float, corr_s: float = 30.0) -> float:
+    """Independent samples in n epochs of errors correlated over ~corr_s (GPS multipath)."""
+    return max(1.0, n * interval_s / corr_s)
+
+
+def _initial_state(pre: Preprocessed, tr: GpsTrack) -> Alignment:
+    """Align from GPS at the end of the rest phase (position and baseline heading).
+
+    The mean of the last minute of rest epochs at the best quality available; its uncertainty
+    (from the reported sd, allowing for time-correlated GPS errors) enters P0 so that a poor
+    alignment (a pseudorange baseline heading) is not trusted as if it were exact.
+    """
     i0 = pre.imu.rest.end_idx
     t_end = pre.t_gps_s[i0]
     t_begin = pre.t_gps_s[pre.imu.rest.start_idx]
     ok = np.isfinite(tr.p_ned_m[:, 0])
     at_rest = ok & (tr.t_gps_s >= t_begin) & (tr.t_gps_s <= t_end)
-    best_q = tr.q[at_rest].min() if np.any(at_rest) else None
-    if best_q is not None:
+    step = float(np.median(np.diff(tr.t_gps_s))) if tr.t_gps_s.size > 1 else 1.0
+    if np.any(at_rest):
+        best_q = tr.q[at_rest].min()
         sel = at_rest & (tr.q == best_q)
-        # the last 60 s of the rest phase at the best quality available
         sel &= tr.t_gps_s >= max(t_end - 60.0, tr.t_gps_s[sel].min())
-        p = np.mean(tr.p_ned_m[sel, :2], axis=0)
         psi_ok = sel & np.isfinite(tr.psi_rad)
         if np.any(psi_ok):
-            return np.array([p[0], p[1], 0.0, 0.0, _circmean(tr.psi_rad[psi_ok])]), i0
+            p = np.mean(tr.p_ned_m[sel, :2], axis=0)
+            n_eff = _effective_n(int(np.count_nonzero(sel)), step)
+            sd_p = float(np.sqrt(np.nanmean(tr.sd_n_m[sel] ** 2 + tr.sd_e_m[sel] ** 2) / 2
+                                 / n_eff))
+            sd_psi = float(np.sqrt(np.nanmean(tr.sd_psi_rad[psi_ok] ** 2) / n_eff))
+            nav0 = np.array([p[0], p[1], 0.0, 0.0, _circmean(tr.psi_rad[psi_ok])])
+            return Alignment(nav0, i0, np.array([sd_p, sd_p, 0.0, 0.0, sd_psi]),
+                             f"rest phase, {int(np.count_nonzero(sel))} epochs of Q={best_q}")
     # no GPS at rest (or no baseline heading): start at the first epoch with a heading
     after = ok & np.isfinite(tr.psi_rad) & (tr.t_gps_s > t_end)
     if not np.any(after):
@@ -274,7 +298,12 @@ def _initial_state(pre: Preprocessed, tr: GpsTrack) -> tuple[FloatArray, int]:
     v = np.where(np.isfinite(v), v, 0.0)
     dt = pre.t_gps_s[i] - tr.t_gps_s[k]
     p = tr.p_ned_m[k, :2] + v * dt
-    return np.array([p[0], p[1], v[0], v[1], tr.psi_rad[k]]), i
+    sd_p = float(np.hypot(tr.sd_n_m[k], tr.sd_e_m[k]) / np.sqrt(2))
+    sd_v = 2.0 * sd_p / step
+    sd_psi = float(tr.sd_psi_rad[k]) if np.isfinite(tr.sd_psi_rad[k]) else 0.1
+    return Alignment(np.array([p[0], p[1], v[0], v[1], tr.psi_rad[k]]), i,
+                     np.array([sd_p, sd_p, sd_v, sd_v, sd_psi]),
+                     "first GPS epoch with a heading after the rest phase")
 
 
 def _gps_velocity(tr: GpsTrack, method: str) -> FloatArray:
@@ -355,7 +384,8 @@ def solve(
     t = pre.t_gps_s
     n = t.size
     progress("align", 0.05)
-    nav0, i0 = _initial_state(pre, tr)
+    align = _initial_state(pre, tr)
+    nav0, i0 = align.nav0, align.start_idx
     dt = np.empty(n)
     dt[:-1] = np.diff(t)
     dt[-1] = dt[-2] if n > 1 else 0.0
@@ -391,8 +421,9 @@ def solve(
     keep = np.any(np.isfinite(z), axis=1)
     idx, shift, z, R, k_ep = idx[keep], shift[keep], z[keep], R[keep], k_ep[keep]
 
-    P0 = np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
-                   nz.p0_velocity_m_s, nz.p0_heading_rad]) ** 2
+    P0 = np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
+                              nz.p0_velocity_m_s, nz.p0_heading_rad]),
+                    np.nan_to_num(align.sd) if cfg.use_reported_sd else 0.0) ** 2
     qc = np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s,
                    nz.q_velocity_m_s, nz.q_heading_rad]) ** 2
     progress("filter", 0.2)
@@ -463,6 +494,9 @@ def solve(
         "while_driving": True,
         "n_updates": int(k_ep.size),
         "filter_start_t_gps_s": float(t[i0]),
+        "alignment": {"source": align.source, "heading_deg": float(np.degrees(nav0[4]) % 360),
+                      "sd_heading_deg": float(np.degrees(align.sd[4])),
+                      "sd_position_m": float(align.sd[0])},
         "gps_solution": cfg.gps_solution,
         "nis_mean": float(np.nanmean(res.nis)) if res.nis.size else None,
         "fusion_version": __version__,

@@ -15,9 +15,9 @@ def select_update_epochs(
 
     * every N s: the first usable epoch, then each usable epoch at least N s after the last
       one used (1 s and 4 s in the paper);
-    * random (the paper's "randomly (sigma = 4 s)"): intervals drawn from an exponential
-      distribution whose mean and standard deviation are sigma, at least one epoch apart,
-      seeded so a configuration always gives the same updates;
+    * random (the paper's "randomly (sigma = 4 s)"): intervals |N(0, sigma^2)| (half-normal,
+      mean 0.8 sigma), rounded up to the epoch grid and at least one epoch, seeded so a
+      configuration always gives the same updates;
     * all epochs: every usable epoch (for solutions faster than 1 Hz).
     """
     sel = np.zeros(t_gps_s.size, dtype=bool)
@@ -39,7 +39,8 @@ def select_update_epochs(
             if k >= t.size:
                 break
             sel[idx[k]] = True
-            target = t[k] + max(step, float(rng.exponential(schedule.random_sigma_s)))
+            gap = abs(float(rng.normal(0.0, schedule.random_sigma_s)))
+            target = t[k] + max(step, float(np.ceil(gap / step - eps)) * step)
         return sel
     every = float(schedule.every_s or step)
     last = -np.inf

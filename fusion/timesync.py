@@ -468,7 +468,8 @@ def synchronise(
                 "is high), so its start time is unknown", file=file)
         raise ProcessingError(
             f"no marker pulse (high for about {marker_duration_s} s) on the time-reference "
-            f"channel among {len(p0)} pulses; the absolute GPS second cannot be labelled",
+            f"channel among {len(p0)} pulses (was it pressed before or after the recording?); "
+            "the absolute GPS second cannot be labelled",
             file=file)
 
     # --- number the PPS edges and fit the clock -------------------------------------------

@@ -22,6 +22,7 @@ app.conf.update(
     worker_prefetch_multiplier=1,
     task_ignore_result=True,
     broker_connection_retry_on_startup=True,
+    task_default_queue=os.environ.get("CELERY_QUEUE", "fieldrun"),
 )
 
 

@@ -17,11 +17,14 @@ def notify(settings: Settings, job_ids: list[str]) -> None:
     """Local workers poll the database; Celery gets one message per job."""
     if settings.JOB_BACKEND != "celery" or not job_ids:
         return
+    import os
+
     from backend.jobs.celery_app import app
 
+    queue = os.environ.get("CELERY_QUEUE", "fieldrun")
     for job_id in job_ids:
         try:
-            app.send_task("backend.run_job", args=[job_id])
+            app.send_task("backend.run_job", args=[job_id], queue=queue)
         except Exception:  # the job stays queued; `requeue_all` at the next start sends it again
             log.exception("could not send job %s to the broker", job_id)
 

@@ -33,8 +33,10 @@ def test_random_schedule_is_seeded_with_the_requested_spread():
     assert np.array_equal(s1, s2) and not np.array_equal(s1, s3)
     gaps = np.diff(t[s1])
     assert gaps.min() >= 1.0
-    assert 3.5 < gaps.mean() < 5.5
-    assert 3.0 < gaps.std() < 5.0
+    # half-normal of sigma 4 s, rounded up to whole epochs (at least 1): mean ~ 3.7 s
+    assert 3.3 < gaps.mean() < 4.1
+    assert 2.0 < gaps.std() < 3.0
+    assert gaps.max() < 4.0 * 5
 
 
 def test_all_epochs():

@@ -1,0 +1,156 @@
+"""Real job backends: the local worker pool (spawned processes) and Celery over Redis."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from backend_testutil import folder_files
+from fastapi.testclient import TestClient
+
+from backend.config import Settings
+from backend.db import Database
+from backend.jobs.local import LocalWorkerPool
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _wait_final(client: TestClient, job_id: str, timeout_s: float) -> dict:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        job = client.get(f"/api/v1/jobs/{job_id}").json()
+        if job["status"] in ("succeeded", "failed", "cancelled"):
+            return job
+        time.sleep(0.3)
+    raise AssertionError(f"job {job_id} not finished after {timeout_s} s: {job}")
+
+
+def test_local_worker_pool(client: TestClient, settings: Settings, db: Database,
+                           sim_dir: Path) -> None:
+    rec = client.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
+    sols = client.post(f"/api/v1/recordings/{rec['id']}/solutions:batch", json={"configs": [
+        {"name": "a", "config": {"update": {"every_s": 1}}},
+        {"name": "b", "config": {"update": {"every_s": 2}}}]}).json()["items"]
+    pool = LocalWorkerPool(settings, n_workers=2)
+    pool.start()
+    try:
+        pids = pool.pids()
+        assert len(pids) == 2
+        job = _wait_final(client, rec["job"]["id"], 120)
+        assert job["status"] == "succeeded" and job["worker_id"].startswith("local:")
+        workers = set()
+        for s in sols:
+            j = _wait_final(client, s["job"]["id"], 180)
+            assert j["status"] == "succeeded", j["error"]
+            workers.add(j["worker_id"])
+        assert all(int(w.rsplit(":", 1)[1]) in pids for w in workers | {job["worker_id"]})
+        # SSE of a finished job: one final event
+        with client.stream("GET", f"/api/v1/jobs/{sols[0]['job']['id']}/events") as ev:
+            assert '"status": "succeeded"' in "".join(ev.iter_text())
+        assert client.get(f"/api/v1/solutions/{sols[1]['id']}").json()["metrics"] is not None
+    finally:
+        pool.stop()
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+def test_sse_follows_a_running_job(client: TestClient, settings: Settings,
+                                   sim_dir: Path) -> None:
+    rec = client.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
+    pool = LocalWorkerPool(settings, n_workers=1)
+    events: list[str] = []
+
+    def listen() -> None:
+        with client.stream("GET", f"/api/v1/jobs/{rec['job']['id']}/events") as ev:
+            events.extend(ln for ln in ev.iter_lines() if ln.startswith("event:"))
+
+    th = threading.Thread(target=listen)
+    th.start()
+    pool.start()
+    try:
+        th.join(120)
+    finally:
+        pool.stop()
+    assert not th.is_alive()
+    assert events[0] == "event: job" and events[-1] == "event: end"
+
+
+def test_concurrent_requests_sqlite(client: TestClient, settings: Settings, sim_dir: Path) -> None:
+    """Many concurrent writes through the API: no 'database is locked'."""
+    recs = []
+    for i in range(3):
+        files = folder_files(sim_dir) + [("files", ("n.txt", f"{i}".encode()))]
+        recs.append(client.post("/api/v1/recordings", files=files).json())
+    errors: list[str] = []
+
+    def hammer(k: int) -> None:
+        for j in range(15):
+            rec = recs[(k + j) % 3]
+            r = client.patch(f"/api/v1/recordings/{rec['id']}", json={"name": f"n{k}-{j}"})
+            r2 = client.get("/api/v1/recordings?limit=5")
+            if r.status_code != 200 or r2.status_code != 200:
+                errors.append(r.text + r2.text)
+
+    threads = [threading.Thread(target=hammer, args=(k,)) for k in range(6)]
+    pool = LocalWorkerPool(settings, n_workers=2)  # workers write progress at the same time
+    pool.start()
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(120)
+    finally:
+        pool.stop()
+    assert errors == []
+
+
+@pytest.mark.redis
+def test_celery_worker_completes_job(settings: Settings, db: Database, db_url: str,
+                                     sim_dir: Path, tmp_path: Path) -> None:
+    redis_url = os.environ.get("REDIS_URL")
+    if not redis_url:
+        pytest.skip("REDIS_URL not set: Celery/Redis test skipped "
+                    "(set REDIS_URL=redis://127.0.0.1:6379/0)")
+    import redis
+
+    try:
+        redis.Redis.from_url(redis_url, socket_timeout=2).ping()
+    except redis.RedisError as exc:
+        pytest.skip(f"Redis at {redis_url} not reachable ({exc}): test skipped")
+    from backend.main import create_app
+
+    # a queue name of our own, so parallel runs do not steal each other's tasks
+    queue = f"test-{os.getpid()}-{int(time.time())}"
+    cset = settings.model_copy(update={"JOB_BACKEND": "celery", "REDIS_URL": redis_url})
+    env = {**os.environ, "DATABASE_URL": db_url, "DATA_DIR": str(settings.DATA_DIR),
+           "JOB_BACKEND": "celery", "REDIS_URL": redis_url, "CELERY_QUEUE": queue,
+           "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+    log = open(tmp_path / "celery.log", "w")  # noqa: SIM115
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "celery", "-A", "backend.jobs.celery_app", "worker",
+         "--pool=solo", "--concurrency=1", "-Q", queue, "--without-gossip", "--without-mingle",
+         "--loglevel=INFO"], cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        os.environ["CELERY_QUEUE"] = queue
+        with TestClient(create_app(cset, db)) as c:
+            rec = c.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
+            job = _wait_final(c, rec["job"]["id"], 180)
+            assert job["status"] == "succeeded", (job, (tmp_path / "celery.log").read_text())
+            assert job["worker_id"].startswith("celery:")
+            assert c.get(f"/api/v1/recordings/{rec['id']}").json()["status"] == "ready"
+    finally:
+        os.environ.pop("CELERY_QUEUE", None)
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(10)
+        log.close()
