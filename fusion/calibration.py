@@ -192,7 +192,7 @@ class CalibratedImu:
     f_b_m_s2: FloatArray  # (n,3)
     omega_b_deg_s: FloatArray  # (n,3) body rates incl. earth rate (x/y NaN if not recorded)
     omega_z_nav_rad_s: FloatArray  # (n,) gyro z minus the rest mean: turn rate w.r.t. NED
-    temperature_degC: FloatArray
+    temperature_degC: FloatArray  # noqa: N815 (unit suffix)
     rest: RestPhase
     report: dict[str, object]
 
@@ -257,11 +257,11 @@ def calibrate_imu(
 
     acc_report = {}
     for i, ax in enumerate(AXES):
-        c = cal.accelerometer[ax]
+        ca = cal.accelerometer[ax]
         acc_report[ax] = {
-            "k0_file_V": c.k0_V,
+            "k0_file_V": ca.k0_V,
             "k0_turn_on_V": float(k0_acc[i]),
-            "bias_vs_file_mg": float((k0_acc[i] - c.k0_V) / c.k1_V_per_g * 1000.0),
+            "bias_vs_file_mg": float((k0_acc[i] - ca.k0_V) / ca.k1_V_per_g * 1000.0),
             "rest_residual_std_mg": float(np.std(f_g[sl, i] - f_rest[:, i]) * 1000.0),
         }
     report: dict[str, object] = {

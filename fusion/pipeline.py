@@ -85,7 +85,9 @@ class Recording:
     display_names: dict[str, str] = field(default_factory=dict)
 
 
-def _named(run_dir: Path, name: str, display_names: dict[str, str], field_: str) -> tuple[Path, str]:
+def _named(
+    run_dir: Path, name: str, display_names: dict[str, str], field_: str
+) -> tuple[Path, str]:
     check_relative_name(name, source="run.json", field_name=field_)
     p = run_dir / name
     if not p.is_file():
@@ -151,7 +153,7 @@ def _track_series(tr: GpsTrack) -> dict[str, FloatArray]:
     if tr.ant2_ned_m is not None:
         out["ant2_north_m"] = tr.ant2_ned_m[:, 0]
         out["ant2_east_m"] = tr.ant2_ned_m[:, 1]
-    if tr.baseline_error_m is not None:
+    if tr.baseline_error_m is not None and tr.baseline_length_m is not None:
         out["baseline_length_m"] = tr.baseline_length_m
         out["baseline_error_m"] = tr.baseline_error_m
     return out
@@ -181,7 +183,8 @@ def preprocess(rec: Recording, progress: Progress | None = None) -> Preprocessed
     for kind, ants in rec.gps.items():
         if "antenna_2" in ants:
             tr = two_antenna_track(ants["antenna_1"], ants["antenna_2"], run.base_llh,
-                                   run.antenna_baseline_m, run.antenna_1_to_2_azimuth_in_body_deg)
+                                   float(run.antenna_baseline_m or 0.0),
+                                   run.antenna_1_to_2_azimuth_in_body_deg)
         else:
             tr = single_antenna_track(ants["antenna_1"], run.base_llh)
         t0, t1 = t_gps_s[0], t_gps_s[-1]
@@ -467,10 +470,9 @@ def solve(
         "used": used,
     }
     nan_ep = np.full(tr.t_gps_s.size, np.nan)
-    for j, key in ((1, "ant1"), (2, "ant2")):
-        a = tr.ant1_ned_m if j == 1 else tr.ant2_ned_m
-        gps[f"{key}_north_m"] = a[:, 0] if a is not None else nan_ep
-        gps[f"{key}_east_m"] = a[:, 1] if a is not None else nan_ep
+    for key, ant in (("ant1", tr.ant1_ned_m), ("ant2", tr.ant2_ned_m)):
+        gps[f"{key}_north_m"] = ant[:, 0] if ant is not None else nan_ep
+        gps[f"{key}_east_m"] = ant[:, 1] if ant is not None else nan_ep
     gps["baseline_error_m"] = tr.baseline_error_m if tr.baseline_error_m is not None else nan_ep
 
     names = ("north_m", "east_m", "v_north_m_s", "v_east_m_s", "heading_deg")
@@ -485,10 +487,14 @@ def solve(
     speed_ref = np.hypot(ref[:, 2], ref[:, 3])
     driving = speed_ref > 1.0
     after = np.arange(n) >= i0
+    # outages scored: the configured ones and the aiding solution's own gaps while filtering
+    natural = [(a, b) for a, b in tr.outages() if b > t[i0] and a < t[-1]]
     metrics = error_metrics(
         fused=fused, ins=ins, ref=ref, ref_psi=ref_psi, mask=driving & after,
-        t_gps_s=t, outages=outages,
+        t_gps_s=t, outages=outages + natural,
     )
+    for j, o in enumerate(metrics["outages"]):
+        o["kind"] = "configured" if j < len(outages) else "gps_gap"
     metrics.update({
         "reference": ref_kind,
         "while_driving": True,

@@ -22,6 +22,7 @@ def notify(settings: Settings, job_ids: list[str]) -> None:
     from backend.jobs.celery_app import app
 
     queue = os.environ.get("CELERY_QUEUE", "fieldrun")
+    app.conf.broker_url = settings.REDIS_URL
     for job_id in job_ids:
         try:
             app.send_task("backend.run_job", args=[job_id], queue=queue)

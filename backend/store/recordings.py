@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import shutil
+from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session, selectinload
 
 from backend import blobs
@@ -15,7 +16,7 @@ from backend.models import Job, JobStatus, Recording, RecordingFile, Solution
 from backend.schemas import Page, RecordingPublic, RecordingUpdate
 from backend.store.convert import recording_public
 
-SORTS = {
+SORTS: dict[str, tuple[Any, ...]] = {
     "created_at": (Recording.created_at.asc(),),
     "-created_at": (Recording.created_at.desc(),),
     "name": (Recording.name.asc(),),
@@ -95,7 +96,7 @@ def delete(db: Database, settings: Settings, rec_id: str) -> None:
         shas = {f.sha256 for f in r.files}
         sol_ids = list(s.scalars(select(Solution.id).where(Solution.recording_id == rec_id)))
         # running jobs see their rows vanish (JobLostError) and stop at the next progress report
-        s.execute(Job.__table__.update().where(Job.recording_id == rec_id,
+        s.execute(update(Job).where(Job.recording_id == rec_id,
                                                Job.status == JobStatus.running)
                   .values(cancel_requested=True))
         s.delete(r)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import shutil
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from backend.config import Settings
@@ -86,7 +86,7 @@ def list_(db: Database, limit: int, offset: int, sort: str, recording_id: str | 
 def delete(db: Database, settings: Settings, sol_id: str) -> None:
     with db.session() as s:
         sol = _get(s, sol_id)
-        s.execute(Job.__table__.update().where(Job.solution_id == sol_id,
+        s.execute(update(Job).where(Job.solution_id == sol_id,
                                                Job.status == JobStatus.running)
                   .values(cancel_requested=True))
         s.delete(sol)

@@ -67,3 +67,21 @@ def test_openapi_documents_responses(client: TestClient) -> None:
     assert {"200", "201", "413", "422"} <= set(up["responses"])
     assert "multipart/form-data" in up["requestBody"]["content"]
     assert "ErrorEnvelope" in spec["components"]["schemas"]
+
+
+def test_static_frontend(settings, db, tmp_path) -> None:
+    from backend.main import create_app
+
+    dist = tmp_path / "dist"
+    (dist / "assets").mkdir(parents=True)
+    (dist / "index.html").write_text("<html>app</html>")
+    (dist / "assets" / "app.js").write_text("console.log(1)")
+    app = create_app(settings.model_copy(update={"FRONTEND_DIST": dist}), db)
+    with TestClient(app) as c:
+        assert c.get("/").text == "<html>app</html>"
+        assert c.get("/recordings/abc").text == "<html>app</html>"  # client-side route
+        assert c.get("/assets/app.js").text == "console.log(1)"
+        r = c.get("/api/v1/nothing-here")
+        assert r.status_code == 404 and r.json()["error"]["code"] == "not_found"
+        assert c.get("/api/v1/health").json()["status"] == "ok"
+        assert c.get("/../../etc/passwd").text == "<html>app</html>"

@@ -189,3 +189,49 @@ def test_cancel_retry_and_events(client: TestClient, db: Database, settings: Set
     jobs = client.get("/api/v1/jobs", params={"recording_id": rec["id"]}).json()
     assert jobs["total"] == 2
     assert client.post(f"/api/v1/jobs/{new['id']}/retry").status_code == 409
+
+
+def test_job_timeout_is_recorded(client: TestClient, db: Database, settings: Settings,
+                                 sim_dir: Path) -> None:
+    rec = client.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
+    quick = settings.model_copy(update={"JOB_TIMEOUT_S": 1e-6})
+    from sqlalchemy import update
+
+    from backend.models import Job
+
+    with db.session() as s:
+        s.execute(update(Job).where(Job.id == rec["job"]["id"]).values(timeout_s=None))
+    assert execute(db, quick, rec["job"]["id"]) == "failed"
+    job = client.get(f"/api/v1/jobs/{rec['job']['id']}").json()
+    assert job["error"]["code"] == "timeout" and job["finished_at"] is not None
+    r = client.get(f"/api/v1/recordings/{rec['id']}").json()
+    assert r["status"] == "failed" and r["error"]["code"] == "timeout"
+
+
+def test_processing_error_recorded_on_job(client: TestClient, db: Database,
+                                          settings: Settings, sim_dir: Path) -> None:
+    """A run whose time-reference channel is flat has no PPS: the job fails naming the DAQ."""
+    import json
+
+    run = json.loads((sim_dir / "run.json").read_text())
+    if run["daq_encoding"] != "text":
+        pytest.skip("simulated DAQ is binary")
+    files = []
+    for field, (name, content) in folder_files(sim_dir):
+        if name == run["daq_file"]:
+            out = []
+            for ln in content.decode().splitlines():
+                if ln and ln[0] not in "#%":
+                    vals = ln.split()
+                    vals[run["daq_channels"].index("time_reference")] = "0.0"
+                    ln = " ".join(vals)
+                out.append(ln)
+            content = ("\n".join(out) + "\n").encode()
+        files.append((field, (name, content)))
+    rec = client.post("/api/v1/recordings", files=files).json()
+    assert execute(db, settings, rec["job"]["id"]) == "failed"
+    r = client.get(f"/api/v1/recordings/{rec['id']}").json()
+    assert r["status"] == "failed" and r["error"]["code"] == "processing_error"
+    assert r["error"]["details"][0]["file"] == run["daq_file"]
+    r = client.post(f"/api/v1/recordings/{rec['id']}/solutions", json={})
+    assert r.status_code == 409

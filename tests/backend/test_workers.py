@@ -82,8 +82,9 @@ def test_sse_follows_a_running_job(client: TestClient, settings: Settings,
     assert events[0] == "event: job" and events[-1] == "event: end"
 
 
-def test_concurrent_requests_sqlite(client: TestClient, settings: Settings, sim_dir: Path) -> None:
-    """Many concurrent writes through the API: no 'database is locked'."""
+def test_concurrent_requests(client: TestClient, settings: Settings, sim_dir: Path) -> None:
+    """Concurrent writes through the API while workers write progress: no 'database is
+    locked' on SQLite (BEGIN IMMEDIATE + busy_timeout), no serialization errors on PostgreSQL."""
     recs = []
     for i in range(3):
         files = folder_files(sim_dir) + [("files", ("n.txt", f"{i}".encode()))]
