@@ -10,6 +10,7 @@ A configuration is a JSON object. Every key is optional; unknown keys are refuse
       "loop": "closed" | "open",
       "velocity_method": "central" | "spline" | "backward",
       "use_reported_sd": true,
+      "smoother": false,
       "noise": {q_position_m, q_velocity_m_s, q_heading_rad,      (section V: Q0 "sigmas")
                 r_position_m, r_velocity_m_s, r_heading_rad,      (R_k)
                 p0_position_m, p0_velocity_m_s, p0_heading_rad}   (P0^-)
@@ -81,6 +82,7 @@ class FilterConfig:
     loop: str = "closed"
     velocity_method: str = "central"
     use_reported_sd: bool = True
+    smoother: bool = False
     noise: NoiseConfig = field(default_factory=NoiseConfig)
 
     def to_dict(self) -> dict[str, Any]:
@@ -92,6 +94,7 @@ class FilterConfig:
             "loop": self.loop,
             "velocity_method": self.velocity_method,
             "use_reported_sd": self.use_reported_sd,
+            "smoother": self.smoother,
             "noise": asdict(self.noise),
         }
 
@@ -190,10 +193,11 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
         if doc["velocity_method"] not in ("central", "spline", "backward"):
             raise ConfigError("velocity_method", "must be 'central', 'spline' or 'backward'")
         kw["velocity_method"] = doc["velocity_method"]
-    if "use_reported_sd" in doc:
-        if not isinstance(doc["use_reported_sd"], bool):
-            raise ConfigError("use_reported_sd", "must be true or false")
-        kw["use_reported_sd"] = doc["use_reported_sd"]
+    for key in ("use_reported_sd", "smoother"):
+        if key in doc:
+            if not isinstance(doc[key], bool):
+                raise ConfigError(key, f"must be true or false, got {doc[key]!r}")
+            kw[key] = doc[key]
     if "noise" in doc:
         nd = doc["noise"]
         if not isinstance(nd, dict):
@@ -220,6 +224,7 @@ def default_config_dict() -> dict[str, Any]:
         "velocity_method": "GPS velocity: central differences, spline derivative, or eq. (6) "
         "backward differences",
         "use_reported_sd": "R = max(configured sigma, the solution's reported sd)^2",
+        "smoother": "Rauch-Tung-Striebel smoothing after the forward filter (post-processing)",
         **{f"noise.{k}": v for k, v in NOISE_HELP.items()},
     }
     return d

@@ -75,3 +75,65 @@ def error_metrics(
         })
     out["outages"] = outs
     return out
+
+
+def nis_diagnostics(nis: FloatArray, dof: FloatArray) -> dict[str, Any]:
+    """NIS against its chi-square distribution: mean/dof and the fraction outside 95 % bounds."""
+    from scipy.stats import chi2
+
+    ok = np.isfinite(nis) & (dof > 0)
+    if not np.any(ok):
+        return {"n": 0}
+    v, d = nis[ok], dof[ok]
+    lo, hi = chi2.ppf(0.025, d), chi2.ppf(0.975, d)
+    return {
+        "n": int(v.size),
+        "mean_nis": float(np.mean(v)),
+        "mean_dof": float(np.mean(d)),
+        "mean_nis_over_dof": float(np.mean(v) / np.mean(d)),
+        "fraction_outside_95": float(np.mean((v < lo) | (v > hi))),
+        "expected_fraction_outside": 0.05,
+    }
+
+
+def whiteness(normalised: FloatArray, max_lag: int = 5) -> dict[str, Any]:
+    """Autocorrelation of a normalised innovation sequence at lags 1..max_lag.
+
+    A white sequence has |r_k| < 1.96 / sqrt(N) for 95 % of the lags.
+    """
+    x = normalised[np.isfinite(normalised)]
+    n = x.size
+    if n < max_lag + 3:
+        return {"n": int(n)}
+    x = x - x.mean()
+    den = float(np.dot(x, x)) or 1.0
+    r = [float(np.dot(x[:-k], x[k:]) / den) for k in range(1, max_lag + 1)]
+    bound = 1.96 / np.sqrt(n)
+    return {
+        "n": int(n),
+        "autocorrelation": r,
+        "bound_95": float(bound),
+        "white": bool(np.mean(np.abs(r) < bound) >= 0.8),
+    }
+
+
+def sigma_honesty(err: FloatArray, sd: FloatArray, mask: npt.NDArray[np.bool_]) -> dict[str, Any]:
+    """Fraction of samples whose error lies within 1, 2, 3 of the filter's own sigma.
+
+    ``err`` and ``sd`` are (n, k) per component (north, east); a Gaussian and honest filter
+    gives 68.3 %, 95.4 %, 99.7 %.
+    """
+    m = mask[:, None] & np.isfinite(err) & np.isfinite(sd) & (sd > 0)
+    z = np.abs(err[m] / sd[m])
+    if z.size == 0:
+        return {"n": 0}
+    return {
+        "n": int(z.size),
+        "within_1_sigma": float(np.mean(z <= 1.0)),
+        "within_2_sigma": float(np.mean(z <= 2.0)),
+        "within_3_sigma": float(np.mean(z <= 3.0)),
+        "expected": [0.683, 0.954, 0.997],
+        "nees_position_mean": float(np.mean(np.sum(np.where(m, (err / sd) ** 2, 0.0), axis=1)
+                                            [np.all(m, axis=1)])) if np.any(np.all(m, axis=1))
+        else None,
+    }

@@ -47,8 +47,9 @@ from fusion.io import (
 from fusion.io.run import check_relative_name
 from fusion.io.truth import Truth, read_truth_csv
 from fusion.kalman import LkfResult, run_lkf
-from fusion.metrics import error_metrics, wrap_pi
+from fusion.metrics import error_metrics, nis_diagnostics, sigma_honesty, whiteness, wrap_pi
 from fusion.schedule import select_update_epochs
+from fusion.smoother import rts_smooth
 from fusion.strapdown import integrate
 from fusion.timebase import t_gps_s_to_week_sow, week_sow_to_t_gps_s
 from fusion.timesync import ClockSync, synchronise
@@ -371,6 +372,39 @@ def _reference(pre: Preprocessed, truth: Truth | None) -> tuple[str, FloatArray,
     return "carrier_phase", ref, psi
 
 
+@dataclass
+class FilterOutput:
+    """What any filter engine hands back to ``solve`` (rows = IMU samples / GPS updates)."""
+
+    nav: FloatArray  # (n,5) forward estimate
+    P_diag: FloatArray  # (n,5)
+    innov: FloatArray  # (m,5)
+    S_diag: FloatArray  # (m,5)
+    nis: FloatArray  # (m,)
+    nav_smoothed: FloatArray | None = None
+    P_smoothed_diag: FloatArray | None = None
+    lkf: LkfResult | None = None
+    extra_series: dict[str, FloatArray] = field(default_factory=dict)
+    extra_metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def _run_filter(cfg: FilterConfig, nav0: FloatArray, i0: int, f_b: FloatArray,
+                omega: FloatArray, dt: FloatArray, P0: FloatArray, qc: FloatArray,
+                idx: npt.NDArray[np.int64], shift: FloatArray, z: FloatArray,
+                R: FloatArray) -> FilterOutput:
+    """The paper's 5-state LKF (section V), optionally followed by RTS smoothing."""
+    res = run_lkf(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
+                  closed_loop=(cfg.loop == "closed"), store_smoother=cfg.smoother)
+    out = FilterOutput(nav=res.nav, P_diag=res.P_diag, innov=res.innov, S_diag=res.S_diag,
+                       nis=res.nis, lkf=res)
+    if cfg.smoother:
+        sm = rts_smooth(res)
+        out.nav_smoothed, out.P_smoothed_diag = sm.nav, sm.P_diag
+        # the stored priors are large; keep the result light for callers
+        res.P_prior = res.P_post = res.Phi = None
+    return out
+
+
 def solve(
     pre: Preprocessed,
     cfg: FilterConfig,
@@ -430,17 +464,20 @@ def solve(
     qc = np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s,
                    nz.q_velocity_m_s, nz.q_heading_rad]) ** 2
     progress("filter", 0.2)
-    res = run_lkf(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
-                  closed_loop=(cfg.loop == "closed"))
+    out = _run_filter(cfg, nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R)
     progress("ins", 0.7)
     ins = integrate(nav0, f_b, omega, dt, start=i0)
 
     progress("metrics", 0.8)
     ref_kind, ref, ref_psi = _reference(pre, truth)
-    fused = res.nav
-    sd = np.sqrt(np.maximum(res.P_diag, 0.0))
+    best = out.nav_smoothed if out.nav_smoothed is not None else out.nav
+    best_P = out.P_smoothed_diag if out.P_smoothed_diag is not None else out.P_diag
+    sd = np.sqrt(np.maximum(best_P, 0.0))
     series: dict[str, FloatArray] = {"t_gps_s": t}
-    for prefix, nav in (("ins", ins), ("fused", fused)):
+    navs = [("ins", ins), ("fused", best)]
+    if out.nav_smoothed is not None:
+        navs.append(("forward", out.nav))
+    for prefix, nav in navs:
         series[f"{prefix}_north_m"] = nav[:, 0]
         series[f"{prefix}_east_m"] = nav[:, 1]
         series[f"{prefix}_v_north_m_s"] = nav[:, 2]
@@ -451,13 +488,21 @@ def solve(
     series["sd_v_north_m_s"] = sd[:, 2]
     series["sd_v_east_m_s"] = sd[:, 3]
     series["sd_heading_deg"] = np.degrees(sd[:, 4])
+    if out.nav_smoothed is not None:
+        sd_f = np.sqrt(np.maximum(out.P_diag, 0.0))
+        series["forward_sd_north_m"] = sd_f[:, 0]
+        series["forward_sd_east_m"] = sd_f[:, 1]
+        series["forward_minus_smoothed_m"] = np.hypot(out.nav[:, 0] - best[:, 0],
+                                                      out.nav[:, 1] - best[:, 1])
+    for key, col in out.extra_series.items():
+        series[key] = col
     series["ref_north_m"] = ref[:, 0]
     series["ref_east_m"] = ref[:, 1]
     series["ref_heading_deg"] = np.degrees(ref_psi) % 360.0
-    series["err_north_m"] = fused[:, 0] - ref[:, 0]
-    series["err_east_m"] = fused[:, 1] - ref[:, 1]
+    series["err_north_m"] = best[:, 0] - ref[:, 0]
+    series["err_east_m"] = best[:, 1] - ref[:, 1]
     series["err_horizontal_m"] = np.hypot(series["err_north_m"], series["err_east_m"])
-    series["err_heading_deg"] = np.degrees(wrap_pi(fused[:, 4] - ref_psi))
+    series["err_heading_deg"] = np.degrees(wrap_pi(best[:, 4] - ref_psi))
 
     used = np.zeros(tr.t_gps_s.size)
     used[k_ep] = 1.0
@@ -479,9 +524,9 @@ def solve(
     innov: dict[str, FloatArray] = {"t_gps_s": tr.t_gps_s[k_ep]}
     for j, nm in enumerate(names):
         scale = np.degrees(1.0) if j == 4 else 1.0
-        innov[f"innov_{nm}"] = res.innov[:, j] * scale
-        innov[f"sd_innov_{nm}"] = np.sqrt(res.S_diag[:, j]) * scale
-    innov["nis"] = res.nis
+        innov[f"innov_{nm}"] = out.innov[:, j] * scale
+        innov[f"sd_innov_{nm}"] = np.sqrt(out.S_diag[:, j]) * scale
+    innov["nis"] = out.nis
     innov["dof"] = np.sum(np.isfinite(z), axis=1).astype(np.float64)
 
     speed_ref = np.hypot(ref[:, 2], ref[:, 3])
@@ -489,12 +534,27 @@ def solve(
     after = np.arange(n) >= i0
     # outages scored: the configured ones and the aiding solution's own gaps while filtering
     natural = [(a, b) for a, b in tr.outages() if b > t[i0] and a < t[-1]]
-    metrics = error_metrics(
-        fused=fused, ins=ins, ref=ref, ref_psi=ref_psi, mask=driving & after,
-        t_gps_s=t, outages=outages + natural,
-    )
+    scored = driving & after
+    all_outages = outages + natural
+    metrics = error_metrics(fused=best, ins=ins, ref=ref, ref_psi=ref_psi, mask=scored,
+                            t_gps_s=t, outages=all_outages)
     for j, o in enumerate(metrics["outages"]):
         o["kind"] = "configured" if j < len(outages) else "gps_gap"
+    if out.nav_smoothed is not None:
+        metrics["estimate"] = "smoothed"
+        metrics["forward"] = error_metrics(fused=out.nav, ins=ins, ref=ref, ref_psi=ref_psi,
+                                           mask=scored, t_gps_s=t, outages=all_outages)
+    else:
+        metrics["estimate"] = "forward"
+    err_ne = np.column_stack([series["err_north_m"], series["err_east_m"]])
+    metrics["diagnostics"] = {
+        "nis": nis_diagnostics(out.nis, innov["dof"]),
+        "whiteness_north": whiteness(innov["innov_north_m"] / innov["sd_innov_north_m"]),
+        "whiteness_east": whiteness(innov["innov_east_m"] / innov["sd_innov_east_m"]),
+        "sigma_honesty": sigma_honesty(err_ne, sd[:, :2], scored),
+        "reference": ref_kind,
+    }
+    metrics.update(out.extra_metrics)
     metrics.update({
         "reference": ref_kind,
         "while_driving": True,
@@ -504,7 +564,7 @@ def solve(
                       "sd_heading_deg": float(np.degrees(align.sd[4])),
                       "sd_position_m": float(align.sd[0])},
         "gps_solution": cfg.gps_solution,
-        "nis_mean": float(np.nanmean(res.nis)) if res.nis.size else None,
+        "nis_mean": float(np.nanmean(out.nis)) if np.any(np.isfinite(out.nis)) else None,
         "fusion_version": __version__,
     })
     if ref_kind == "carrier_phase":
@@ -512,7 +572,7 @@ def solve(
                            "which is also the aiding when gps_solution is carrier_phase")
     progress("done", 1.0)
     return Solution(config=cfg.to_dict(), series=series, gps=gps, innovations=innov,
-                    metrics=metrics, lkf=res)
+                    metrics=metrics, lkf=out.lkf)
 
 
 def trajectory_columns(sol: Solution, which: str = "fused") -> dict[str, npt.NDArray[Any]]:

@@ -217,7 +217,7 @@ def estimate_time_offset(
     ref = course.rate_rad_s[use]
     t_ep = course.t_gps_s[use]
     n_steps = int(round(max_lag_s / step_s))
-    lags = np.arange(-n_steps, n_steps + 1) * step_s
+    lags: FloatArray = np.arange(-n_steps, n_steps + 1, dtype=np.float64) * step_s
     tau, rho, curv, corr = _peak(t_imu, heading, lo, hi, ref, lags)
 
     # gain and residuals at the peak
@@ -243,7 +243,8 @@ def estimate_time_offset(
     boot: list[float] = []
     if ids.size >= 3 and n_bootstrap > 0:
         rng = np.random.default_rng(seed)
-        fine = np.arange(-6, 7) * step_s  # refine around the global peak: it is unimodal there
+        # refine around the global peak: the correlation is unimodal there
+        fine: FloatArray = np.arange(-6, 7, dtype=np.float64) * step_s
         for _ in range(n_bootstrap):
             pick = np.concatenate([members[j] for j in rng.integers(0, ids.size, ids.size)])
             x, _, _, _ = _peak(t_imu, heading, lo[pick], hi[pick], ref[pick], tau + fine)

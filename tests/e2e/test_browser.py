@@ -48,7 +48,9 @@ def recording_url(browser, server: str, sample_dir: Path) -> str:  # type: ignor
         page.wait_for_url(re.compile(r".*#/recordings/[0-9a-f]+$"), timeout=120_000)
         url = page.url
         # processing done: the solutions section and the sync report appear
-        page.wait_for_selector("#solutions", timeout=300_000)
+        page.wait_for_selector("#solutions, #rec-status .error-box", timeout=300_000)
+        if page.locator("#rec-status .error-box").count():
+            pytest.fail("processing failed: " + page.locator("#rec-status").inner_text())
         return url
     finally:
         ctx.close()
