@@ -134,8 +134,8 @@ def velocity_spline(
 ) -> F64:
     """Derivative of a cubic smoothing spline of each coordinate (scipy make_smoothing_spline).
 
-    ``smoothing`` is the spline's lambda (None: chosen by generalised cross-validation per
-    segment and coordinate); ``sd_m`` (scalar or per epoch) weights the epochs by 1/sd^2.
+    ``smoothing`` is the spline's lambda (None: chosen by cross-validation per segment and
+    coordinate, see ``_cv_lambda``); ``sd_m`` (scalar or per epoch) weights the epochs by 1/sd^2.
     Segments are split at gaps (default 1.5 x the nominal interval); segments shorter than
     ``min_points`` get central differences.
     """
@@ -153,9 +153,44 @@ def velocity_spline(
         w = None if w_all is None else w_all[s] / np.mean(w_all[s])
         x = ts - ts[0]  # well-conditioned abscissa
         for c in range(ps.shape[1]):
-            spl = make_smoothing_spline(x, ps[:, c], w=w, lam=smoothing)
+            lam = smoothing if smoothing is not None else _cv_lambda(x, ps[:, c], w)
+            spl = make_smoothing_spline(x, ps[:, c], w=w, lam=lam)
             v[s, c] = spl.derivative()(x)
     return v
+
+
+_CV_CHUNK = 240
+_CV_LAMBDAS = np.logspace(-4.0, 3.0, 8)
+
+
+def _cv_lambda(x: F64, y: F64, w: F64 | None, folds: int = 3) -> float | None:
+    """Smoothing lambda by k-fold cross-validation on a chunk of the segment.
+
+    scipy's own GCV (``lam=None``) does O(n) Python work per trial lambda, seconds for a
+    1-hour 1 Hz session. Here a chunk of ``_CV_CHUNK`` epochs from the middle of the segment
+    leaves every ``folds``-th epoch out in turn, and the lambda of least held-out error on a
+    log grid is used for the whole segment.
+    """
+    n = x.size
+    if n < 8 * folds:
+        return None  # short segment: scipy's GCV on the whole of it is cheap
+    starts = [0] if n <= _CV_CHUNK else [(n - _CV_CHUNK) // 2]
+    best = []
+    for a in starts:
+        sl = slice(a, min(a + _CV_CHUNK, n))
+        xc, yc = x[sl] - x[a], y[sl]
+        wc = np.ones(xc.size) if w is None else w[sl]
+        err = np.zeros(_CV_LAMBDAS.size)
+        for f in range(folds):
+            test = np.zeros(xc.size, dtype=bool)
+            test[f::folds] = True
+            test[0] = test[-1] = False  # keep the ends: no extrapolation
+            train = ~test
+            for k, lam in enumerate(_CV_LAMBDAS):
+                spl = make_smoothing_spline(xc[train], yc[train], w=wc[train], lam=float(lam))
+                err[k] += float(np.sum(wc[test] * (spl(xc[test]) - yc[test]) ** 2))
+        best.append(float(_CV_LAMBDAS[int(np.argmin(err))]))
+    return float(np.median(best))
 
 
 def _velocity(method: VelocityMethod, t: F64, p: F64, sd_m: F64 | None) -> F64 | None:

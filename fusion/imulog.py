@@ -62,6 +62,7 @@ FloatArray = npt.NDArray[np.float64]
 G_M_S2 = 9.80665
 
 __all__ = [
+    "DRIVE_0708_MOUNTING_RPY_DEG",
     "ImuLogSpec",
     "TickSync",
     "calibrate_imu_log",

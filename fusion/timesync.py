@@ -206,6 +206,10 @@ def detect_pulses(
     )
 
 
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
 @dataclass(frozen=True)
 class ClockSync:
     """DAQ sample index -> GPS time: t_gps_s(n) = t0_gps_s + n / rate_hz."""
@@ -230,16 +234,35 @@ class ClockSync:
     n_pulses_ignored: int = 0
     n_edges_on_rise: int = 0
     n_phase_wraps: int = 0
+    # 1-sigma uncertainties of t0_gps_s and clock_ppm (posterior spread, see _pulse_fit)
+    t0_sigma_s: float = float("nan")
+    clock_ppm_sigma: float = float("nan")
+    pps_width_s: float = float("nan")  # fitted PPS pulse width (prior: 0.1 s +- tolerance)
+    fall_model: str = "sharp"  # "sharp" or "first-order" (analog tail after the fall)
+    fall_tau_s: float = float("nan")
+    n_edges_on_fall: int = 0  # PPS falls whose first low sample reads an intermediate level
+    n_fall_wraps: int = 0  # how often the fall phase crossed a sample over the run
 
     @property
     def timing_note(self) -> str | None:
-        """A warning when the PPS edges hold little sub-sample information."""
-        if self.edge_model == "first-order" and self.n_edges_on_rise == 0:
-            return ("no PPS edge sample fell on the analog rise: the edge phase is known only "
-                    "to an interval, time errors up to about half a sample are possible")
-        if self.edge_model == "first-order" and self.n_phase_wraps < 2:
-            return ("the PPS edge phase wrapped fewer than twice over the run: the clock rate "
-                    "rests on the assumed rise time of the edges")
+        """A warning when the channel fixes the DAQ time to worse than 1 ms (2 sigma) or the
+        clock rate to worse than 5 ppm (2 sigma), with the reason."""
+        if self.edge_model != "first-order":
+            return None
+        sig_ms = self.t0_sigma_s * 1e3
+        sig_ppm = self.clock_ppm_sigma
+        bad_t = not (sig_ms <= 0.5)
+        bad_r = not (sig_ppm <= 2.5)
+        spread = f"t0 +- {sig_ms:.2f} ms, clock +- {sig_ppm:.1f} ppm (1 sigma)"
+        if self.n_edges_on_rise == 0 and self.n_edges_on_fall == 0 and (bad_t or bad_r):
+            return ("no PPS edge sample fell on the analog rise (or fall): the edge phase is "
+                    "known only to an interval cut out by the brackets of the rises and falls; "
+                    + spread)
+        if bad_t or bad_r:
+            why = ("the edge phase crossed a sample fewer than twice (rises and falls "
+                   f"together: {self.n_phase_wraps + self.n_fall_wraps}), so the clock rate "
+                   "rests partly on the assumed rise time and pulse width")
+            return f"the time-reference channel fixes the DAQ clock only to {spread}: {why}"
         return None
 
     def t_gps_s(self, n_samples: int) -> NDArray[np.float64]:
@@ -284,6 +307,13 @@ class ClockSync:
             "edge_model": self.edge_model,
             "n_edges_on_rise": int(self.n_edges_on_rise),
             "n_phase_wraps": int(self.n_phase_wraps),
+            "t0_sigma_s": _finite_or_none(self.t0_sigma_s),
+            "clock_ppm_sigma": _finite_or_none(self.clock_ppm_sigma),
+            "pps_width_s": _finite_or_none(self.pps_width_s),
+            "fall_model": self.fall_model,
+            "fall_tau_s": _finite_or_none(self.fall_tau_s),
+            "n_edges_on_fall": int(self.n_edges_on_fall),
+            "n_fall_wraps": int(self.n_fall_wraps),
             "timing_note": self.timing_note,
         }
 
@@ -303,70 +333,316 @@ def _number_pps(rise_idx: NDArray[np.float64], nominal_rate_hz: float) -> NDArra
     return k
 
 
-def _edge_fit(
-    k: NDArray[np.float64],
-    e: NDArray[np.float64],
-    n_s: NDArray[np.float64],
-    j_s: NDArray[np.int64],
-    f_s: NDArray[np.float64],
-    floor: float,
-    noise_frac: float,
+# --- the joint pulse model -------------------------------------------------------------------
+#
+# Every PPS pulse k rises at sample position x_k = a + b k (k centred) and falls at
+# y_k = x_k + c, c = pulse width in samples (0.1 s * rate). Sample n of the pulse reads the
+# fraction (of high - low)
+#   0                                            n < x_k
+#   1 - exp(-(n - x_k) / tau_r)                  x_k <= n < y_k        (first-order rise)
+#   (1 - exp(-c / tau_r)) exp(-(n - y_k) / tau_f) n >= y_k             (tail; 0 if sharp)
+# with Gaussian noise of known sigma. Samples at a level (fully low or high) bracket the edges
+# (the last low and first high sample of the rise, the last high and first low of the fall);
+# samples on the analog rise or tail locate them. The rise and fall phases against the sample
+# grid differ by c mod 1 (half a sample at 25 Hz), so the falls add a second sharp reference.
+
+
+@dataclass(frozen=True)
+class _PulseData:
+    kf: NDArray[np.float64]  # (K,) centred PPS numbers
+    n: NDArray[np.float64]  # (K, M) sample indices from the sample before the rise sample ...
+    f: NDArray[np.float64]  # (K, M) measured fractions
+    w: NDArray[np.float64]  # (K, M) 1 for a used sample, 0 for padding
+    e: NDArray[np.float64]  # (K,) rise sample (first above the low level's noise)
+    fs: NDArray[np.float64]  # (K,) fall sample (first below the high level's noise)
+    sig_f: float
+    floor: float
+
+
+def _pulse_data(frac: NDArray[np.float64], kf: NDArray[np.float64], e: NDArray[np.int64],
+                fs: NDArray[np.int64], sig_f: float, floor: float) -> _PulseData:
+    """Samples e - 1 .. fs + 1 of every pulse (... to one past the first low sample)."""
+    m = int(np.max(fs - e)) + 3
+    n = (e - 1)[:, None] + np.arange(m)[None, :]
+    w = (n <= (fs + 1)[:, None]) & (n >= 0) & (n < frac.size)
+    nc = np.clip(n, 0, frac.size - 1)
+    return _PulseData(kf, n.astype(np.float64), frac[nc], w.astype(np.float64),
+                      e.astype(np.float64), fs.astype(np.float64), sig_f, floor)
+
+
+def _model(a: NDArray[np.float64] | float, b: NDArray[np.float64] | float,
+           lr: NDArray[np.float64] | float, c: NDArray[np.float64] | float,
+           lf: NDArray[np.float64] | float, kf: NDArray[np.float64], n: NDArray[np.float64],
+           tail: bool) -> NDArray[np.float64]:
+    """Predicted fractions (broadcast: parameters (..., 1, 1), kf (K, 1), n (K, M))."""
+    x = a + b * kf
+    y = x + c
+    tr = np.exp(lr)
+    er = np.exp(-np.maximum(n - x, 0.0) / tr)
+    m = np.where((n >= x) & (n < y), 1.0 - er, 0.0)
+    if tail:
+        g = np.exp(-np.maximum(n - y, 0.0) / np.exp(lf))
+        m = np.where(n >= y, -np.expm1(-c / tr) * g, m)
+    return m
+
+
+def _hull(k: NDArray[np.float64], v: NDArray[np.float64], upper: bool) -> list[int]:
+    """Indices of the upper / lower convex hull of points (k, v), k ascending (monotone chain).
+
+    The constraints v_j < a + b k_j (upper hull) or a + b k_j < v_j (lower hull) that can bind
+    in (a, b) are those of the hull's vertices."""
+    s = 1.0 if upper else -1.0
+    out: list[int] = []
+    for i in range(k.size):
+        while len(out) >= 2:
+            i0, i1 = out[-2], out[-1]
+            cross = (k[i1] - k[i0]) * (v[i] - v[i0]) - (v[i1] - v[i0]) * (k[i] - k[i0])
+            if s * cross >= 0.0:
+                out.pop()
+            else:
+                break
+        out.append(i)
+    return out
+
+
+@dataclass(frozen=True)
+class _FitResult:
+    a: float
+    b: float
+    tau_r: float  # samples
+    c: float  # samples
+    tau_f: float  # samples (0: sharp fall)
+    s0_sigma: float  # sigma of kc - a / b (seconds)
+    b_sigma: float  # samples per second
+    n_effective: float  # effective posterior draws (0: Laplace approximation)
+
+
+def _pulse_fit(
+    d: _PulseData,
     a0: float,
     b0: float,
+    kc: float,
+    tail: bool,
     tau_prior: float,
-    tau_prior_sigma_ln: float,
-) -> tuple[float, float, float, float]:
-    """Least squares of the PPS edge line x_k = a + b k (sample units) on the raw samples.
+    tau_sigma_ln: float,
+    width_s: float,
+    width_sigma_s: float,
+    n_draws: int = 1500,
+) -> _FitResult:
+    """Joint fit of (a, b, ln tau_r, c[, ln tau_f]) to all PPS pulses, then posterior mean.
 
-    Every sample n near edge j (``n_s``, edge ``j_s``, fraction of the step ``f_s``) is compared
-    with the first-order rise f = 1 - exp(-(n - x_j) / tau) (0 before the edge) in voltage,
-    where the noise is known and does not depend on the parameters; no sample is selected by
-    its value (that would bias the fit near saturation). Hinges keep each edge between its
-    edge sample ``e`` (the first one above the noise floor) and the sample before, which gives
-    the optimiser a gradient where the model is flat. Returns (a, b, tau, cost).
-
-    tau (in samples) carries a log-normal prior (``tau_prior``, ``tau_prior_sigma_ln``): while
-    the edge phase does not wrap more than once over the run, the data fit a whole family
-    (tau * c, phase * c, clock ppm * c) equally well because the rise shape scales with tau, and
-    only the hardware's rise time picks one member. With two or more wraps the data decide.
+    1. MAP by least squares: voltage residuals of every sample near every rise and fall, plus
+       hinges that keep each edge inside its bracket (they give the optimiser a gradient where
+       the model is flat) and the priors (log-normal tau, Gaussian pulse width).
+    2. Where the analog samples do not pin a direction of (t0, rate) - no sample ever on the
+       rise or tail, or a single wrap that leaves the tau-vs-rate scale free - the posterior is
+       flat inside the feasible polygon the brackets cut out. Its mean (the polygon's centroid
+       in those directions) and spread are computed by adaptive importance sampling on the
+       exact likelihood of the informative pulses: those with a sample on the analog rise or
+       tail plus the hull vertices of the brackets (the only bracket constraints that bind).
+       Skipped when the Laplace approximation is already sharp and no bracket is active.
     """
-    sig_f = max(noise_frac, 1e-4)
-    sig_hinge = 1e-3  # samples
-    lnf = -math.log1p(-floor)
+    sig_f = max(d.sig_f, 1e-4)
+    sig_h = 1e-3  # samples
+    lnf = -math.log1p(-d.floor)
+    kcol = d.kf[:, None]
+    wflat = d.w.ravel() > 0
+    nfl = d.n.ravel()[wflat]
+    ffl = d.f.ravel()[wflat]
+    kfl = np.broadcast_to(kcol, d.n.shape).ravel()[wflat]
+    ltp = math.log(tau_prior)
+    bw = b0  # rate for the width prior (fixed: keeps the residuals linear in c)
+    npar = 5 if tail else 4
 
-    def resid(p: NDArray[np.float64]) -> NDArray[np.float64]:
-        a, b, ltau = p
-        tau = math.exp(ltau)
-        x = a + b * k
-        dt = np.maximum(n_s - x[j_s], 0.0)
-        r_v = (f_s + np.expm1(-dt / tau)) / sig_f
-        hi = e - tau * lnf  # f(e) > floor
-        lo = e - 1.0 - tau * lnf  # f(e - 1) <= floor
-        r_h = (np.maximum(x - hi, 0.0) + np.maximum(lo - x, 0.0)) / sig_hinge
-        r_prior = (ltau - math.log(tau_prior)) / tau_prior_sigma_ln
-        return np.concatenate([r_v, r_h, [r_prior]])
+    def unpack(p: NDArray[np.float64]) -> tuple[float, float, float, float, float]:
+        return (float(p[0]), float(p[1]), float(p[2]), float(p[3]),
+                float(p[4]) if tail else -30.0)
 
-    best: tuple[float, float, float, float] | None = None
-    tries = [tau_prior]
-    if tau_prior_sigma_ln >= 1e-3:
-        tries += [0.3 * tau_prior, 3.0 * tau_prior]
+    def fun_jac(p: NDArray[np.float64], want_jac: bool
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+        a, b, lr, c, lf = unpack(p)
+        tr, tf = math.exp(lr), math.exp(lf)
+        x = a + b * kfl
+        y = x + c
+        u = nfl - x
+        rise = (u >= 0.0) & (nfl < y)
+        er = np.exp(-np.maximum(u, 0.0) / tr)
+        m = np.where(rise, 1.0 - er, 0.0)
+        fall = nfl >= y
+        if tail:
+            g = np.exp(-np.maximum(nfl - y, 0.0) / tf)
+            lev = -math.expm1(-c / tr)
+            m = np.where(fall, lev * g, m)
+        r_v = (ffl - m) / sig_f
+        xk = a + b * d.kf
+        yk = xk + c
+        hr_hi, hr_lo = d.e - tr * lnf, d.e - 1.0 - tr * lnf
+        tfl = tf if tail else 0.0
+        hf_hi, hf_lo = d.fs - tfl * lnf, d.fs - 1.0 - tfl * lnf
+        r_hr = (np.maximum(xk - hr_hi, 0.0) + np.maximum(hr_lo - xk, 0.0)) / sig_h
+        r_hf = (np.maximum(yk - hf_hi, 0.0) + np.maximum(hf_lo - yk, 0.0)) / sig_h
+        pri = [(lr - ltp) / tau_sigma_ln, (c - width_s * bw) / (width_sigma_s * bw)]
+        if tail:
+            pri.append((lf - ltp) / tau_sigma_ln)
+        r = np.concatenate([r_v, r_hr, r_hf, pri])
+        if not want_jac:
+            return r, None
+        nv, nk = r_v.size, d.kf.size
+        jac = np.zeros((r.size, npar))
+        # voltage rows: dr = -dm / sig_f
+        dm_dx = np.where(rise, -er / tr, 0.0)
+        dm_dlr = np.where(rise, -er * np.maximum(u, 0.0) / tr, 0.0)
+        dm_dc = np.zeros_like(m)
+        if tail:
+            dm_dx = np.where(fall, lev * g / tf, dm_dx)
+            dm_dc = np.where(fall, math.exp(-c / tr) / tr * g + lev * g / tf, 0.0)
+            dm_dlr = np.where(fall, -math.exp(-c / tr) * (c / tr) * g, dm_dlr)
+            jac[:nv, 4] = -np.where(fall, lev * g * np.maximum(nfl - y, 0.0) / tf, 0.0) / sig_f
+        jac[:nv, 0] = -dm_dx / sig_f
+        jac[:nv, 1] = -dm_dx * kfl / sig_f
+        jac[:nv, 2] = -dm_dlr / sig_f
+        jac[:nv, 3] = -dm_dc / sig_f
+        # hinge rows
+        sr = ((xk > hr_hi).astype(float) - (xk < hr_lo).astype(float)) / sig_h
+        jac[nv:nv + nk, 0] = sr
+        jac[nv:nv + nk, 1] = sr * d.kf
+        jac[nv:nv + nk, 2] = sr * tr * lnf
+        sf = ((yk > hf_hi).astype(float) - (yk < hf_lo).astype(float)) / sig_h
+        o = nv + nk
+        jac[o:o + nk, 0] = sf
+        jac[o:o + nk, 1] = sf * d.kf
+        jac[o:o + nk, 3] = sf
+        if tail:
+            jac[o:o + nk, 4] = sf * tf * lnf
+        o += nk
+        jac[o, 2] = 1.0 / tau_sigma_ln
+        jac[o + 1, 3] = 1.0 / (width_sigma_s * bw)
+        if tail:
+            jac[o + 2, 4] = 1.0 / tau_sigma_ln
+        return r, jac
+
+    lo_b = [-np.inf, 0.5 * b0, math.log(1e-3), 0.2 * width_s * b0]
+    hi_b = [np.inf, 2.0 * b0, math.log(3.0), 5.0 * width_s * b0]
+    if tail:
+        lo_b.append(math.log(1e-3))
+        hi_b.append(math.log(75.0))
+    best = None
+    tries = [tau_prior] + ([0.3 * tau_prior, 3.0 * tau_prior] if tau_sigma_ln >= 1e-3 else [])
     for tau_try in tries:
+        p_init = [a0, b0, math.log(tau_try), width_s * b0] + ([math.log(tau_try)] if tail else [])
+        p_init = np.clip(p_init, np.array(lo_b) + 1e-9, np.array(hi_b) - 1e-9)
         sol = least_squares(
-            resid,
-            np.array([a0, b0, math.log(tau_try)]),
-            bounds=([-np.inf, 0.5 * b0, math.log(1e-4)], [np.inf, 2.0 * b0, math.log(3.0)]),
-            x_scale=np.array([0.1, 1e-4, 0.1]),
-            method="trf",
-            ftol=1e-14,
-            xtol=1e-14,
-            gtol=1e-14,
-            max_nfev=2000,
+            lambda p: fun_jac(p, False)[0], p_init, jac=lambda p: fun_jac(p, True)[1],
+            bounds=(lo_b, hi_b), x_scale=np.array([0.1, 1e-4, 0.1, 0.1] + [0.1] * tail),
+            method="trf", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=300,
         )
-        cand = (float(sol.x[0]), float(sol.x[1]), float(math.exp(sol.x[2])), float(sol.cost))
-        if best is None or cand[3] < best[3]:
-            best = cand
+        if best is None or sol.cost < best.cost:
+            best = sol
     assert best is not None
-    return best
+    p_map = best.x
+    r_map, jac_map = fun_jac(p_map, True)
+    assert jac_map is not None
+    nv, nk = ffl.size, d.kf.size
+    hinge_active = bool(np.any(np.abs(r_map[nv:nv + 2 * nk]) > 0.0))
+    # Laplace: voltage and prior rows only (an active hinge is a one-sided wall, not curvature)
+    rows = np.r_[np.arange(nv), np.arange(nv + 2 * nk, r_map.size)]
+    jj = jac_map[rows]
+    k_span = max(float(d.kf[-1] - d.kf[0]), 1.0)
+    reg = np.zeros(npar)
+    reg[0], reg[1] = 1.0 / 0.3**2, 1.0 / (0.6 / k_span) ** 2  # weak: about the bracket sizes
+    h = jj.T @ jj + np.diag(reg)
+    cov = np.linalg.inv(h)
+    a, b = float(p_map[0]), float(p_map[1])
+
+    def s0_b_sigma(cv: NDArray[np.float64], a_: float, b_: float) -> tuple[float, float]:
+        g = np.zeros(npar)
+        g[0], g[1] = -1.0 / b_, a_ / b_**2  # d(kc - a/b)
+        return float(math.sqrt(max(g @ cv @ g, 0.0))), float(math.sqrt(max(cv[1, 1], 0.0)))
+
+    s0_sig, b_sig = s0_b_sigma(cov, a, b)
+    import os
+    dbg = bool(os.environ.get("SYNC_DEBUG"))
+    if dbg:
+        print("MAP", p_map, "cost", best.cost, "hinge", hinge_active, "laplace s0 %.3g ms b %.3g ppm" % (s0_sig*1e3, b_sig/b*1e6), "sd", np.sqrt(np.diag(cov)))
+    if not hinge_active and s0_sig < 1e-4 and b_sig < 0.3e-6 * b:
+        tf_out = math.exp(p_map[4]) if tail else 0.0
+        return _FitResult(a, b, math.exp(p_map[2]), float(p_map[3]), tf_out, s0_sig, b_sig, 0.0)
+
+    # --- adaptive importance sampling on the informative pulses -------------------------------
+    fr_e = d.f[np.arange(nk), 1]  # rise sample (column 1 = e)
+    analog = (fr_e > d.floor) & (fr_e < 1.0 - d.floor)
+    col_fs = (d.fs - d.e + 1).astype(np.int64)
+    ff = d.f[np.arange(nk), np.clip(col_fs, 0, d.f.shape[1] - 1)]
+    analog |= (ff > d.floor) & (ff < 1.0 - d.floor)
+    sel = set(np.flatnonzero(analog).tolist())
+    for vals in (d.e, d.fs):
+        sel.update(_hull(d.kf, vals, True))
+        sel.update(_hull(d.kf, vals, False))
+    idx = np.array(sorted(sel), dtype=np.int64)
+    n_s, f_s, w_s, k_s = d.n[idx], d.f[idx], d.w[idx], d.kf[idx][:, None]
+    rng = np.random.default_rng(20240501)
+
+    def logp(th: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.empty(th.shape[0])
+        step = max(1, 200000 // max(n_s.size, 1))
+        for i0 in range(0, th.shape[0], step):
+            t = th[i0:i0 + step]
+            cols = [t[:, j][:, None, None] for j in range(npar)]
+            lf_c = cols[4] if tail else -30.0
+            m = _model(cols[0], cols[1], cols[2], cols[3], lf_c, k_s, n_s, tail)
+            chi = np.sum(w_s * (f_s - m) ** 2, axis=(1, 2)) / sig_f**2
+            pri = ((t[:, 2] - ltp) / tau_sigma_ln) ** 2
+            pri += ((t[:, 3] - width_s * bw) / (width_sigma_s * bw)) ** 2
+            if tail:
+                pri += ((t[:, 4] - ltp) / tau_sigma_ln) ** 2
+            out[i0:i0 + step] = -0.5 * (chi + pri)
+        # parameter bounds of the fit
+        bad = np.zeros(th.shape[0], dtype=bool)
+        for j in range(npar):
+            bad |= (th[:, j] < lo_b[j]) | (th[:, j] > hi_b[j])
+        out[bad] = -np.inf
+        return out
+
+    mu, sc = p_map.astype(np.float64), cov * 4.0
+    wts = np.zeros(0)
+    th = np.zeros((0, npar))
+    ess = 0.0
+    for _ in range(4):
+        try:
+            chol = np.linalg.cholesky(sc)
+        except np.linalg.LinAlgError:
+            break
+        z = rng.standard_normal((n_draws, npar))
+        th_new = mu + z @ chol.T
+        lw = logp(th_new) + 0.5 * np.sum(z * z, axis=1)
+        if not np.any(np.isfinite(lw)):
+            break
+        lw -= np.max(lw)
+        w_new = np.exp(lw)
+        w_new /= w_new.sum()
+        ess_new = float(1.0 / np.sum(w_new**2))
+        if ess_new < 5.0 and ess > 0.0:
+            break
+        th, wts, ess = th_new, w_new, ess_new
+        if dbg:
+            mu_ = wts @ th
+            print("  IS ess %.1f mean" % ess, mu_, "sd", np.sqrt(wts @ (th - mu_) ** 2))
+        mu = wts @ th
+        dev = th - mu
+        sc = (dev * wts[:, None]).T @ dev * 1.5**2 + np.diag(np.diag(cov)) * 1e-6
+    if ess < 20.0:  # sampling failed: the MAP and its Laplace spread
+        tf_out = math.exp(p_map[4]) if tail else 0.0
+        return _FitResult(a, b, math.exp(p_map[2]), float(p_map[3]), tf_out, s0_sig, b_sig, 0.0)
+    s0 = kc - th[:, 0] / th[:, 1]
+    s0_m = float(wts @ s0)
+    b_m = float(wts @ th[:, 1])
+    s0_sd = float(math.sqrt(max(wts @ (s0 - s0_m) ** 2, 0.0)))
+    b_sd = float(math.sqrt(max(wts @ (th[:, 1] - b_m) ** 2, 0.0)))
+    a_m = b_m * (kc - s0_m)
+    tau_m = float(wts @ np.exp(th[:, 2]))
+    c_m = float(wts @ th[:, 3])
+    tf_m = float(wts @ np.exp(th[:, 4])) if tail else 0.0
+    return _FitResult(a_m, b_m, tau_m, c_m, tf_m, s0_sd, b_sd, ess)
 
 
 def _edge_residuals(
@@ -420,6 +696,7 @@ def synchronise(
     rise_tau_s: float | None = None,
     rise_tau_prior_s: float = RISE_TAU_PRIOR_S,
     rise_tau_prior_sigma_ln: float = 0.3,
+    pps_width_sigma_s: float = 0.5e-3,
     file: str | None = None,
 ) -> ClockSync:
     """Fit DAQ sample index -> GPS time from the PPS/marker channel (paper section II).
@@ -498,6 +775,8 @@ def synchronise(
     edge_model = "mid-level"
     tau_s = float("nan")
     a, b = float(a0), float(b0)
+    tail = False
+    fit: _FitResult | None = None
     if rise_tau_s is None or rise_tau_s > 0:
         if rise_tau_s is not None:
             tau_p, sig_ln = float(rise_tau_s) * nominal, 1e-6
@@ -507,25 +786,32 @@ def synchronise(
         # their interval)
         p_prior = detect_pulses(v, high_V=high_V, rise_tau_samples=tau_p)
         b0, a0 = np.polyfit(kf, p_prior.rise_idx[pps_j], 1)
-        # the samples around each edge: from the one before the edge sample to the one after,
-        # never past the pulse's fall
+        # the fall has an analog tail when first-low samples read intermediate levels
+        ffr = p0.fall_fraction[pps_j]
+        tail = int(np.count_nonzero((ffr > floor) & (ffr < 1.0 - floor))) >= 2
         frac_all = (v - p0.low_V) / (p0.high_V - p0.low_V)
-        n_list, j_list = [], []
-        for jj, pj in enumerate(pps_j):
-            last = int(p0.fall_sample[pj]) - 1
-            for nn in range(int(e[jj]) - 1, int(e[jj]) + 2):
-                if 0 <= nn <= last:
-                    n_list.append(nn)
-                    j_list.append(jj)
-        n_s = np.asarray(n_list, dtype=np.int64)
-        a, b, tau_s, _ = _edge_fit(kf, e, n_s.astype(np.float64), np.asarray(j_list),
-                                   frac_all[n_s], floor, noise_frac, a0, b0, tau_p, sig_ln)
+        data = _pulse_data(frac_all, kf, p0.rise_sample[pps_j], p0.fall_sample[pps_j],
+                           noise_frac, floor)
+        fit = _pulse_fit(data, float(a0), float(b0), kc, tail, tau_p, sig_ln,
+                         float(pps_duration_s), float(pps_width_sigma_s))
+        a, b, tau_s = fit.a, fit.b, fit.tau_r
         edge_model = "first-order"
     # how often the edge phase against the sample grid wraps over the run: with two or more
     # wraps the data fix the rise time and the clock rate
     phi0 = float((a + b * kf[0]) % 1.0)
     sweep = (b - nominal) * float(kf[-1] - kf[0])
     n_wraps = abs(math.floor(phi0 + sweep) - math.floor(phi0))
+    c_w = fit.c if fit is not None else float(pps_duration_s) * b
+    psi0 = float((a + b * kf[0] + c_w) % 1.0)
+    n_fall_wraps = abs(math.floor(psi0 + sweep) - math.floor(psi0))
+    ffr_all = p0.fall_fraction[pps_j]
+    n_on_fall = int(np.count_nonzero((ffr_all > floor) & (ffr_all < 1.0 - floor)))
+    if fit is not None:
+        t0_sig, ppm_sig = fit.s0_sigma, fit.b_sigma / nominal * 1e6
+    else:  # mid-level edges: least-squares spread of the line
+        _, cv = np.polyfit(kf, p0.rise_idx[pps_j], 1, cov=True)
+        t0_sig = math.sqrt(max(cv[1, 1], 0.0) + (a / b) ** 2 * max(cv[0, 0], 0.0)) / b
+        ppm_sig = math.sqrt(max(cv[0, 0], 0.0)) / nominal * 1e6
     if edge_model == "first-order":
         pulses = detect_pulses(v, high_V=high_V, rise_tau_samples=tau_s)
         res_samples = _edge_residuals(a + b * kf, e, fr, floor, tau_s)
@@ -603,4 +889,11 @@ def synchronise(
         n_pulses_ignored=n_ignored,
         n_edges_on_rise=n_on_rise,
         n_phase_wraps=n_wraps,
+        t0_sigma_s=float(t0_sig),
+        clock_ppm_sigma=float(ppm_sig),
+        pps_width_s=float(c_w / b),
+        fall_model="first-order" if tail else "sharp",
+        fall_tau_s=(fit.tau_f / nominal) if (fit is not None and tail) else float("nan"),
+        n_edges_on_fall=n_on_fall,
+        n_fall_wraps=int(n_fall_wraps),
     )

@@ -1,0 +1,147 @@
+"""Evaluation helpers: the pipeline's filter inputs for a recording, and scores against truth.
+
+``filter_inputs`` builds exactly what ``fusion.pipeline.solve`` gives the paper's LKF (alignment,
+IMU inputs, the scheduled GPS measurements with their time shift and R, P0), so the augmented
+filter and the LKF can be compared on the same recording. ``score`` computes the figures of the
+issue: horizontal / heading RMS while driving after the rest phase, the maximum error inside
+outage windows, and the fraction of errors within 2 sigma.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fusion.config import FilterConfig
+from fusion.io.truth import Truth
+from fusion.kalman import run_lkf
+from fusion.pipeline import (
+    Preprocessed,
+    _gps_velocity,
+    _initial_state,
+    _outage_windows,
+    _reference,
+)
+from fusion.schedule import select_update_epochs
+
+__all__ = ["FilterInputs", "filter_inputs", "lkf_qc", "score"]
+
+
+@dataclass(frozen=True)
+class FilterInputs:
+    nav0: NDArray[np.float64]
+    start: int
+    f_b_m_s2: NDArray[np.float64]
+    omega_z_rad_s: NDArray[np.float64]
+    dt_s: NDArray[np.float64]
+    P0_nav_diag: NDArray[np.float64]
+    meas_idx: NDArray[np.int64]
+    meas_shift_s: NDArray[np.float64]
+    meas_z: NDArray[np.float64]
+    meas_R_diag: NDArray[np.float64]
+    t_gps_s: NDArray[np.float64]
+    outages_t_gps_s: list[tuple[float, float]]
+
+    def args(self) -> tuple:
+        """Positional arguments of ``run_augmented`` / ``run_lkf`` (without qc)."""
+        return (self.nav0, self.start, self.f_b_m_s2, self.omega_z_rad_s, self.dt_s,
+                self.P0_nav_diag, self.meas_idx, self.meas_shift_s, self.meas_z,
+                self.meas_R_diag)
+
+
+def filter_inputs(pre: Preprocessed, cfg: FilterConfig,
+                  extra_outages_t_gps_s: list[tuple[float, float]] | None = None
+                  ) -> FilterInputs:
+    """The inputs ``fusion.pipeline.solve`` prepares (same alignment, schedule, R, P0)."""
+    tr = pre.tracks[cfg.gps_solution]
+    t = pre.t_gps_s
+    n = t.size
+    align = _initial_state(pre, tr)
+    dt = np.empty(n)
+    dt[:-1] = np.diff(t)
+    dt[-1] = dt[-2]
+    outages = _outage_windows(pre, cfg) + list(extra_outages_t_gps_s or [])
+    i0 = align.start_idx
+    usable = np.isfinite(tr.p_ned_m[:, 0]) & (tr.t_gps_s > t[i0]) & (tr.t_gps_s <= t[-1])
+    for a, b in outages:
+        usable &= ~((tr.t_gps_s >= a) & (tr.t_gps_s <= b))
+    k_ep = np.flatnonzero(select_update_epochs(tr.t_gps_s, usable, cfg.update))
+    idx = np.searchsorted(t, tr.t_gps_s[k_ep], side="left").astype(np.int64)
+    shift = t[idx] - tr.t_gps_s[k_ep]
+    nz = cfg.noise
+    z = np.full((k_ep.size, 5), np.nan)
+    R = np.full((k_ep.size, 5), np.nan)
+    if "position" in cfg.observations:
+        z[:, 0:2] = tr.p_ned_m[k_ep, :2]
+        if cfg.use_reported_sd:
+            sd = np.nan_to_num(np.maximum(tr.sd_n_m, tr.sd_e_m)[k_ep])
+            R[:, 0:2] = (np.maximum(nz.r_position_m, sd) ** 2)[:, None]
+        else:
+            R[:, 0:2] = nz.r_position_m**2
+    if "velocity" in cfg.observations:
+        z[:, 2:4] = _gps_velocity(tr, cfg.velocity_method)[k_ep]
+        R[:, 2:4] = nz.r_velocity_m_s**2
+    if "heading" in cfg.observations:
+        z[:, 4] = tr.psi_rad[k_ep]
+        sd_psi = np.nan_to_num(tr.sd_psi_rad[k_ep]) if cfg.use_reported_sd else 0.0
+        R[:, 4] = np.maximum(nz.r_heading_rad, sd_psi) ** 2
+    R = np.where(np.isfinite(z), R, 1.0)
+    keep = np.any(np.isfinite(z), axis=1)
+    P0 = np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
+                              nz.p0_velocity_m_s, nz.p0_heading_rad]),
+                    np.nan_to_num(align.sd) if cfg.use_reported_sd else 0.0) ** 2
+    return FilterInputs(
+        nav0=align.nav0, start=i0, f_b_m_s2=np.ascontiguousarray(pre.imu.f_b_m_s2[:, :2]),
+        omega_z_rad_s=np.ascontiguousarray(pre.imu.omega_z_nav_rad_s), dt_s=dt,
+        P0_nav_diag=P0, meas_idx=idx[keep], meas_shift_s=shift[keep], meas_z=z[keep],
+        meas_R_diag=R[keep], t_gps_s=t, outages_t_gps_s=outages)
+
+
+def lkf_qc(cfg: FilterConfig) -> NDArray[np.float64]:
+    nz = cfg.noise
+    return np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s, nz.q_velocity_m_s,
+                     nz.q_heading_rad]) ** 2
+
+
+def run_paper_lkf(inp: FilterInputs, cfg: FilterConfig) -> NDArray[np.float64]:
+    """The paper's LKF on the same inputs: (n, 5) nav."""
+    a = inp.args()
+    return run_lkf(*a[:6], lkf_qc(cfg), *a[6:], closed_loop=cfg.loop == "closed").nav
+
+
+def score(pre: Preprocessed, truth: Truth, nav: NDArray, P_diag: NDArray | None,
+          start: int, outages_t_gps_s: list[tuple[float, float]] | None = None
+          ) -> dict[str, Any]:
+    """Figures against truth while driving (reference speed > 1 m/s) from ``start`` on."""
+    _, ref, ref_psi = _reference(pre, truth)
+    t = pre.t_gps_s
+    n = t.size
+    mask = (np.hypot(ref[:, 2], ref[:, 3]) > 1.0) & (np.arange(n) >= start)
+    e_n = nav[:, 0] - ref[:, 0]
+    e_e = nav[:, 1] - ref[:, 1]
+    e_h = np.hypot(e_n, e_e)
+    e_psi = (nav[:, 4] - ref_psi + np.pi) % (2 * np.pi) - np.pi
+    mask &= np.isfinite(e_h) & np.isfinite(e_psi)
+    out: dict[str, Any] = {
+        "horizontal_rms_m": float(np.sqrt(np.mean(e_h[mask] ** 2))),
+        "horizontal_max_m": float(np.max(e_h[mask])),
+        "heading_rms_deg": float(np.degrees(np.sqrt(np.mean(e_psi[mask] ** 2)))),
+        "n_scored": int(np.count_nonzero(mask)),
+    }
+    if P_diag is not None:
+        sd = np.sqrt(np.maximum(P_diag[:, :5], 0.0))
+        within = np.concatenate([np.abs(e_n[mask]) <= 2 * sd[mask, 0],
+                                 np.abs(e_e[mask]) <= 2 * sd[mask, 1]])
+        out["within_2sigma_position"] = float(np.mean(within))
+        out["within_2sigma_heading"] = float(np.mean(np.abs(e_psi[mask]) <= 2 * sd[mask, 4]))
+    outs = []
+    for a, b in outages_t_gps_s or []:
+        w = (t >= a) & (t <= b) & np.isfinite(e_h)
+        if np.any(w):
+            outs.append({"start_t_gps_s": a, "end_t_gps_s": b,
+                         "max_error_m": float(np.max(e_h[w]))})
+    out["outages"] = outs
+    return out

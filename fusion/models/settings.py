@@ -1,0 +1,118 @@
+"""``AugmentedSettings``: the knobs of the augmented error-state filter, validated at the boundary.
+
+A settings document is a JSON object; every key is optional, unknown keys are refused by name
+(``fusion.errors.ConfigError(key, message)``). The defaults are the values tuned on the shared
+sample and checked on simulated recordings of other seeds (tests/fusion/test_augmented.py):
+
+* sensor white noise a little above the simulator's (acc 7e-4 g and gyro 0.04 deg/s per 25 Hz
+  sample = 1.4e-3 m/s^2/sqrt(Hz) and 1.4e-4 rad/s/sqrt(Hz)) to cover what the 2-D model leaves
+  out (levelling with a constant tilt, vertical motion, calibration residuals);
+* in-run biases as first-order Gauss-Markov processes with the simulator's order of magnitude
+  (1e-4 g / 300 s, 0.003 deg/s / 400 s), a little wider for the same reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+from fusion.errors import ConfigError
+
+__all__ = ["BIAS_MODELS", "FORMULATIONS", "AugmentedSettings"]
+
+BIAS_MODELS = ("gauss_markov", "random_walk")
+#: "ekf": closed loop, relinearised about the corrected estimate at every step (see
+#: fusion.models.augmented); "lkf": open loop about the free-running INS (the paper's choice)
+FORMULATIONS = ("ekf", "lkf")
+
+
+@dataclass(frozen=True)
+class AugmentedSettings:
+    """Settings of ``fusion.models.augmented.run_augmented`` (frozen; JSON round trip)."""
+
+    formulation: str = "ekf"
+    # --- sensor errors as states
+    bias_model: str = "gauss_markov"
+    acc_bias_sigma_m_s2: float = 2.0e-3  # steady-state sigma (GM) / sigma reached after tau (RW)
+    acc_bias_tau_s: float = 300.0
+    gyro_bias_sigma_rad_s: float = 1.0e-4
+    gyro_bias_tau_s: float = 400.0
+    scale_factors: bool = False  # + scale-factor errors of gyro z and acc x (random constants)
+    acc_scale_sigma: float = 5.0e-3  # initial sigma (dimensionless)
+    gyro_scale_sigma: float = 5.0e-3
+    # --- physical process noise (white sensor noise), and a small floor on position
+    acc_noise_m_s2_sqrt_hz: float = 3.0e-3  # velocity random walk
+    gyro_noise_rad_s_sqrt_hz: float = 3.0e-4  # angle random walk
+    pos_noise_m_sqrt_hz: float = 1.0e-3
+    # --- pseudo-measurements of a car
+    nhc: bool = True  # zero lateral body velocity while moving
+    nhc_sigma_m_s: float = 0.05
+    nhc_every_s: float = 0.2
+    nhc_min_speed_m_s: float = 0.5
+    zupt: bool = True  # zero velocity (+ zero yaw rate) while standing
+    zupt_sigma_m_s: float = 0.01
+    zupt_yaw_rate: bool = True
+    zupt_every_s: float = 0.2
+    zupt_window_s: float = 1.0  # windowed variance / mean test on gyro z and acc x/y
+    zupt_acc_std_m_s2: float = 0.03
+    zupt_gyro_std_rad_s: float = 0.005
+    zupt_acc_mean_m_s2: float = 0.05
+    zupt_gyro_mean_rad_s: float = 0.005
+    zupt_max_speed_m_s: float = 0.3  # and the filter's own speed must be below this
+    # --- geometry
+    lever_arm_b_m: tuple[float, float] = (0.0, 0.0)  # antenna centre minus IMU, body x/y
+    # --- smoothing
+    smoother: bool = True
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def n_states(self) -> int:
+        return 10 if self.scale_factors else 8
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["lever_arm_b_m"] = list(self.lever_arm_b_m)
+        return d
+
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any] | None) -> AugmentedSettings:
+        """Validate a settings document (None or {} -> the defaults)."""
+        if doc is None:
+            return cls()
+        if not isinstance(doc, dict):
+            raise ConfigError("augmented", f"must be a JSON object, got {type(doc).__name__}")
+        known = {f.name: f for f in fields(cls)}
+        kw: dict[str, Any] = {}
+        for key, v in doc.items():
+            if key not in known:
+                raise ConfigError(key, f"unknown key (allowed: {', '.join(sorted(known))})")
+            default = getattr(cls(), key)
+            if key == "lever_arm_b_m":
+                if not isinstance(v, list | tuple) or len(v) != 2:
+                    raise ConfigError(key, f"must be [x_m, y_m], got {v!r}")
+                kw[key] = (_num(f"{key}[0]", v[0], -10.0, 10.0),
+                           _num(f"{key}[1]", v[1], -10.0, 10.0))
+            elif isinstance(default, bool):
+                if not isinstance(v, bool):
+                    raise ConfigError(key, f"must be true or false, got {v!r}")
+                kw[key] = v
+            elif isinstance(default, str):
+                allowed = BIAS_MODELS if key == "bias_model" else FORMULATIONS
+                if v not in allowed:
+                    raise ConfigError(key, f"must be one of {', '.join(allowed)}, got {v!r}")
+                kw[key] = v
+            else:
+                kw[key] = _num(key, v, 0.0, 1e6, lo_open=not key.startswith("pos_noise"))
+        return cls(**kw)
+
+
+def _num(key: str, v: Any, lo: float, hi: float, *, lo_open: bool = True) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise ConfigError(key, f"must be a number, got {v!r}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise ConfigError(key, f"must be finite, got {v!r}")
+    if (x <= lo if lo_open else x < lo) or x > hi:
+        raise ConfigError(key, f"must be in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {x:g}")
+    return x
