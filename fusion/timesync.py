@@ -18,6 +18,13 @@ somewhere in the run. The first sample after an edge reads an intermediate volta
 v = low + (high - low) (1 - exp(-dt / tau)) when dt is a few tau; that value gives dt. Samples
 that are already fully high only bound the edge to an interval, which enters the fit as a
 one-sided (hinge) residual. tau is fitted together with the line.
+
+The falls are used too (``_pulse_fit``): the fall is at edge + pulse width (0.1 s, fitted with
+a ``pps_width_sigma_s`` prior), sharp or with its own first-order tail (chosen from the data);
+its phase is the rise's + half a sample at 25 Hz, so its brackets and its wrap are a second
+sharp reference. Where the analog samples leave a direction free, the estimate is the centre
+of the feasible region (posterior mean by importance sampling), and ClockSync carries the
+1-sigma spreads ``t0_sigma_s`` / ``clock_ppm_sigma``; ``timing_note`` warns beyond 0.5 ms / 2.5 ppm.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
@@ -370,20 +378,39 @@ def _pulse_data(frac: NDArray[np.float64], kf: NDArray[np.float64], e: NDArray[n
                       e.astype(np.float64), fs.astype(np.float64), sig_f, floor)
 
 
-def _model(a: NDArray[np.float64] | float, b: NDArray[np.float64] | float,
-           lr: NDArray[np.float64] | float, c: NDArray[np.float64] | float,
-           lf: NDArray[np.float64] | float, kf: NDArray[np.float64], n: NDArray[np.float64],
-           tail: bool) -> NDArray[np.float64]:
-    """Predicted fractions (broadcast: parameters (..., 1, 1), kf (K, 1), n (K, M))."""
-    x = a + b * kf
-    y = x + c
-    tr = np.exp(lr)
-    er = np.exp(-np.maximum(n - x, 0.0) / tr)
-    m = np.where((n >= x) & (n < y), 1.0 - er, 0.0)
-    if tail:
-        g = np.exp(-np.maximum(n - y, 0.0) / np.exp(lf))
-        m = np.where(n >= y, -np.expm1(-c / tr) * g, m)
-    return m
+@njit(cache=True)
+def _chi2_draws(th: NDArray[np.float64], k_s: NDArray[np.float64], n_s: NDArray[np.float64],
+                f_s: NDArray[np.float64], w_s: NDArray[np.float64], tail: bool
+                ) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """Sum of squared fraction residuals (unscaled) of the pulse model for every draw.
+
+    th: (N, 5) draws of (a, b, tau_r, c, tau_f) (tau in samples, linear); k_s (R,), n_s, f_s,
+    w_s (R, M) as in ``_PulseData``; the model of the section comment above."""
+    nd = th.shape[0]
+    out = np.zeros(nd)
+    for i in range(nd):
+        a, b, tr, c, tf = th[i, 0], th[i, 1], th[i, 2], th[i, 3], th[i, 4]
+        lev = -math.expm1(-c / tr)
+        s = 0.0
+        for r in range(n_s.shape[0]):
+            x = a + b * k_s[r]
+            y = x + c
+            for j in range(n_s.shape[1]):
+                if w_s[r, j] == 0.0:
+                    continue
+                nn = n_s[r, j]
+                if nn < x:
+                    m = 0.0
+                elif nn < y:
+                    m = -math.expm1(-(nn - x) / tr)
+                elif tail:
+                    m = lev * math.exp(-(nn - y) / tf)
+                else:
+                    m = 0.0
+                dv = f_s[r, j] - m
+                s += dv * dv
+        out[i] = s
+    return out
 
 
 def _hull(k: NDArray[np.float64], v: NDArray[np.float64], upper: bool) -> list[int]:
@@ -526,6 +553,28 @@ def _pulse_fit(
     if tail:
         lo_b.append(math.log(1e-3))
         hi_b.append(math.log(75.0))
+    # start: every edge from its most informative sample (rise, else tail, else the middle of
+    # the intersection of its rise and fall brackets), then a weighted line
+    nk = d.kf.size
+    ar = np.arange(nk)
+    c0 = width_s * b0
+    fr_e = d.f[ar, 1]  # rise sample (column 1 = e)
+    ff_s = d.f[ar, np.clip((d.fs - d.e + 1).astype(np.int64), 0, d.f.shape[1] - 1)]
+    on_r = (fr_e > d.floor) & (fr_e < 1.0 - d.floor)
+    on_f = (ff_s > d.floor) & (ff_s < 1.0 - d.floor) & tail
+    lo_x = np.maximum(d.e - 1.0, d.fs - 1.0 - c0)
+    hi_x = np.minimum(d.e - tau_prior * math.log(1.0 / d.floor),
+                      d.fs - c0 - (tau_prior * math.log(1.0 / d.floor) if tail else 0.0))
+    ok = lo_x < hi_x
+    x_i = np.where(ok, 0.5 * (lo_x + hi_x), d.e - 0.5)
+    w_i = np.where(ok, 1.0 / np.maximum(hi_x - lo_x, 0.05) ** 2, 1.0)
+    x_r = d.e + tau_prior * np.log1p(-np.clip(fr_e, 0.0, 1.0 - d.floor))
+    x_f = d.fs + tau_prior * np.log(np.clip(ff_s, d.floor, 1.0)) - c0
+    x_i = np.where(on_f, x_f, x_i)
+    x_i = np.where(on_r, x_r, x_i)
+    w_i = np.where(on_r | on_f, 1e4, w_i)
+    if nk >= 2:
+        b0, a0 = (float(q) for q in np.polyfit(d.kf, x_i, 1, w=np.sqrt(w_i)))
     best = None
     tries = [tau_prior] + ([0.3 * tau_prior, 3.0 * tau_prior] if tau_sigma_ln >= 1e-3 else [])
     for tau_try in tries:
@@ -542,8 +591,7 @@ def _pulse_fit(
     p_map = best.x
     r_map, jac_map = fun_jac(p_map, True)
     assert jac_map is not None
-    nv, nk = ffl.size, d.kf.size
-    hinge_active = bool(np.any(np.abs(r_map[nv:nv + 2 * nk]) > 0.0))
+    nv = ffl.size
     # Laplace: voltage and prior rows only (an active hinge is a one-sided wall, not curvature)
     rows = np.r_[np.arange(nv), np.arange(nv + 2 * nk, r_map.size)]
     jj = jac_map[rows]
@@ -560,50 +608,61 @@ def _pulse_fit(
         return float(math.sqrt(max(g @ cv @ g, 0.0))), float(math.sqrt(max(cv[1, 1], 0.0)))
 
     s0_sig, b_sig = s0_b_sigma(cov, a, b)
-    import os
-    dbg = bool(os.environ.get("SYNC_DEBUG"))
-    if dbg:
-        print("MAP", p_map, "cost", best.cost, "hinge", hinge_active, "laplace s0 %.3g ms b %.3g ppm" % (s0_sig*1e3, b_sig/b*1e6), "sd", np.sqrt(np.diag(cov)))
-    if not hinge_active and s0_sig < 1e-4 and b_sig < 0.3e-6 * b:
+    if s0_sig < 1e-4 and b_sig < 0.3e-6 * b:
         tf_out = math.exp(p_map[4]) if tail else 0.0
         return _FitResult(a, b, math.exp(p_map[2]), float(p_map[3]), tf_out, s0_sig, b_sig, 0.0)
 
     # --- adaptive importance sampling on the informative pulses -------------------------------
-    fr_e = d.f[np.arange(nk), 1]  # rise sample (column 1 = e)
-    analog = (fr_e > d.floor) & (fr_e < 1.0 - d.floor)
-    col_fs = (d.fs - d.e + 1).astype(np.int64)
-    ff = d.f[np.arange(nk), np.clip(col_fs, 0, d.f.shape[1] - 1)]
-    analog |= (ff > d.floor) & (ff < 1.0 - d.floor)
+    analog = on_r | ((ff_s > d.floor) & (ff_s < 1.0 - d.floor))
     sel = set(np.flatnonzero(analog).tolist())
     for vals in (d.e, d.fs):
         sel.update(_hull(d.kf, vals, True))
         sel.update(_hull(d.kf, vals, False))
     idx = np.array(sorted(sel), dtype=np.int64)
-    n_s, f_s, w_s, k_s = d.n[idx], d.f[idx], d.w[idx], d.kf[idx][:, None]
+    n_s, f_s, w_s = (np.ascontiguousarray(q[idx]) for q in (d.n, d.f, d.w))
+    k_s = np.ascontiguousarray(d.kf[idx])
     rng = np.random.default_rng(20240501)
 
-    def logp(th: NDArray[np.float64]) -> NDArray[np.float64]:
-        out = np.empty(th.shape[0])
-        step = max(1, 200000 // max(n_s.size, 1))
-        for i0 in range(0, th.shape[0], step):
-            t = th[i0:i0 + step]
-            cols = [t[:, j][:, None, None] for j in range(npar)]
-            lf_c = cols[4] if tail else -30.0
-            m = _model(cols[0], cols[1], cols[2], cols[3], lf_c, k_s, n_s, tail)
-            chi = np.sum(w_s * (f_s - m) ** 2, axis=(1, 2)) / sig_f**2
-            pri = ((t[:, 2] - ltp) / tau_sigma_ln) ** 2
-            pri += ((t[:, 3] - width_s * bw) / (width_sigma_s * bw)) ** 2
-            if tail:
-                pri += ((t[:, 4] - ltp) / tau_sigma_ln) ** 2
-            out[i0:i0 + step] = -0.5 * (chi + pri)
+    # sampled in tau (not ln tau): the ridge of a single analog window (phase proportional to
+    # tau) is then a straight line, which a Gaussian proposal follows
+    def logp(th_lin: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.full(th_lin.shape[0], -np.inf)
+        pos = th_lin[:, 2] > 0.0
+        if tail:
+            pos &= th_lin[:, 4] > 0.0
+        th5 = np.ones((th_lin.shape[0], 5))
+        th5[:, :npar] = th_lin
+        th5[:, 2] = np.where(pos, th5[:, 2], 1.0)
+        th5[:, 4] = np.where(pos, th5[:, 4], 1.0)
+        chi = _chi2_draws(th5, k_s, n_s, f_s, w_s, tail) / sig_f**2
+        lr_d = np.log(th5[:, 2])
+        pri = ((lr_d - ltp) / tau_sigma_ln) ** 2 + 2.0 * lr_d  # log-normal density in tau
+        pri += ((th5[:, 3] - width_s * bw) / (width_sigma_s * bw)) ** 2
+        if tail:
+            lf_d = np.log(th5[:, 4])
+            pri += ((lf_d - ltp) / tau_sigma_ln) ** 2 + 2.0 * lf_d
+        out[pos] = -0.5 * (chi + pri)[pos]
         # parameter bounds of the fit
-        bad = np.zeros(th.shape[0], dtype=bool)
+        th_log = th5[:, :npar].copy()
+        th_log[:, 2] = np.log(th5[:, 2])
+        if tail:
+            th_log[:, 4] = np.log(th5[:, 4])
+        bad = np.zeros(th_lin.shape[0], dtype=bool)
         for j in range(npar):
-            bad |= (th[:, j] < lo_b[j]) | (th[:, j] > hi_b[j])
-        out[bad] = -np.inf
+            bad |= (th_log[:, j] < lo_b[j]) | (th_log[:, j] > hi_b[j])
+        out[bad | ~pos] = -np.inf
         return out
 
-    mu, sc = p_map.astype(np.float64), cov * 4.0
+    lin = np.ones(npar)
+    lin[2] = math.exp(p_map[2])
+    if tail:
+        lin[4] = math.exp(p_map[4])
+    mu_lin = p_map.astype(np.float64).copy()
+    mu_lin[2] = lin[2]
+    if tail:
+        mu_lin[4] = lin[4]
+    cov_lin = cov * np.outer(lin, lin)
+    mu, sc = mu_lin, cov_lin * 4.0
     wts = np.zeros(0)
     th = np.zeros((0, npar))
     ess = 0.0
@@ -624,12 +683,9 @@ def _pulse_fit(
         if ess_new < 5.0 and ess > 0.0:
             break
         th, wts, ess = th_new, w_new, ess_new
-        if dbg:
-            mu_ = wts @ th
-            print("  IS ess %.1f mean" % ess, mu_, "sd", np.sqrt(wts @ (th - mu_) ** 2))
         mu = wts @ th
         dev = th - mu
-        sc = (dev * wts[:, None]).T @ dev * 1.5**2 + np.diag(np.diag(cov)) * 1e-6
+        sc = (dev * wts[:, None]).T @ dev * 1.5**2 + np.diag(np.diag(cov_lin)) * 1e-6
     if ess < 20.0:  # sampling failed: the MAP and its Laplace spread
         tf_out = math.exp(p_map[4]) if tail else 0.0
         return _FitResult(a, b, math.exp(p_map[2]), float(p_map[3]), tf_out, s0_sig, b_sig, 0.0)
@@ -638,10 +694,18 @@ def _pulse_fit(
     b_m = float(wts @ th[:, 1])
     s0_sd = float(math.sqrt(max(wts @ (s0 - s0_m) ** 2, 0.0)))
     b_sd = float(math.sqrt(max(wts @ (th[:, 1] - b_m) ** 2, 0.0)))
+    # the data and priors alone (no bracket, no regularisation) shape a peak when their Laplace
+    # spread of t0 is not much wider than the posterior's: then the peak (MAP) is the estimate;
+    # else the brackets cut out a flat region and its centre (posterior mean) is
+    h0 = jj.T @ jj + np.diag(reg * 1e-6)
+    s0_free, _ = s0_b_sigma(np.linalg.inv(h0), a, b)
+    if s0_free < 2.0 * s0_sd:
+        tf_out = math.exp(p_map[4]) if tail else 0.0
+        return _FitResult(a, b, math.exp(p_map[2]), float(p_map[3]), tf_out, s0_sd, b_sd, ess)
     a_m = b_m * (kc - s0_m)
-    tau_m = float(wts @ np.exp(th[:, 2]))
+    tau_m = float(wts @ th[:, 2])
     c_m = float(wts @ th[:, 3])
-    tf_m = float(wts @ np.exp(th[:, 4])) if tail else 0.0
+    tf_m = float(wts @ th[:, 4]) if tail else 0.0
     return _FitResult(a_m, b_m, tau_m, c_m, tf_m, s0_sd, b_sd, ess)
 
 

@@ -26,6 +26,12 @@ so the continuous error dynamics (eq. 16 extended) are::
 the smoother. The sign test of ``-C db`` is in tests/fusion/test_augmented.py (a known bias is
 recovered with its sign).
 
+Inputs: IMU samples are instantaneous values, and ``mechanise_step`` holds the inputs of sample k
+over [k, k+1]. That rectangle rule delays the heading by half a sample in turns (20 ms at
+25 Hz: 0.26 deg heading RMS and 2.8 cm instead of 1.1 cm on the shared sample, 4 s updates + RTS).
+With ``interval_mean_inputs`` (default) the mechanisation gets the trapezoidal interval means
+``(x_k + x_{k+1}) / 2``.
+
 Discretisation per IMU interval h (F is not nilpotent with the Gauss-Markov terms)::
 
     Phi = I + F h + F^2 h^2/2 + F^3 h^3/6
@@ -641,6 +647,12 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
         nav0, start, f_b_m_s2, omega_z_rad_s, dt_s, P0_nav_diag, meas_idx, meas_shift_s,
         meas_z, meas_R_diag)
     n, m = omega.shape[0], idx.shape[0]
+    if st.interval_mean_inputs and n > 1:
+        # trapezoidal rule: the inputs held over [k, k+1] are the interval means
+        f_b = f_b.copy()
+        omega = omega.copy()
+        f_b[:-1] = 0.5 * (f_b[:-1] + f_b[1:])
+        omega[:-1] = 0.5 * (omega[:-1] + omega[1:])
     p0_s, qc, beta = _noise_model(st)
     P0 = np.concatenate([P0n, p0_s])
     nx = P0.size

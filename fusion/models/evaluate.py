@@ -27,7 +27,7 @@ from fusion.pipeline import (
 )
 from fusion.schedule import select_update_epochs
 
-__all__ = ["FilterInputs", "filter_inputs", "lkf_qc", "score"]
+__all__ = ["FilterInputs", "filter_inputs", "lkf_qc", "run_paper_lkf", "score"]
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,7 @@ class FilterInputs:
     meas_idx: NDArray[np.int64]
     meas_shift_s: NDArray[np.float64]
     meas_z: NDArray[np.float64]
-    meas_R_diag: NDArray[np.float64]
+    meas_R_diag: NDArray[np.float64]  # noqa: N815 (as in fusion.kalman)
     t_gps_s: NDArray[np.float64]
     outages_t_gps_s: list[tuple[float, float]]
 
@@ -108,8 +108,9 @@ def lkf_qc(cfg: FilterConfig) -> NDArray[np.float64]:
 
 def run_paper_lkf(inp: FilterInputs, cfg: FilterConfig) -> NDArray[np.float64]:
     """The paper's LKF on the same inputs: (n, 5) nav."""
-    a = inp.args()
-    return run_lkf(*a[:6], lkf_qc(cfg), *a[6:], closed_loop=cfg.loop == "closed").nav
+    return run_lkf(inp.nav0, inp.start, inp.f_b_m_s2, inp.omega_z_rad_s, inp.dt_s,
+                   inp.P0_nav_diag, lkf_qc(cfg), inp.meas_idx, inp.meas_shift_s, inp.meas_z,
+                   inp.meas_R_diag, closed_loop=cfg.loop == "closed").nav
 
 
 def score(pre: Preprocessed, truth: Truth, nav: NDArray, P_diag: NDArray | None,

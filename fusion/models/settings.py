@@ -34,7 +34,7 @@ class AugmentedSettings:
     formulation: str = "ekf"
     # --- sensor errors as states
     bias_model: str = "gauss_markov"
-    acc_bias_sigma_m_s2: float = 2.0e-3  # steady-state sigma (GM) / sigma reached after tau (RW)
+    acc_bias_sigma_m_s2: float = 5.0e-3  # steady-state sigma (GM) / sigma reached after tau (RW)
     acc_bias_tau_s: float = 300.0
     gyro_bias_sigma_rad_s: float = 1.0e-4
     gyro_bias_tau_s: float = 400.0
@@ -42,7 +42,7 @@ class AugmentedSettings:
     acc_scale_sigma: float = 5.0e-3  # initial sigma (dimensionless)
     gyro_scale_sigma: float = 5.0e-3
     # --- physical process noise (white sensor noise), and a small floor on position
-    acc_noise_m_s2_sqrt_hz: float = 3.0e-3  # velocity random walk
+    acc_noise_m_s2_sqrt_hz: float = 5.0e-3  # velocity random walk
     gyro_noise_rad_s_sqrt_hz: float = 3.0e-4  # angle random walk
     pos_noise_m_sqrt_hz: float = 1.0e-3
     # --- pseudo-measurements of a car
@@ -64,6 +64,10 @@ class AugmentedSettings:
     lever_arm_b_m: tuple[float, float] = (0.0, 0.0)  # antenna centre minus IMU, body x/y
     # --- smoothing
     smoother: bool = True
+    # --- inputs: samples are instantaneous values; the strapdown holds each over [k, k+1], which
+    # delays the heading by half a sample in turns (20 ms at 25 Hz: 0.25 deg RMS on the sample).
+    # True gives the mechanisation the trapezoidal interval mean (x_k + x_{k+1}) / 2 instead.
+    interval_mean_inputs: bool = True
 
     # ------------------------------------------------------------------ helpers
     @property

@@ -69,7 +69,8 @@ def server(tmp_path_factory: pytest.TempPathFactory, frontend_dist: Path) -> Ite
     port = _free_port()
     log = (data / "server.log").open("wb")
     proc = subprocess.Popen(
-        [str(bindir / "uvicorn"), "backend.main:create_app", "--factory", "--host", "127.0.0.1",
+        # the user's path (`make run`): migrations checked, local workers started, API served
+        [str(bindir / "python"), "-m", "backend", "serve", "--host", "127.0.0.1",
          "--port", str(port)],
         cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT,
     )

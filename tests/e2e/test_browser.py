@@ -98,13 +98,14 @@ def test_solution_and_comparison(  # type: ignore[no-untyped-def]
 
     page.goto(f"/#/solutions/{ids[0]}")
     traj = _points(page, "trajectory")
-    assert traj["fused (LKF)"] > 1000
-    assert traj["INS"] > 1000
+    # decimated on the server (min/max buckets): hundreds of points, not 18,000
+    assert traj["fused (LKF)"] > 500
+    assert traj["INS"] > 500
     assert traj["GPS centre"] > 300
     heading = _points(page, "heading")
-    assert heading["fused (LKF)"] > 1000 and heading["GPS baseline"] > 300
+    assert heading["fused (LKF)"] > 500 and heading["GPS baseline"] > 300
     sigma = _points(page, "sigma_position")
-    assert sigma["σ north"] > 1000 and sigma["σ east"] > 1000
+    assert sigma["σ north"] > 500 and sigma["σ east"] > 500
     _points(page, "north")
     _points(page, "sigma_heading")
     # zoom one time plot: the others follow, then the window is re-fetched at full detail
@@ -138,7 +139,7 @@ def test_solution_and_comparison(  # type: ignore[no-untyped-def]
     page.click("#compare-selected")
     page.wait_for_url(re.compile(r".*#/compare\?ids=.*&baseline=.*"))
     ct = _points(page, "compare_trajectory")
-    assert sum(1 for k, v in ct.items() if k != "GPS centre" and v > 1000) == 2
+    assert sum(1 for k, v in ct.items() if k != "GPS centre" and v > 500) == 2
     err = _points(page, "compare_error")
     assert len([v for v in err.values() if v > 100]) == 2
     page.wait_for_selector("#metrics-table")

@@ -301,3 +301,49 @@ def test_sample_run(sample_dir: Path) -> None:
     t_pps = cs.index_to_t_gps_s(cs.pps_rise_idx)
     assert np.max(np.abs(t_pps - cs.pps_t_gps_s)) < 0.021  # saturated edges: interval midpoint
     assert cs.residual_rms_s < 2e-4
+
+
+# --- recordings of the project's simulator (analog rise AND tail, pulses 0.1 s) ---------------
+
+
+def _sim_sync(tmp_path: Path, seed: int, ppm: float, duration_s: float) -> tuple[float, object]:
+    import dataclasses
+
+    from fusion.io import read_daq
+    from fusion.io.run import read_run
+    from fusion.simulate import SimParams, simulate_run
+
+    p = dataclasses.replace(SimParams(), seed=seed, clock_ppm=ppm, duration_s=duration_s,
+                            encoding="float32", rest0_s=120.0, rest1_s=20.0)
+    d = tmp_path / f"run{seed}"
+    res = simulate_run(d, p)
+    run = read_run(d / "run.json")
+    daq = read_daq(d / run.daq_file, encoding=run.daq_encoding, channels=run.daq_channels)
+    return res.t0_gps_s, synchronise(daq.channel("time_reference"), run.sample_rate_hz,
+                                     run.marker_utc)
+
+
+@pytest.mark.parametrize(("seed", "ppm"), [(31, 100.0), (32, -95.0), (33, 70.0)])
+def test_simulated_runs_with_wraps(tmp_path: Path, seed: int, ppm: float) -> None:
+    # 300 s at 70-100 ppm: the rise and fall phases sweep 0.5-0.75 samples (at least one
+    # sharp wrap of the rise or the fall): 1 ms / 5 ppm, and the stated sigma is honest
+    t0, cs = _sim_sync(tmp_path, seed, ppm, 300.0)
+    err_t = cs.t0_gps_s - t0
+    err_ppm = cs.clock_ppm - ppm
+    assert abs(err_t) < 1e-3 and abs(err_ppm) < 5.0, cs.to_dict()
+    assert abs(err_t) < 3.0 * cs.t0_sigma_s + 1e-4
+    assert cs.fall_model == "first-order"  # the simulator's falls have an analog tail
+    assert abs(cs.pps_width_s - 0.1) < 1e-3
+    d = cs.to_dict()
+    assert d["t0_sigma_s"] == cs.t0_sigma_s and d["clock_ppm_sigma"] == cs.clock_ppm_sigma
+
+
+def test_simulated_run_without_wrap_states_its_sigma(tmp_path: Path) -> None:
+    # 15 ppm over 300 s sweeps 4.5 ms: no wrap, only the fall's tail is ever on the analog part,
+    # so the rise-time prior leaves a tau-vs-rate scale free; the answer must say so
+    t0, cs = _sim_sync(tmp_path, 34, 15.0, 300.0)
+    err_t = cs.t0_gps_s - t0
+    assert abs(err_t) < 3.0 * cs.t0_sigma_s
+    assert abs(cs.clock_ppm - 15.0) < 3.0 * cs.clock_ppm_sigma
+    if cs.t0_sigma_s > 5e-4:
+        assert cs.timing_note is not None and "ms" in cs.timing_note
