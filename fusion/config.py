@@ -24,8 +24,10 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from fusion.errors import ConfigError
+from fusion.models.settings import AugmentedSettings
 
 OBSERVATIONS = ("position", "velocity", "heading")
+MODELS = ("paper_lkf", "augmented")
 GPS_SOLUTIONS = ("carrier_phase", "pseudorange")
 
 
@@ -73,8 +75,13 @@ class UpdateSchedule:
         return {"every_s": self.every_s}
 
 
+def _default_augmented() -> AugmentedSettings:
+    return AugmentedSettings()
+
+
 @dataclass(frozen=True)
 class FilterConfig:
+    model: str = "paper_lkf"
     gps_solution: str = "carrier_phase"
     update: UpdateSchedule = field(default_factory=UpdateSchedule)
     observations: tuple[str, ...] = ("position",)
@@ -83,10 +90,16 @@ class FilterConfig:
     velocity_method: str = "central"
     use_reported_sd: bool = True
     smoother: bool = False
+    interval_mean_inputs: bool = True
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    augmented: AugmentedSettings = field(default_factory=_default_augmented)
 
     def to_dict(self) -> dict[str, Any]:
+        aug = self.augmented.to_dict()
+        aug.pop("smoother", None)  # the top-level "smoother" applies to every model
+        aug.pop("interval_mean_inputs", None)
         return {
+            "model": self.model,
             "gps_solution": self.gps_solution,
             "update": self.update.to_dict(),
             "observations": list(self.observations),
@@ -95,7 +108,9 @@ class FilterConfig:
             "velocity_method": self.velocity_method,
             "use_reported_sd": self.use_reported_sd,
             "smoother": self.smoother,
+            "interval_mean_inputs": self.interval_mean_inputs,
             "noise": asdict(self.noise),
+            "augmented": aug,
         }
 
 
@@ -152,6 +167,10 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
         if k not in TOP_KEYS:
             raise ConfigError(k, f"unknown key (allowed: {', '.join(sorted(TOP_KEYS))})")
     kw: dict[str, Any] = {}
+    if "model" in doc:
+        if doc["model"] not in MODELS:
+            raise ConfigError("model", f"must be one of {MODELS}, got {doc['model']!r}")
+        kw["model"] = doc["model"]
     if "gps_solution" in doc:
         if doc["gps_solution"] not in GPS_SOLUTIONS:
             raise ConfigError("gps_solution", f"must be one of {GPS_SOLUTIONS}, got "
@@ -193,7 +212,7 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
         if doc["velocity_method"] not in ("central", "spline", "backward"):
             raise ConfigError("velocity_method", "must be 'central', 'spline' or 'backward'")
         kw["velocity_method"] = doc["velocity_method"]
-    for key in ("use_reported_sd", "smoother"):
+    for key in ("use_reported_sd", "smoother", "interval_mean_inputs"):
         if key in doc:
             if not isinstance(doc[key], bool):
                 raise ConfigError(key, f"must be true or false, got {doc[key]!r}")
@@ -208,6 +227,18 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
                 raise ConfigError(f"noise.{k}", f"unknown key (allowed: {', '.join(NOISE_HELP)})")
             nk[k] = _num(f"noise.{k}", v, 0.0, 1e4)
         kw["noise"] = NoiseConfig(**nk)
+    if "augmented" in doc:
+        ad = doc["augmented"]
+        if not isinstance(ad, dict):
+            raise ConfigError("augmented", "must be an object")
+        for k in ("smoother", "interval_mean_inputs"):
+            if k in ad:
+                raise ConfigError(f"augmented.{k}", f"use the top-level '{k}' key")
+        try:
+            kw["augmented"] = AugmentedSettings.from_dict(ad)
+        except ConfigError as exc:
+            key = exc.key if exc.key.startswith("augmented.") else f"augmented.{exc.key}"
+            raise ConfigError(key, exc.message) from exc
     return FilterConfig(**kw)
 
 
@@ -225,6 +256,12 @@ def default_config_dict() -> dict[str, Any]:
         "backward differences",
         "use_reported_sd": "R = max(configured sigma, the solution's reported sd)^2",
         "smoother": "Rauch-Tung-Striebel smoothing after the forward filter (post-processing)",
+        "model": "paper_lkf: the paper's 5-state LKF (section V); augmented: + accelerometer "
+        "and gyro bias states (Gauss-Markov), non-holonomic and zero-velocity updates, "
+        "lever arm (the paper's conclusion)",
+        "interval_mean_inputs": "strapdown inputs held over each sample interval are the "
+        "interval means (trapezoidal); false: the sample value (rectangular)",
+        "augmented": "settings of the augmented model (see fusion/models/settings.py)",
         **{f"noise.{k}": v for k, v in NOISE_HELP.items()},
     }
     return d

@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +49,7 @@ from fusion.io.run import check_relative_name
 from fusion.io.truth import Truth, read_truth_csv
 from fusion.kalman import LkfResult, run_lkf
 from fusion.metrics import error_metrics, nis_diagnostics, sigma_honesty, whiteness, wrap_pi
+from fusion.models import run_augmented
 from fusion.schedule import select_update_epochs
 from fusion.smoother import rts_smooth
 from fusion.strapdown import integrate
@@ -388,11 +390,49 @@ class FilterOutput:
     extra_metrics: dict[str, Any] = field(default_factory=dict)
 
 
+def _interval_means(f_b: FloatArray, omega: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Trapezoidal inputs: the value held over [k, k+1] is the mean of samples k and k+1.
+
+    Holding sample k's rate over the interval delays the heading by half a sample in turns
+    (20 ms at 25 Hz: about 0.3 deg RMS on the shared sample).
+    """
+    f2, w2 = f_b.copy(), omega.copy()
+    if omega.size > 1:
+        f2[:-1] = 0.5 * (f_b[:-1] + f_b[1:])
+        w2[:-1] = 0.5 * (omega[:-1] + omega[1:])
+    return f2, w2
+
+
 def _run_filter(cfg: FilterConfig, nav0: FloatArray, i0: int, f_b: FloatArray,
                 omega: FloatArray, dt: FloatArray, P0: FloatArray, qc: FloatArray,
                 idx: npt.NDArray[np.int64], shift: FloatArray, z: FloatArray,
                 R: FloatArray) -> FilterOutput:
-    """The paper's 5-state LKF (section V), optionally followed by RTS smoothing."""
+    """The chosen filter: the paper's 5-state LKF (section V) or the augmented model.
+
+    ``f_b``/``omega`` are the inputs as the strapdown uses them (interval means when
+    configured); smoothing (RTS) follows the forward pass when ``cfg.smoother``.
+    """
+    if cfg.model == "augmented":
+        st = dataclasses.replace(cfg.augmented, smoother=cfg.smoother,
+                                 interval_mean_inputs=False)
+        ar = run_augmented(nav0, i0, f_b, omega, dt, P0, idx, shift, z, R, st)
+        names = ("b_ax_m_s2", "b_ay_m_s2", "b_gz_deg_s", "s_gz", "s_ax")
+        sens = ar.sensor_smoothed if ar.sensor_smoothed is not None else ar.sensor
+        extra: dict[str, FloatArray] = {}
+        for j in range(sens.shape[1]):
+            col = sens[:, j] * (np.degrees(1.0) if j == 2 else 1.0)
+            extra[f"est_{names[j]}"] = col
+        return FilterOutput(
+            nav=ar.nav, P_diag=ar.P_diag[:, :5], innov=ar.innov, S_diag=ar.S_diag, nis=ar.nis,
+            nav_smoothed=ar.nav_smoothed,
+            P_smoothed_diag=None if ar.P_smoothed_diag is None else ar.P_smoothed_diag[:, :5],
+            extra_series=extra,
+            extra_metrics={"pseudo_measurements": {"nhc": ar.n_nhc, "zupt": ar.n_zupt,
+                                                   "zero_yaw_rate": ar.n_yaw_rate},
+                           "bias_estimate_end": {
+                               "b_ax_m_s2": float(sens[-1, 0]), "b_ay_m_s2": float(sens[-1, 1]),
+                               "b_gz_deg_s": float(np.degrees(sens[-1, 2]))}},
+        )
     res = run_lkf(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
                   closed_loop=(cfg.loop == "closed"), store_smoother=cfg.smoother)
     out = FilterOutput(nav=res.nav, P_diag=res.P_diag, innov=res.innov, S_diag=res.S_diag,
@@ -428,6 +468,8 @@ def solve(
     dt[-1] = dt[-2] if n > 1 else 0.0
     f_b = np.ascontiguousarray(pre.imu.f_b_m_s2[:, :2])
     omega = np.ascontiguousarray(pre.imu.omega_z_nav_rad_s)
+    if cfg.interval_mean_inputs:
+        f_b, omega = _interval_means(f_b, omega)
 
     # --- measurements: the schedule, outages, and the exact GPS time of each fix
     outages = _outage_windows(pre, cfg)
@@ -564,6 +606,7 @@ def solve(
                       "sd_heading_deg": float(np.degrees(align.sd[4])),
                       "sd_position_m": float(align.sd[0])},
         "gps_solution": cfg.gps_solution,
+        "model": cfg.model,
         "nis_mean": float(np.nanmean(out.nis)) if np.any(np.isfinite(out.nis)) else None,
         "fusion_version": __version__,
     })

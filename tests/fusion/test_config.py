@@ -59,3 +59,17 @@ def test_default_dict_documents_every_noise_value():
     d = default_config_dict()
     for k in d["noise"]:
         assert f"noise.{k}" in d["_help"]
+
+
+def test_augmented_settings_round_trip_and_refusals():
+    cfg = parse_config({"model": "augmented", "augmented": {"nhc": False, "acc_bias_tau_s": 100}})
+    assert cfg.model == "augmented" and cfg.augmented.nhc is False
+    assert parse_config(cfg.to_dict()) == cfg
+    with pytest.raises(ConfigError) as ei:
+        parse_config({"augmented": {"nhc_sigma": 1}})
+    assert ei.value.key == "augmented.nhc_sigma"
+    with pytest.raises(ConfigError) as ei:
+        parse_config({"augmented": {"smoother": True}})
+    assert ei.value.key == "augmented.smoother"
+    with pytest.raises(ConfigError):
+        parse_config({"model": "ukf"})

@@ -157,3 +157,32 @@ def test_simulated_recordings(tmp_path, case):
         assert g["max_error_m"] < g["ins_end_error_m"] + 1.0
     # heading from the baseline honours the mounting azimuth
     assert sol1.metrics["heading_rms_deg"] < 2.0
+
+
+def test_sample_beyond_the_paper_bars(sample):
+    """Issue 7's bars through the pipeline: bias states + NHC/ZUPT + RTS."""
+    pre, truth, _ = sample
+    cfg = {"model": "augmented", "update": {"every_s": 4}, "smoother": True}
+    m = solve(pre, parse_config(cfg), truth=truth).metrics
+    assert m["estimate"] == "smoothed"
+    assert m["horizontal_rms_m"] <= 0.03
+    assert m["heading_rms_deg"] <= 0.1
+    # an honest covariance: about 95 % of the errors within 2 sigma
+    assert 0.9 <= m["diagnostics"]["sigma_honesty"]["within_2_sigma"] <= 0.995
+    assert m["forward"]["horizontal_rms_m"] > m["horizontal_rms_m"]
+    pr = solve(pre, parse_config({"model": "augmented", "gps_solution": "pseudorange",
+                                  "smoother": True}), truth=truth).metrics
+    assert pr["horizontal_rms_m"] <= 0.6
+
+
+def test_sample_outage_with_bias_states_and_smoothing(sample):
+    pre, truth, _ = sample
+    _, sow0 = t_gps_s_to_week_sow(pre.t_gps_s[pre.imu.rest.end_idx])
+    a = float(sow0) + 200.0
+    cfg = {"model": "augmented", "update": {"every_s": 4}, "smoother": True,
+           "outages_gps_sow": [[a, a + 45.0]]}
+    m = solve(pre, parse_config(cfg), truth=truth).metrics
+    (out,) = m["outages"]
+    assert out["max_error_m"] <= 0.5
+    paper = solve(pre, parse_config({**cfg, "model": "paper_lkf"}), truth=truth).metrics
+    assert paper["outages"][0]["max_error_m"] > out["max_error_m"]
