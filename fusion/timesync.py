@@ -578,8 +578,8 @@ def _pulse_fit(
     best = None
     tries = [tau_prior] + ([0.3 * tau_prior, 3.0 * tau_prior] if tau_sigma_ln >= 1e-3 else [])
     for tau_try in tries:
-        p_init = [a0, b0, math.log(tau_try), width_s * b0] + ([math.log(tau_try)] if tail else [])
-        p_init = np.clip(p_init, np.array(lo_b) + 1e-9, np.array(hi_b) - 1e-9)
+        p_list = [a0, b0, math.log(tau_try), width_s * b0] + ([math.log(tau_try)] if tail else [])
+        p_init = np.clip(np.array(p_list), np.array(lo_b) + 1e-9, np.array(hi_b) - 1e-9)
         sol = least_squares(
             lambda p: fun_jac(p, False)[0], p_init, jac=lambda p: fun_jac(p, True)[1],
             bounds=(lo_b, hi_b), x_scale=np.array([0.1, 1e-4, 0.1, 0.1] + [0.1] * tail),
@@ -605,9 +605,10 @@ def _pulse_fit(
     def s0_b_sigma(cv: NDArray[np.float64], a_: float, b_: float) -> tuple[float, float]:
         g = np.zeros(npar)
         g[0], g[1] = -1.0 / b_, a_ / b_**2  # d(kc - a/b)
-        return float(math.sqrt(max(g @ cv @ g, 0.0))), float(math.sqrt(max(cv[1, 1], 0.0)))
+        return (float(math.sqrt(max(float(g @ cv @ g), 0.0))),
+                float(math.sqrt(max(float(cv[1, 1]), 0.0))))
 
-    s0_sig, b_sig = s0_b_sigma(cov, a, b)
+    s0_sig, b_sig = s0_b_sigma(np.asarray(cov, dtype=np.float64), a, b)
     if s0_sig < 1e-4 and b_sig < 0.3e-6 * b:
         tf_out = math.exp(p_map[4]) if tail else 0.0
         return _FitResult(a, b, math.exp(p_map[2]), float(p_map[3]), tf_out, s0_sig, b_sig, 0.0)
@@ -692,13 +693,13 @@ def _pulse_fit(
     s0 = kc - th[:, 0] / th[:, 1]
     s0_m = float(wts @ s0)
     b_m = float(wts @ th[:, 1])
-    s0_sd = float(math.sqrt(max(wts @ (s0 - s0_m) ** 2, 0.0)))
-    b_sd = float(math.sqrt(max(wts @ (th[:, 1] - b_m) ** 2, 0.0)))
+    s0_sd = float(math.sqrt(max(float(wts @ (s0 - s0_m) ** 2), 0.0)))
+    b_sd = float(math.sqrt(max(float(wts @ (th[:, 1] - b_m) ** 2), 0.0)))
     # the data and priors alone (no bracket, no regularisation) shape a peak when their Laplace
     # spread of t0 is not much wider than the posterior's: then the peak (MAP) is the estimate;
     # else the brackets cut out a flat region and its centre (posterior mean) is
     h0 = jj.T @ jj + np.diag(reg * 1e-6)
-    s0_free, _ = s0_b_sigma(np.linalg.inv(h0), a, b)
+    s0_free, _ = s0_b_sigma(np.asarray(np.linalg.inv(h0), dtype=np.float64), a, b)
     if s0_free < 2.0 * s0_sd:
         tf_out = math.exp(p_map[4]) if tail else 0.0
         return _FitResult(a, b, math.exp(p_map[2]), float(p_map[3]), tf_out, s0_sd, b_sd, ess)

@@ -51,10 +51,12 @@ def main() -> None:
         cfg4s = parse_config({"update": {"every_s": 4}, "smoother": True})
         # warm-up (numba caches, imports)
         solve(preprocess(load_recording(run)), cfg1, truth=truth)
-        rec, t_read = timed("read (run.json, DAQ, calibration, .pos)", lambda: load_recording(run), 3)
+        rec, t_read = timed("read (run.json, DAQ, calibration, .pos)",
+                            lambda: load_recording(run), 3)
         pre, t_pre = timed("preprocess (sync, calibration, GPS tracks)", lambda: preprocess(rec), 3)
         sol, t_s1 = timed("solve: paper LKF, 1 s CP updates", lambda: solve(pre, cfg1, truth), 3)
-        sol4, t_s4 = timed("solve: paper LKF, 4 s CP updates + RTS", lambda: solve(pre, cfg4s, truth), 3)
+        sol4, t_s4 = timed("solve: paper LKF, 4 s CP updates + RTS",
+                           lambda: solve(pre, cfg4s, truth), 3)
         total = t_read + t_pre + t_s1
         print(f"{'whole chain (read + preprocess + 1 s solve)':<44s} {total:8.3f} s"
               f"   target < 2 s after warm-up")
