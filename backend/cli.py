@@ -13,11 +13,17 @@ from backend.config import Settings
 def _serve(settings: Settings) -> int:
     import uvicorn
 
+    from backend.auth import InsecureConfigError, check_secret_key
     from backend.db import Database, DatabaseNotAtHeadError, check_at_head
     from backend.jobs import state
     from backend.jobs.dispatch import requeue_all
     from backend.main import create_app
 
+    try:
+        check_secret_key(settings)
+    except InsecureConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     db = Database(settings.DATABASE_URL)
     try:
         check_at_head(db.engine)

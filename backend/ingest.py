@@ -6,8 +6,11 @@ by a failed transaction are removed again and no rows are committed.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import hashlib
 import json
+import logging
 import shutil
 import uuid
 from dataclasses import dataclass, field
@@ -16,7 +19,7 @@ from typing import Any, BinaryIO
 
 from python_multipart.multipart import MultipartParser, parse_options_header
 from sqlalchemy import select
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.exc import IntegrityError, OperationalError
 from starlette.requests import Request
 
 from backend import blobs
@@ -25,6 +28,8 @@ from backend.db import Database
 from backend.errors import AppError
 from backend.models import Job, JobKind, Recording, RecordingFile, RecordingStatus
 
+log = logging.getLogger(__name__)
+
 RUN_JSON = "run.json"
 MAX_FIELD_BYTES = 1024 * 1024
 
@@ -32,6 +37,48 @@ MAX_FIELD_BYTES = 1024 * 1024
 def too_large(limit_mb: float) -> AppError:
     return AppError(413, "payload_too_large",
                     f"upload exceeds the limit of {limit_mb:g} MB (MAX_UPLOAD_MB)")
+
+
+def storage_error(exc: OSError, what: str) -> AppError:
+    """507 when the disk (or quota) is full, 503 for other I/O failures of the server."""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return AppError(507, "insufficient_storage",
+                        f"the server has no space left to store {what}; nothing was stored. "
+                        "Try again later or ask the operator to free space in DATA_DIR")
+    return AppError(503, "storage_unavailable",
+                    f"the server could not write {what} ({exc.strerror or exc}); nothing was "
+                    "stored. Try again later")
+
+
+ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06", b"PK\x07\x08")
+ARCHIVE_SUFFIXES = (".zip", ".tar", ".tar.gz", ".tgz", ".7z", ".rar", ".gz", ".bz2", ".xz")
+
+
+def refuse_archive(name: str) -> AppError:
+    return AppError(415, "unsupported_media_type",
+                    f"{name}: archives (zip, tar, ...) are not accepted; upload the files of the "
+                    "run folder itself as files[]", [{"file": name, "message": "archive"}])
+
+
+def check_fields(fields: dict[str, str], settings: Settings) -> None:
+    """Length limits of the form fields name and tags (422 naming the field)."""
+    name = fields.get("name")
+    if name is not None and len(name) > settings.MAX_NAME_CHARS:
+        raise AppError(422, "validation_error",
+                       f"name: {len(name)} characters, at most {settings.MAX_NAME_CHARS} allowed "
+                       "(MAX_NAME_CHARS)", [{"field": "name", "message": "too long"}])
+    if "tags" in fields:
+        tags = parse_tags(fields["tags"])
+        if len(tags) > settings.MAX_TAGS:
+            raise AppError(422, "validation_error",
+                           f"tags: {len(tags)} tags, at most {settings.MAX_TAGS} allowed "
+                           "(MAX_TAGS)", [{"field": "tags", "message": "too many tags"}])
+        for i, t in enumerate(tags):
+            if len(t) > settings.MAX_TAG_CHARS:
+                raise AppError(422, "validation_error",
+                               f"tags[{i}]: {len(t)} characters, at most "
+                               f"{settings.MAX_TAG_CHARS} allowed (MAX_TAG_CHARS)",
+                               [{"field": f"tags[{i}]", "message": "tag too long"}])
 
 
 def safe_basename(raw: str) -> str:
@@ -57,6 +104,7 @@ class StagedUpload:
     run_dir: Path
     files: dict[str, StagedFile] = field(default_factory=dict)
     fields: dict[str, str] = field(default_factory=dict)
+    preprocess_check: bool = True
 
     def cleanup(self) -> None:
         shutil.rmtree(self.root, ignore_errors=True)
@@ -75,16 +123,20 @@ def new_staging(settings: Settings) -> StagedUpload:
     root = settings.tmp_dir / f"upload-{uuid.uuid4().hex}"
     run_dir = root / "run"
     run_dir.mkdir(parents=True)
-    return StagedUpload(root=root, run_dir=run_dir)
+    return StagedUpload(root=root, run_dir=run_dir,
+                        preprocess_check=settings.UPLOAD_PREPROCESS_CHECK)
 
 
 class _PartSink:
     """Receives the parser's callbacks; writes file parts straight to disk, hashing them."""
 
-    def __init__(self, staged: StagedUpload, limit_bytes: int, limit_mb: float) -> None:
+    def __init__(self, staged: StagedUpload, limit_bytes: int, limit_mb: float,
+                 settings: Settings | None = None) -> None:
         self.staged = staged
         self.limit_bytes = limit_bytes
         self.limit_mb = limit_mb
+        self.settings = settings or Settings()
+        self.n_files = 0
         self.total = 0
         self._hname = b""
         self._hval = b""
@@ -129,6 +181,13 @@ class _PartSink:
         fname = params.get(b"filename")
         if fname is not None:
             name = safe_basename(fname.decode("utf-8", "replace"))
+            self.n_files += 1
+            if self.n_files > self.settings.MAX_UPLOAD_FILES:
+                raise AppError(413, "payload_too_large",
+                               f"more than {self.settings.MAX_UPLOAD_FILES} files in one upload "
+                               "(MAX_UPLOAD_FILES)")
+            if name.lower().endswith(ARCHIVE_SUFFIXES):
+                raise refuse_archive(name)
             if name in self.staged.files:
                 raise AppError(422, "input_format", f"duplicate file {name!r} in the upload",
                                [{"file": name, "message": "duplicate file name"}])
@@ -144,6 +203,8 @@ class _PartSink:
             raise too_large(self.limit_mb)
         chunk = data[start:end]
         if self._fh is not None:
+            if self._size == 0 and chunk[:4] in ZIP_MAGIC and self._fname is not None:
+                raise refuse_archive(self._fname)
             self._fh.write(chunk)
             self._hash.update(chunk)
             self._size += n
@@ -162,10 +223,13 @@ class _PartSink:
             self._fh = None
         elif self._field:
             self.staged.fields[self._field] = self._buf.decode("utf-8", "replace")
+            check_fields(self.staged.fields, self.settings)  # before the rest is read
 
     def close(self) -> None:
         if self._fh is not None:
-            self._fh.close()
+            with contextlib.suppress(OSError):
+                self._fh.close()
+            self._fh = None
 
 
 async def receive_multipart(request: Request, settings: Settings) -> StagedUpload:
@@ -178,8 +242,11 @@ async def receive_multipart(request: Request, settings: Settings) -> StagedUploa
     if ctype != b"multipart/form-data" or b"boundary" not in params:
         raise AppError(415, "unsupported_media_type",
                        "expected multipart/form-data with files[] of the run folder")
-    staged = new_staging(settings)
-    sink = _PartSink(staged, limit, settings.MAX_UPLOAD_MB)
+    try:
+        staged = new_staging(settings)
+    except OSError as exc:
+        raise storage_error(exc, "the upload") from exc
+    sink = _PartSink(staged, limit, settings.MAX_UPLOAD_MB, settings)
     parser = MultipartParser(params[b"boundary"], sink.callbacks())  # type: ignore[arg-type]
     try:
         async for chunk in request.stream():
@@ -189,6 +256,10 @@ async def receive_multipart(request: Request, settings: Settings) -> StagedUploa
         sink.close()
         staged.cleanup()
         raise
+    except OSError as exc:  # disk full / not writable while staging
+        sink.close()
+        staged.cleanup()
+        raise storage_error(exc, "the upload") from exc
     except Exception as exc:  # malformed multipart
         sink.close()
         staged.cleanup()
@@ -240,10 +311,13 @@ def file_roles(run_doc: dict[str, Any]) -> dict[str, str]:
     return roles
 
 
-def validate_staged(staged: StagedUpload) -> dict[str, Any]:
-    """Check the bundle with fusion.pipeline.load_recording; return the run.json document."""
+def validate_staged(staged: StagedUpload,
+                    preprocess_check: bool | None = None) -> dict[str, Any]:
+    """Check the bundle with fusion.pipeline.load_recording and (``preprocess_check``) the quick
+    preprocessing (time sync, rest phase, calibration, GPS overlap); return the run.json
+    document. Raises InputFormatError / ProcessingError (422) naming the file."""
     from fusion.errors import InputFormatError
-    from fusion.pipeline import load_recording
+    from fusion.pipeline import load_recording, preprocess
 
     if "run_json" in staged.fields and staged.fields["run_json"].strip():
         staged.add_bytes(RUN_JSON, staged.fields["run_json"].encode("utf-8"))
@@ -257,20 +331,27 @@ def validate_staged(staged: StagedUpload) -> dict[str, Any]:
         raise InputFormatError(f"not valid JSON: {exc}", file=RUN_JSON, line=line) from exc
     if not isinstance(run_doc, dict):
         raise InputFormatError("must be a JSON object", file=RUN_JSON, line=1)
-    load_recording(staged.run_dir, {n: n for n in staged.files})
+    rec = load_recording(staged.run_dir, {n: n for n in staged.files})
+    if staged.preprocess_check if preprocess_check is None else preprocess_check:
+        # ~1 s for a 12-minute run: a recording that cannot be processed (no PPS, no marker,
+        # marker outside, no rest phase, no GPS overlap) is refused now, and nothing is stored
+        preprocess(rec)
     return run_doc
 
 
 def store_recording(db: Database, settings: Settings, staged: StagedUpload,
                     run_doc: dict[str, Any], name: str | None,
-                    tags: list[str]) -> tuple[str, bool]:
+                    tags: list[str], owner_id: str | None = None) -> tuple[str, bool]:
     """Move blobs into the store and create the rows + processing job in one transaction.
 
-    Returns (recording id, created). A bundle uploaded before returns its existing id.
+    Returns (recording id, created). A bundle the same owner uploaded before returns its
+    existing id (another owner's upload of the same bundle is a new recording).
     """
     bhash = bundle_hash(staged.files)
+    same = (Recording.bundle_sha256 == bhash,
+            Recording.owner_id.is_(None) if owner_id is None else Recording.owner_id == owner_id)
     with db.session() as s:
-        existing = s.scalar(select(Recording.id).where(Recording.bundle_sha256 == bhash))
+        existing = s.scalar(select(Recording.id).where(*same))
     if existing is not None:
         return existing, False
     roles = file_roles(run_doc)
@@ -283,7 +364,7 @@ def store_recording(db: Database, settings: Settings, staged: StagedUpload,
             rec = Recording(
                 name=(name or run_doc.get("name") or staged.fields.get("folder") or "recording"),
                 tags=tags, status=RecordingStatus.pending, bundle_sha256=bhash,
-                run_json=run_doc, series_names=[],
+                run_json=run_doc, series_names=[], owner_id=owner_id,
             )
             rec.files = [RecordingFile(name=f.name, sha256=f.sha256, size_bytes=f.size_bytes,
                                        role=roles.get(f.name, "other"))
@@ -298,10 +379,18 @@ def store_recording(db: Database, settings: Settings, staged: StagedUpload,
         # the same bundle was stored concurrently: return that one
         _drop_unreferenced(db, settings, created_blobs)
         with db.session() as s:
-            existing = s.scalar(select(Recording.id).where(Recording.bundle_sha256 == bhash))
+            existing = s.scalar(select(Recording.id).where(*same))
         if existing is None:
             raise
         return existing, False
+    except OSError as exc:  # disk full while moving blobs into the store
+        _drop_unreferenced(db, settings, created_blobs)
+        raise storage_error(exc, "the recording") from exc
+    except OperationalError as exc:  # the database went away between validation and commit
+        _drop_unreferenced(db, settings, created_blobs)
+        raise AppError(503, "database_unavailable",
+                       "the database is not reachable; nothing was stored. Try again later"
+                       ) from exc
     except BaseException:
         _drop_unreferenced(db, settings, created_blobs)
         raise
@@ -310,15 +399,21 @@ def store_recording(db: Database, settings: Settings, staged: StagedUpload,
 def _drop_unreferenced(db: Database, settings: Settings, shas: list[str]) -> None:
     if not shas:
         return
-    with db.session() as s:
-        used = set(s.scalars(select(RecordingFile.sha256).where(RecordingFile.sha256.in_(shas))))
+    try:
+        with db.session() as s:
+            used = set(s.scalars(select(RecordingFile.sha256)
+                                 .where(RecordingFile.sha256.in_(shas))))
+    except OperationalError:  # cannot tell which are referenced: keep them (see reliability.md)
+        log.warning("database unreachable: %d new blobs kept until the next cleanup", len(shas))
+        return
     for sha in shas:
         if sha not in used:
             blobs.remove(settings.blobs_dir, sha)
 
 
 def ingest_folder(db: Database, settings: Settings, folder: Path, name: str | None = None,
-                  tags: list[str] | None = None) -> tuple[str, bool]:
+                  tags: list[str] | None = None,
+                  owner_id: str | None = None) -> tuple[str, bool]:
     """Ingest a run folder from disk through the same path as an upload (demo, CLI)."""
     staged = new_staging(settings)
     try:
@@ -326,6 +421,7 @@ def ingest_folder(db: Database, settings: Settings, folder: Path, name: str | No
             if p.is_file():
                 staged.add_bytes(p.name, p.read_bytes())
         run_doc = validate_staged(staged)
-        return store_recording(db, settings, staged, run_doc, name or folder.name, tags or [])
+        return store_recording(db, settings, staged, run_doc, name or folder.name, tags or [],
+                               owner_id)
     finally:
         staged.cleanup()

@@ -2,26 +2,38 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
-from fastapi import APIRouter, FastAPI
+from fastapi import APIRouter, Depends, FastAPI
 from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 import fusion
-from backend import errors
-from backend.api import comparisons, jobs, recordings, service, solutions
+from backend import auth, errors, security
+from backend.api import (
+    auth_accounts,
+    auth_sharing,
+    comparisons,
+    jobs,
+    recordings,
+    service,
+    solutions,
+)
 from backend.config import Settings, get_settings
 from backend.db import Database, check_at_head
 
 API = "/api/v1"
 DEFAULT_DIST = Path(__file__).resolve().parent.parent / "frontend" / "dist"
+log = logging.getLogger("backend")
 
 
 def create_app(settings: Settings | None = None, db: Database | None = None,
                check_migrations: bool = True) -> FastAPI:
-    """The ASGI app. Refuses a database that is not at the latest migration."""
+    """The ASGI app. Refuses a database that is not at the latest migration and, with
+    AUTH_MODE=accounts, a weak SECRET_KEY (auth.InsecureConfigError)."""
     settings = settings or get_settings()
+    auth.check_secret_key(settings)
     settings.ensure_dirs()
     db = db or Database(settings.DATABASE_URL)
     if check_migrations:
@@ -35,11 +47,16 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
     )
     app.state.settings = settings
     app.state.db = db
+    app.state.login_limiter = auth.LoginLimiter()
     errors.register(app)
+    auth.install_log_redaction()
+    security.install(app, settings, API)
+    _start_auth(app, settings, db)
 
-    api = APIRouter(prefix=API)
-    for r in (service.router, recordings.router, solutions.router, jobs.router,
-              comparisons.router):
+    # every route authenticates (auth.authenticate); anonymous only on auth.PUBLIC_ROUTES
+    api = APIRouter(prefix=API, dependencies=[Depends(auth.authenticate)])
+    for r in (service.router, auth_accounts.router, auth_sharing.router, recordings.router,
+              solutions.router, jobs.router, comparisons.router):
         api.include_router(r)
     app.include_router(api)
 
@@ -47,6 +64,20 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
     if (dist / "index.html").exists():
         _mount_frontend(app, dist)
     return app
+
+
+def _start_auth(app: FastAPI, settings: Settings, db: Database) -> None:
+    app.state.local_user_id = None
+    if settings.AUTH_MODE == "local":
+        app.state.local_user_id = auth.ensure_local_user(db)
+        log.warning("AUTH_MODE=local: single-user mode without sign-in; every request acts as "
+                    "the local user. Anyone who can reach %s:%s sees all data. Set "
+                    "AUTH_MODE=accounts for accounts and API tokens.",
+                    settings.HOST, settings.PORT)
+        return
+    auth.bootstrap_admin(db, settings)
+    log.info("AUTH_MODE=accounts: sign-in required (session cookie or Bearer token)%s",
+             "" if settings.COOKIE_SECURE else "; COOKIE_SECURE=0 (set it behind HTTPS)")
 
 
 def _mount_frontend(app: FastAPI, dist: Path) -> None:

@@ -95,10 +95,7 @@ class FilterConfig:
     augmented: AugmentedSettings = field(default_factory=_default_augmented)
 
     def to_dict(self) -> dict[str, Any]:
-        aug = self.augmented.to_dict()
-        aug.pop("smoother", None)  # the top-level "smoother" applies to every model
-        aug.pop("interval_mean_inputs", None)
-        return {
+        d: dict[str, Any] = {
             "model": self.model,
             "gps_solution": self.gps_solution,
             "update": self.update.to_dict(),
@@ -110,8 +107,13 @@ class FilterConfig:
             "smoother": self.smoother,
             "interval_mean_inputs": self.interval_mean_inputs,
             "noise": asdict(self.noise),
-            "augmented": aug,
         }
+        if self.model == "augmented":  # its settings only where they apply
+            aug = self.augmented.to_dict()
+            aug.pop("smoother", None)  # the top-level "smoother" applies to every model
+            aug.pop("interval_mean_inputs", None)
+            d["augmented"] = aug
+        return d
 
 
 TOP_KEYS = set(FilterConfig.__dataclass_fields__)
@@ -245,6 +247,10 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
 def default_config_dict() -> dict[str, Any]:
     """The default configuration with a description of each noise value (for the UI)."""
     d = FilterConfig().to_dict()
+    aug = AugmentedSettings().to_dict()
+    aug.pop("smoother", None)
+    aug.pop("interval_mean_inputs", None)
+    d["augmented"] = aug  # the defaults used when "model" is "augmented"
     d["_help"] = {
         "gps_solution": "which DGPS solution aids the filter",
         "update": "every_s: N seconds; random_sigma_s: random intervals |N(0, sigma^2)| "

@@ -62,10 +62,13 @@ FloatArray = npt.NDArray[np.float64]
 G_M_S2 = 9.80665
 
 __all__ = [
+    "DRIVE_0708_AUGMENTED",
     "DRIVE_0708_MOUNTING_RPY_DEG",
     "ImuLogSpec",
     "TickSync",
     "calibrate_imu_log",
+    "compensate_grade",
+    "gps_grade_rad",
     "load_imu_log_recording",
     "load_imu_log_spec",
     "lever_arm_to_imu",
@@ -78,6 +81,25 @@ __all__ = [
 
 DRIVE_0708_MOUNTING_RPY_DEG: tuple[tuple[float, float, float], ...] = (
     (180.0, 0.0, 180.0), (0.0, -6.79, 5.35))
+
+#: the augmented filter tuned for this MEMS IMU (100 Hz; rest noise 0.12 m/s^2 and 0.33 deg/s
+#: per sample, i.e. 0.012 m/s^2/sqrt(Hz) and 5.7e-4 rad/s/sqrt(Hz), engine running), coarse grid
+#: on case (a) of this drive. Accelerometer noise well above the rest figure: it also covers
+#: what the 2-D model leaves out (car pitch on its suspension, cross slope on f_y, residual
+#: grade). Accelerometer biases with a short correlation time (0.1 m/s^2, 30 s) absorb the
+#: residual slope terms; ZUPT thresholds opened for the engine vibration.
+DRIVE_0708_AUGMENTED: dict[str, Any] = {
+    "acc_noise_m_s2_sqrt_hz": 0.05,
+    "gyro_noise_rad_s_sqrt_hz": 6.0e-4,
+    "acc_bias_sigma_m_s2": 0.1,
+    "acc_bias_tau_s": 30.0,
+    "gyro_bias_sigma_rad_s": 3.0e-4,
+    "gyro_bias_tau_s": 200.0,
+    "zupt_acc_std_m_s2": 0.15,
+    "zupt_acc_mean_m_s2": 0.3,
+    "zupt_gyro_mean_rad_s": 0.01,
+    "lever_arm_b_m": [0.0, 0.0],  # the loader already moved the positions to the IMU
+}
 
 
 # --------------------------------------------------------------------------- mounting
@@ -398,6 +420,67 @@ def lever_arm_to_imu(
     return dataclasses.replace(tr, p_ned_m=p), info
 
 
+# --------------------------------------------------------------------------- slopes
+
+
+PITCH_COMPENSATIONS = ("none", "gps_grade")
+
+
+def gps_grade_rad(t_gps_s: FloatArray, tr: GpsTrack, every_s: float = 4.0,
+                  min_speed_m_s: float = 1.0) -> FloatArray:
+    """Road grade (rad, positive uphill) at the IMU times from the GPS heights.
+
+    Only the epochs ``every_s`` apart are used (every ``every_s / step``-th valid epoch, so a
+    4 s grade carries no more GPS information than 4 s updates): the grade between epochs
+    k-1 and k+1 is ``atan2(-(d_{k+1} - d_{k-1}), |p_{k+1} - p_{k-1}|_horizontal)``, taken where
+    the horizontal speed over that span is above ``min_speed_m_s`` and interpolated linearly to
+    the IMU times (held at the ends). Central, so not causal: it looks ``every_s`` ahead.
+    """
+    ok = np.flatnonzero(np.isfinite(tr.p_ned_m[:, 0]) & np.isfinite(tr.p_ned_m[:, 2]))
+    t = np.asarray(t_gps_s, np.float64)
+    if ok.size < 3:
+        return np.zeros(t.size)
+    step = float(np.median(np.diff(tr.t_gps_s[ok])))
+    k = ok[:: max(1, int(round(every_s / step)))]
+    if k.size < 3:
+        return np.zeros(t.size)
+    p = tr.p_ned_m[k]
+    d = p[2:] - p[:-2]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    span = tr.t_gps_s[k][2:] - tr.t_gps_s[k][:-2]
+    moving = dist / span > min_speed_m_s
+    if not np.any(moving):
+        return np.zeros(t.size)
+    grade = np.arctan2(-d[moving, 2], dist[moving])
+    return np.interp(t, tr.t_gps_s[k][1:-1][moving], grade)
+
+
+def compensate_grade(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
+                     every_s: float = 4.0) -> tuple[CalibratedImu, dict[str, Any]]:
+    """Remove the gravity the road grade puts on the x accelerometer: ``f_x -= g sin(grade)``.
+
+    The 2-D mechanisation (eq. 3) takes f_x as the horizontal acceleration; on a grade theta
+    the forward accelerometer also senses g sin(theta) (0.17 m/s^2 per degree). The grade
+    comes from the GPS heights (``gps_grade_rad``); the car's own pitch on its suspension
+    (braking, 0.5-1 deg) and the cross slope on f_y are not removed. The rest-phase levelling
+    stays as it was (the parking spot's tilt is in the bias removed at rest).
+    """
+    grade = gps_grade_rad(t_gps_s, tr, every_s)
+    f = imu.f_b_m_s2.copy()
+    f[:, 0] -= G_M_S2 * np.sin(grade)
+    rep = dict(imu.report)
+    info: dict[str, Any] = {
+        "method": "gps_grade", "grade_every_s": float(every_s),
+        "grade_rms_deg": float(np.degrees(np.sqrt(np.mean(grade**2)))),
+        "grade_max_deg": float(np.degrees(np.max(np.abs(grade)))),
+        "removed_rms_m_s2": float(G_M_S2 * np.sqrt(np.mean(np.sin(grade) ** 2))),
+        "note": "f_x -= g sin(grade), grade from the GPS heights of epochs every grade_every_s "
+                "(central differences: looks grade_every_s ahead)",
+    }
+    rep["pitch_compensation"] = info
+    return dataclasses.replace(imu, f_b_m_s2=f, f_b_g=f / G_M_S2, report=rep), info
+
+
 # --------------------------------------------------------------------------- upload spec
 
 
@@ -405,6 +488,7 @@ _SPEC_KEYS = {
     "columns", "acc_unit", "gyro_unit", "delimiter", "has_header", "mounting_rpy_deg",
     "time_source", "time_offset_s", "logger_delay_s", "residual_offset", "offset_course_from",
     "tag_line_ends", "base_llh", "lever_arm_imu_m", "lever_arm_antenna_m", "gps_velocity",
+    "pitch_compensation", "grade_every_s",
 }
 
 
@@ -420,6 +504,8 @@ class ImuLogSpec:
     logger_delay_s the logger's known latency, subtracted
     residual_offset "estimate" (from the yaw rate) | a number of seconds (added) | 0
     offset_course_from "positions" | "velocity": the GPS course the estimate is taken against
+    pitch_compensation "none" | "gps_grade" (f_x -= g sin(grade), grade from the GPS heights
+                   of epochs grade_every_s apart)
     """
 
     columns: dict[str, int]
@@ -438,6 +524,8 @@ class ImuLogSpec:
     lever_arm_imu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     lever_arm_antenna_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gps_velocity: str = "solution"
+    pitch_compensation: str = "none"
+    grade_every_s: float = 4.0
 
     @staticmethod
     def _num(key: str, v: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -540,6 +628,12 @@ class ImuLogSpec:
         if "gps_velocity" in doc:
             kw["gps_velocity"] = cls._choice("gps_velocity", doc["gps_velocity"],
                                              ("solution", "positions"))
+        if "pitch_compensation" in doc:
+            kw["pitch_compensation"] = cls._choice("pitch_compensation",
+                                                   doc["pitch_compensation"],
+                                                   PITCH_COMPENSATIONS)
+        if "grade_every_s" in doc:
+            kw["grade_every_s"] = cls._num("grade_every_s", doc["grade_every_s"], 0.01, 60.0)
         return cls(**kw)
 
     def to_dict(self) -> dict[str, Any]:
@@ -565,7 +659,8 @@ def load_imu_log_spec(spec: ImuLogSpec, imu_csv: Path | str, pos: Path | str,
         residual_offset_s=None if res == "estimate" else float(res),
         offset_course_from=spec.offset_course_from, tag_line_ends=spec.tag_line_ends,
         base_llh=spec.base_llh, lever_arm_imu_m=spec.lever_arm_imu_m,
-        lever_arm_antenna_m=spec.lever_arm_antenna_m, gps_velocity=spec.gps_velocity, **kw)
+        lever_arm_antenna_m=spec.lever_arm_antenna_m, gps_velocity=spec.gps_velocity,
+        pitch_compensation=spec.pitch_compensation, grade_every_s=spec.grade_every_s, **kw)
 
 
 # --------------------------------------------------------------------------- loader
@@ -613,9 +708,12 @@ def load_imu_log_recording(
     lever_arm_imu_m: Sequence[float] = (0.0, 0.0, 0.0),
     lever_arm_antenna_m: Sequence[float] = (0.0, 0.0, 0.0),
     gps_velocity: str = "solution",
+    pitch_compensation: str = "none",
+    grade_every_s: float = 4.0,
     delimiter: str | None = None,
     has_header: bool = False,
     display_names: Mapping[str, str] | None = None,
+    preloaded: Mapping[str, Any] | None = None,
 ) -> Preprocessed:
     """A timestamped IMU CSV + a single-antenna RTKLIB .pos -> ``Preprocessed``.
 
@@ -627,8 +725,13 @@ def load_imu_log_recording(
     GPS: the .pos becomes the 'carrier_phase' track; ``gps_velocity='positions'`` ignores the
     solution's velocity columns (their course lags the positions on drive_0708); with lever
     arms given the positions are moved from the antenna to the IMU.
+    Slopes: ``pitch_compensation='gps_grade'`` removes g sin(grade) from f_x
+    (``compensate_grade``).
+    ``preloaded``: {"imu": ImuLog, "imu_bytes": bytes, "pos": PosSolution, "tag": TimeTag}
+    already read (``fusion.imulog_bundle``); the paths then only name the files.
     """
     names = dict(display_names or {})
+    pl = dict(preloaded or {})
     imu_path, pos_path = Path(imu_csv), Path(pos)
     imu_name = names.get("imu", imu_path.name)
     pos_name = names.get("pos", pos_path.name)
@@ -636,10 +739,14 @@ def load_imu_log_recording(
         raise ConfigError("offset_course_from", "must be 'positions' or 'velocity'")
     if gps_velocity not in ("solution", "positions"):
         raise ConfigError("gps_velocity", "must be 'solution' or 'positions'")
+    if pitch_compensation not in PITCH_COMPENSATIONS:
+        raise ConfigError("pitch_compensation", f"must be one of {PITCH_COMPENSATIONS}, got "
+                                                f"{pitch_compensation!r}")
     mount = mounting_matrix(mounting_rpy_deg)
-    log = read_imu_csv(imu_path, columns=columns, acc_unit=acc_unit, gyro_unit=gyro_unit,
-                       delimiter=delimiter, has_header=has_header, display_name=imu_name)
-    sol = read_pos(pos_path, display_name=pos_name)
+    log = pl["imu"] if "imu" in pl else read_imu_csv(
+        imu_path, columns=columns, acc_unit=acc_unit, gyro_unit=gyro_unit, delimiter=delimiter,
+        has_header=has_header, display_name=imu_name)
+    sol = pl["pos"] if "pos" in pl else read_pos(pos_path, display_name=pos_name)
     if sol.n_epochs < 3:
         raise ProcessingError(f"{sol.n_epochs} epochs: too few", file=pos_name)
     tick = log.tick_ms if log.tick_ms is not None else (
@@ -656,8 +763,8 @@ def load_imu_log_recording(
     if tag is not None:
         tag_path = Path(tag)
         tag_name = names.get("tag", tag_path.name)
-        tt = read_timetag(tag_path, display_name=tag_name)
-        raw = imu_path.read_bytes()
+        tt = pl["tag"] if "tag" in pl else read_timetag(tag_path, display_name=tag_name)
+        raw = pl["imu_bytes"] if "imu_bytes" in pl else imu_path.read_bytes()
         adjust, how = _line_end_adjustment(log, raw, tt, tag_line_ends)
         arrival = tag_arrival_t_gps_s(log.line_end_offsets, tt, adjust)
         try:
@@ -729,6 +836,8 @@ def load_imu_log_recording(
         sol, v_n_m_s=None, v_e_m_s=None, v_u_m_s=None)
     tr = single_antenna_track(sol_for_track, base)
     tr, lever = lever_arm_to_imu(tr, lever_arm_imu_m, lever_arm_antenna_m)
+    if pitch_compensation == "gps_grade":
+        imu, _ = compensate_grade(imu, t_gps_s, tr, grade_every_s)
     tracks = {"carrier_phase": tr}
     gps_rep = {"carrier_phase": tr.to_dict()}
     gps_rep["carrier_phase"].update({
@@ -821,14 +930,21 @@ def with_noisy_track(pre: Preprocessed, sigma_m: float, seed: int = 1,
 def score_withheld(
     pre: Preprocessed, sol: Solution, *, reference: Preprocessed | None = None,
     kind: str = "carrier_phase", min_speed_m_s: float = 1.0, fixed_only: bool = True,
+    estimate: str = "fused",
 ) -> dict[str, Any]:
     """Horizontal error of the fused track at the GPS epochs NOT used for updates, while driving.
 
     The reference is ``reference``'s track (default ``pre``'s; pass the clean recording when
     ``pre`` carries a degraded track). The fused solution is interpolated linearly to the epoch
     times (100 Hz: the interpolation error is below a millimetre at 16 m/s). Epochs before the
-    filter starts or after the IMU ends are not scored.
+    filter starts or after the IMU ends are not scored. ``estimate``: "fused" (the smoothed
+    track when the solution was smoothed, else the forward one) or "forward" (the forward
+    filter of a smoothed solution).
     """
+    if estimate not in ("fused", "forward"):
+        raise ConfigError("estimate", f"must be 'fused' or 'forward', got {estimate!r}")
+    if estimate == "forward" and "forward_north_m" not in sol.series:
+        estimate = "fused"  # not smoothed: the fused track is the forward filter
     ref_tr = (reference or pre).tracks[kind]
     used_t = sol.gps["t_gps_s"][sol.gps["used"] > 0.5]
     t = ref_tr.t_gps_s
@@ -844,8 +960,8 @@ def score_withheld(
          & (t > start) & (t <= t_imu[-1]))
     if fixed_only:
         m &= ref_tr.q == 1
-    fn = np.interp(t[m], t_imu, s["fused_north_m"])
-    fe = np.interp(t[m], t_imu, s["fused_east_m"])
+    fn = np.interp(t[m], t_imu, s[f"{estimate}_north_m"])
+    fe = np.interp(t[m], t_imu, s[f"{estimate}_east_m"])
     inn = np.interp(t[m], t_imu, s["ins_north_m"])
     ine = np.interp(t[m], t_imu, s["ins_east_m"])
     err = np.hypot(fn - ref_tr.p_ned_m[m, 0], fe - ref_tr.p_ned_m[m, 1])

@@ -197,7 +197,9 @@ def preprocess(rec: Recording, progress: Progress | None = None) -> Preprocessed
                                           run.gps_files[kind]["antenna_1"])
             raise ProcessingError(
                 f"the {kind} solution ({tr.t_gps_s[0]:.0f}..{tr.t_gps_s[-1]:.0f} s GPS) does not "
-                f"overlap the DAQ recording ({t0:.0f}..{t1:.0f} s GPS)", file=fname)
+                f"overlap the DAQ recording ({t0:.0f}..{t1:.0f} s GPS, labelled by run.json "
+                f"marker_utc {run.marker_utc.isoformat()}): wrong marker_utc or GPS files of "
+                "another session?", file=fname)
         tracks[kind] = tr
     progress("report", 0.9)
     week0, sow0 = t_gps_s_to_week_sow(t_gps_s[0])

@@ -11,7 +11,9 @@ from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import StreamingResponse
 
+from backend import auth
 from backend.api.deps import DbDep, Limit, Offset, SettingsDep, err
+from backend.auth import CurrentUser, Viewer
 from backend.jobs import state
 from backend.jobs.dispatch import notify
 from backend.models import FINISHED
@@ -24,29 +26,32 @@ EVENTS_POLL_S = 0.5
 
 @router.get("", response_model=Page[JobPublic], responses=err(422))
 def list_jobs(
-    db: DbDep, limit: Limit = 50, offset: Offset = 0,
+    p: Viewer, db: DbDep, limit: Limit = 50, offset: Offset = 0,
     status: Annotated[str | None,
                       Query(pattern="^(queued|running|succeeded|failed|cancelled)$")] = None,
     kind: Annotated[str | None, Query(pattern="^(process|solve)$")] = None,
     recording_id: str | None = None,
 ) -> Page[JobPublic]:
-    return store.list_(db, limit, offset, status, kind, recording_id)
+    return store.list_(db, limit, offset, status, kind, recording_id, auth.job_clause(p))
 
 
 @router.get("/{job_id}", response_model=JobPublic, responses=err(404))
-def get_job(job_id: str, db: DbDep) -> JobPublic:
+def get_job(job_id: str, p: Viewer, db: DbDep) -> JobPublic:
+    auth.require(db, p, "job", job_id)
     return store.get(db, job_id)
 
 
-@router.post("/{job_id}/cancel", response_model=JobPublic, responses=err(404, 409))
-def cancel_job(job_id: str, db: DbDep) -> JobPublic:
+@router.post("/{job_id}/cancel", response_model=JobPublic, responses=err(403, 404, 409))
+def cancel_job(job_id: str, p: CurrentUser, db: DbDep) -> JobPublic:
+    auth.require(db, p, "job", job_id, "write")
     state.cancel(db, job_id)
     return store.get(db, job_id)
 
 
 @router.post("/{job_id}/retry", response_model=JobPublic, status_code=202,
-             responses=err(404, 409))
-def retry_job(job_id: str, db: DbDep, settings: SettingsDep) -> JobPublic:
+             responses=err(403, 404, 409))
+def retry_job(job_id: str, p: CurrentUser, db: DbDep, settings: SettingsDep) -> JobPublic:
+    auth.require(db, p, "job", job_id, "write")
     new_id = state.retry(db, job_id)
     notify(settings, [new_id])
     return store.get(db, new_id)
@@ -56,7 +61,8 @@ def retry_job(job_id: str, db: DbDep, settings: SettingsDep) -> JobPublic:
             responses={200: {"content": {"text/event-stream": {}},
                              "description": "event 'job' on every change, 'end' when final"},
                        **err(404)})
-async def job_events(job_id: str, request: Request, db: DbDep) -> StreamingResponse:
+async def job_events(job_id: str, request: Request, p: Viewer, db: DbDep) -> StreamingResponse:
+    await run_in_threadpool(auth.require, db, p, "job", job_id)
     first = await run_in_threadpool(store.get, db, job_id)  # 404 before the stream starts
 
     async def gen() -> AsyncIterator[bytes]:

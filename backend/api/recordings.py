@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse, JSONResponse
 
-from backend import blobs, ingest
+from backend import auth, blobs, ingest
 from backend.api.deps import (
     T0,
     T1,
@@ -21,6 +21,7 @@ from backend.api.deps import (
     err,
     split_fields,
 )
+from backend.auth import CurrentUser, Viewer
 from backend.errors import not_found
 from backend.jobs.dispatch import notify
 from backend.models import Job
@@ -52,14 +53,15 @@ UPLOAD_BODY = {
              responses={200: {"model": RecordingPublic,
                               "description": "the same bundle was uploaded before"},
                         **err(400, 413, 415, 422)})
-async def upload(request: Request, db: DbDep, settings: SettingsDep) -> JSONResponse:
+async def upload(request: Request, p: CurrentUser, db: DbDep,
+                 settings: SettingsDep) -> JSONResponse:
     staged = await ingest.receive_multipart(request, settings)
     try:
         tags = ingest.parse_tags(staged.fields.get("tags"))
         run_doc = await run_in_threadpool(ingest.validate_staged, staged)
         rec_id, created = await run_in_threadpool(
             ingest.store_recording, db, settings, staged, run_doc,
-            staged.fields.get("name") or None, tags)
+            staged.fields.get("name") or None, tags, p.user_id)
     finally:
         staged.cleanup()
     if created:
@@ -72,35 +74,42 @@ async def upload(request: Request, db: DbDep, settings: SettingsDep) -> JSONResp
 
 @router.get("", response_model=Page[RecordingPublic], responses=err(422))
 def list_recordings(
-    db: DbDep, limit: Limit = 50, offset: Offset = 0,
+    p: Viewer, db: DbDep, limit: Limit = 50, offset: Offset = 0,
     sort: Annotated[str, Query(description="created_at|-created_at|name|-name|duration|"
                                            "-duration")] = "-created_at",
     q: Annotated[str | None, Query(description="name contains (case-insensitive)")] = None,
     tag: str | None = None,
     status: Annotated[str | None, Query(pattern="^(pending|processing|ready|failed)$")] = None,
 ) -> Page[RecordingPublic]:
-    return store.list_(db, limit, offset, sort, q, tag, status)
+    return store.list_(db, limit, offset, sort, q, tag, status, auth.recording_clause(p))
 
 
 @router.get("/{rec_id}", response_model=RecordingPublic, responses=err(404))
-def get_recording(rec_id: str, db: DbDep) -> RecordingPublic:
+def get_recording(rec_id: str, p: Viewer, db: DbDep) -> RecordingPublic:
+    auth.require(db, p, "recording", rec_id)
     return store.get(db, rec_id)
 
 
-@router.patch("/{rec_id}", response_model=RecordingPublic, responses=err(404, 422))
-def patch_recording(rec_id: str, body: RecordingUpdate, db: DbDep) -> RecordingPublic:
+@router.patch("/{rec_id}", response_model=RecordingPublic, responses=err(403, 404, 422))
+def patch_recording(rec_id: str, body: RecordingUpdate, p: CurrentUser,
+                    db: DbDep) -> RecordingPublic:
+    auth.require(db, p, "recording", rec_id, "write")
     return store.update_(db, rec_id, body)
 
 
-@router.delete("/{rec_id}", status_code=204, response_class=Response, responses=err(404))
-def delete_recording(rec_id: str, db: DbDep, settings: SettingsDep) -> Response:
+@router.delete("/{rec_id}", status_code=204, response_class=Response,
+               responses=err(403, 404))
+def delete_recording(rec_id: str, p: CurrentUser, db: DbDep, settings: SettingsDep) -> Response:
+    auth.require(db, p, "recording", rec_id, "owner")
     store.delete(db, settings, rec_id)
     return Response(status_code=204)
 
 
 @router.get("/{rec_id}/files/{name}", response_class=FileResponse,
             responses={200: {"content": {"application/octet-stream": {}}}, **err(404)})
-def download_file(rec_id: str, name: str, db: DbDep, settings: SettingsDep) -> FileResponse:
+def download_file(rec_id: str, name: str, p: Viewer, db: DbDep,
+                  settings: SettingsDep) -> FileResponse:
+    auth.require(db, p, "recording", rec_id)
     sha, _ = store.file_sha(db, rec_id, name)
     return FileResponse(blobs.blob_path(settings.blobs_dir, sha), filename=name,
                         media_type="application/octet-stream")
@@ -117,16 +126,18 @@ def _series_path(db: DbDep, settings: SettingsDep, rec_id: str, series: str):  #
 
 
 @router.get("/{rec_id}/series/{series}", response_model=Series, responses=err(404, 422))
-def get_series(rec_id: str, series: str, db: DbDep, settings: SettingsDep,
+def get_series(rec_id: str, series: str, p: Viewer, db: DbDep, settings: SettingsDep,
                t0: T0 = None, t1: T1 = None, max_points: MaxPoints = 2000,
                fields: Fields = None) -> Series:
+    auth.require(db, p, "recording", rec_id)
     path = _series_path(db, settings, rec_id, series)
     return Series.model_validate(read_series(path, split_fields(fields), t0, t1, max_points))
 
 
 @router.get("/{rec_id}/series/{series}/columns", response_model=SeriesColumns,
             responses=err(404))
-def get_series_columns(rec_id: str, series: str, db: DbDep,
+def get_series_columns(rec_id: str, series: str, p: Viewer, db: DbDep,
                        settings: SettingsDep) -> SeriesColumns:
+    auth.require(db, p, "recording", rec_id)
     cols, n = parquet_columns(_series_path(db, settings, rec_id, series))
     return SeriesColumns(columns=cols, n_rows=n)

@@ -23,7 +23,8 @@ def health(db: DbDep) -> Health:
 @router.get("/info", response_model=Info)
 def info(settings: SettingsDep) -> Info:
     return Info(name="imu-dgps-fieldrun", version=fusion.__version__, code_version=code_version(),
-                mode="local single-user", job_backend=settings.JOB_BACKEND,
+                mode="local single-user" if settings.AUTH_MODE == "local" else "accounts",
+                job_backend=settings.JOB_BACKEND,
                 max_upload_mb=settings.MAX_UPLOAD_MB)
 
 

@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Query, Response
 from fastapi.responses import FileResponse, StreamingResponse
 
+from backend import auth
 from backend.api.deps import (
     T0,
     T1,
@@ -20,6 +21,7 @@ from backend.api.deps import (
     err,
     split_fields,
 )
+from backend.auth import CurrentUser, Viewer
 from backend.errors import AppError, fusion_error_body, not_found
 from backend.jobs.dispatch import notify
 from backend.jobs.tasks import code_version
@@ -54,44 +56,48 @@ def _validated(items: list[SolutionCreate], batch: bool) -> list[tuple[str, dict
 
 @router.post("/recordings/{rec_id}/solutions", response_model=SolutionPublic, status_code=202,
              responses=err(404, 409, 422))
-def create_solution(rec_id: str, body: SolutionCreate, db: DbDep,
+def create_solution(rec_id: str, body: SolutionCreate, p: CurrentUser, db: DbDep,
                     settings: SettingsDep) -> SolutionPublic:
+    auth.require(db, p, "recording", rec_id, "write")
     items = _validated([body], batch=False)
-    sols, job_ids = store.create_many(db, settings, rec_id, items, code_version())
+    sols, job_ids = store.create_many(db, settings, rec_id, items, code_version(), p.user_id)
     notify(settings, job_ids)
     return store.get(db, sols[0].id)
 
 
 @router.post("/recordings/{rec_id}/solutions:batch", response_model=SolutionList,
              status_code=202, responses=err(404, 409, 422))
-def create_solutions(rec_id: str, body: SolutionBatchCreate, db: DbDep,
+def create_solutions(rec_id: str, body: SolutionBatchCreate, p: CurrentUser, db: DbDep,
                      settings: SettingsDep) -> SolutionList:
+    auth.require(db, p, "recording", rec_id, "write")
     items = _validated(body.configs, batch=True)
-    sols, job_ids = store.create_many(db, settings, rec_id, items, code_version())
+    sols, job_ids = store.create_many(db, settings, rec_id, items, code_version(), p.user_id)
     notify(settings, job_ids)
     return SolutionList(items=[store.get(db, s.id) for s in sols])
 
 
 @router.get("/solutions", response_model=Page[SolutionPublic], responses=err(422))
 def list_solutions(
-    db: DbDep, limit: Limit = 50, offset: Offset = 0,
+    p: Viewer, db: DbDep, limit: Limit = 50, offset: Offset = 0,
     sort: Annotated[str, Query(description="created_at|name|metrics.<key>, '-' = descending")]
     = "-created_at",
     recording_id: str | None = None,
     status: Annotated[str | None,
                       Query(pattern="^(queued|running|succeeded|failed|cancelled)$")] = None,
 ) -> Page[SolutionPublic]:
-    return store.list_(db, limit, offset, sort, recording_id, status)
+    return store.list_(db, limit, offset, sort, recording_id, status, auth.solution_clause(p))
 
 
 @router.get("/solutions/{sol_id}", response_model=SolutionPublic, responses=err(404))
-def get_solution(sol_id: str, db: DbDep) -> SolutionPublic:
+def get_solution(sol_id: str, p: Viewer, db: DbDep) -> SolutionPublic:
+    auth.require(db, p, "solution", sol_id)
     return store.get(db, sol_id)
 
 
 @router.delete("/solutions/{sol_id}", status_code=204, response_class=Response,
-               responses=err(404))
-def delete_solution(sol_id: str, db: DbDep, settings: SettingsDep) -> Response:
+               responses=err(403, 404))
+def delete_solution(sol_id: str, p: CurrentUser, db: DbDep, settings: SettingsDep) -> Response:
+    auth.require(db, p, "solution", sol_id, "write")
     store.delete(db, settings, sol_id)
     return Response(status_code=204)
 
@@ -105,8 +111,9 @@ def _table(db: DbDep, settings: SettingsDep, sol_id: str, stem: str) -> Path:
 
 
 def _series_route(stem: str):  # type: ignore[no-untyped-def]
-    def route(sol_id: str, db: DbDep, settings: SettingsDep, t0: T0 = None, t1: T1 = None,
-              max_points: MaxPoints = 2000, fields: Fields = None) -> Series:
+    def route(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep, t0: T0 = None,
+              t1: T1 = None, max_points: MaxPoints = 2000, fields: Fields = None) -> Series:
+        auth.require(db, p, "solution", sol_id)
         path = _table(db, settings, sol_id, stem)
         return Series.model_validate(read_series(path, split_fields(fields), t0, t1, max_points))
 
@@ -127,8 +134,9 @@ router.add_api_route("/solutions/{sol_id}/innovations", _series_route("innovatio
 
 @router.get("/solutions/{sol_id}/trajectory.csv", response_class=StreamingResponse,
             responses={200: {"content": {"text/csv": {}}}, **err(404)})
-def trajectory_csv(sol_id: str, db: DbDep, settings: SettingsDep,
+def trajectory_csv(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep,
                    which: Literal["fused", "ins"] = "fused") -> StreamingResponse:
+    auth.require(db, p, "solution", sol_id)
     path = _table(db, settings, sol_id, f"trajectory_{which}")
     return StreamingResponse(
         csv_lines(path, TRAJECTORY_COLUMNS), media_type="text/csv",
@@ -137,7 +145,8 @@ def trajectory_csv(sol_id: str, db: DbDep, settings: SettingsDep,
 
 @router.get("/solutions/{sol_id}/series.parquet", response_class=FileResponse,
             responses={200: {"content": {"application/vnd.apache.parquet": {}}}, **err(404)})
-def series_parquet(sol_id: str, db: DbDep, settings: SettingsDep) -> FileResponse:
+def series_parquet(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep) -> FileResponse:
+    auth.require(db, p, "solution", sol_id)
     return FileResponse(_table(db, settings, sol_id, "series"),
                         media_type="application/vnd.apache.parquet",
                         filename=f"{sol_id}_series.parquet")

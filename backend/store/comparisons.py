@@ -62,10 +62,11 @@ def metrics_table(sols: list[Solution], baseline_id: str) -> MetricsTable:
     return MetricsTable(columns=cols, rows=rows)
 
 
-def _public(db: Database, comp: Comparison) -> ComparisonPublic:
+def _public(db: Database, comp: Comparison, keep: set[str] | None = None) -> ComparisonPublic:
+    """``keep``: the solution ids that may be shown (access rules, backend.auth); None = all."""
+    ids = [i for i in comp.solution_ids if keep is None or i in keep]
     with db.session() as s:
-        found = {x.id: x for x in s.scalars(select(Solution)
-                                            .where(Solution.id.in_(comp.solution_ids)))}
+        found = {x.id: x for x in s.scalars(select(Solution).where(Solution.id.in_(ids)))}
     sols = [found[i] for i in comp.solution_ids if i in found]
     return ComparisonPublic(
         id=comp.id, created_at=comp.created_at, baseline_id=comp.baseline_id,
@@ -77,7 +78,8 @@ def _public(db: Database, comp: Comparison) -> ComparisonPublic:
     )
 
 
-def create(db: Database, solution_ids: list[str], baseline_id: str | None) -> ComparisonPublic:
+def create(db: Database, solution_ids: list[str], baseline_id: str | None,
+           owner_id: str | None = None) -> ComparisonPublic:
     ids = list(dict.fromkeys(solution_ids))
     baseline = baseline_id or ids[0]
     if baseline not in ids:
@@ -88,14 +90,14 @@ def create(db: Database, solution_ids: list[str], baseline_id: str | None) -> Co
         missing = [i for i in ids if i not in known]
         if missing:
             raise not_found("solution", missing[0])
-        comp = Comparison(solution_ids=ids, baseline_id=baseline)
+        comp = Comparison(solution_ids=ids, baseline_id=baseline, owner_id=owner_id)
         s.add(comp)
     return _public(db, comp)
 
 
-def get(db: Database, comp_id: str) -> ComparisonPublic:
+def get(db: Database, comp_id: str, keep: set[str] | None = None) -> ComparisonPublic:
     with db.session() as s:
         comp = s.get(Comparison, comp_id)
     if comp is None:
         raise not_found("comparison", comp_id)
-    return _public(db, comp)
+    return _public(db, comp, keep)

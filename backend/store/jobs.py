@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from sqlalchemy import func, select
 
 from backend.db import Database
@@ -22,9 +24,12 @@ def get(db: Database, job_id: str) -> JobPublic:
 
 
 def list_(db: Database, limit: int, offset: int, status: str | None, kind: str | None,
-          recording_id: str | None) -> Page[JobPublic]:
+          recording_id: str | None, where: Any = None) -> Page[JobPublic]:
+    """``where``: the access rule (backend.auth.job_clause) or None = all rows."""
     with db.session() as s:
         base = select(Job)
+        if where is not None:
+            base = base.where(where)
         if status:
             base = base.where(Job.status == status)
         if kind:

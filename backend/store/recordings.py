@@ -44,13 +44,16 @@ def exists(db: Database, rec_id: str) -> Recording:
 
 
 def list_(db: Database, limit: int, offset: int, sort: str, q: str | None, tag: str | None,
-          status: str | None) -> Page[RecordingPublic]:
+          status: str | None, where: Any = None) -> Page[RecordingPublic]:
+    """``where``: the access rule (backend.auth.recording_clause) or None = all rows."""
     if sort not in SORTS:
         raise AppError(422, "validation_error",
                        f"sort: unknown value {sort!r} (allowed: {', '.join(SORTS)})",
                        [{"field": "sort", "message": f"unknown value {sort!r}"}])
     with db.session() as s:
         base = select(Recording)
+        if where is not None:
+            base = base.where(where)
         if q:
             base = base.where(func.lower(Recording.name).contains(q.lower(), autoescape=True))
         if status:

@@ -29,8 +29,8 @@ def get(db: Database, sol_id: str) -> SolutionPublic:
 
 
 def create_many(db: Database, settings: Settings, rec_id: str,
-                items: list[tuple[str, dict[str, Any]]], code_version: str
-                ) -> tuple[list[SolutionPublic], list[str]]:
+                items: list[tuple[str, dict[str, Any]]], code_version: str,
+                owner_id: str | None = None) -> tuple[list[SolutionPublic], list[str]]:
     """Create solutions (validated configs) and their solve jobs; returns them and job ids."""
     with db.session() as s:
         rec = s.get(Recording, rec_id)
@@ -43,7 +43,8 @@ def create_many(db: Database, settings: Settings, rec_id: str,
                      .where(Solution.recording_id == rec_id)) or 0
         for i, (name, cfg) in enumerate(items):
             sol = Solution(recording_id=rec_id, name=name or f"solution {n + i + 1}", config=cfg,
-                           code_version=code_version, status=JobStatus.queued)
+                           code_version=code_version, status=JobStatus.queued,
+                           owner_id=owner_id)
             s.add(sol)
             s.flush()
             job = Job(kind=JobKind.solve, target_id=sol.id, recording_id=rec_id,
@@ -56,7 +57,8 @@ def create_many(db: Database, settings: Settings, rec_id: str,
 
 
 def list_(db: Database, limit: int, offset: int, sort: str, recording_id: str | None,
-          status: str | None) -> Page[SolutionPublic]:
+          status: str | None, where: Any = None) -> Page[SolutionPublic]:
+    """``where``: the access rule (backend.auth.solution_clause) or None = all rows."""
     desc = sort.startswith("-")
     key = sort.lstrip("-")
     if key == "created_at":
@@ -72,6 +74,8 @@ def list_(db: Database, limit: int, offset: int, sort: str, recording_id: str | 
                        [{"field": "sort", "message": f"unknown value {sort!r}"}])
     with db.session() as s:
         base = select(Solution)
+        if where is not None:
+            base = base.where(where)
         if recording_id:
             base = base.where(Solution.recording_id == recording_id)
         if status:

@@ -46,3 +46,14 @@ describe('numeric helpers', () => {
     expect(perFileProgress([100, 300], 500, 500)).toEqual([1, 1]);
   });
 });
+
+import { GL_MIN_POINTS, glTrace, traceType } from '../src/plots/traces';
+
+describe('trace type', () => {
+  it('uses WebGL only for big traces (browsers cap WebGL contexts per page)', () => {
+    expect(traceType(GL_MIN_POINTS - 1)).toBe('scatter');
+    expect(traceType(GL_MIN_POINTS)).toBe('scattergl');
+    const small = glTrace('a', [0, 1], [1, 2], { color: '#000' }) as { type: string };
+    expect(small.type).toBe('scatter');
+  });
+});

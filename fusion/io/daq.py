@@ -84,6 +84,15 @@ def _read_binary(
 ) -> npt.NDArray[np.float64]:
     dtype = np.dtype("<f4") if encoding == "float32" else np.dtype("<f8")
     scan_bytes = dtype.itemsize * len(chans)
+    head = raw[:4096]
+    if head and all(32 <= b < 127 or b in (9, 10, 13) for b in head) and b"\n" in head:
+        # printable ASCII with line ends: a text DAQ file declared as binary
+        raise InputFormatError(
+            f"looks like a text file (printable lines), but run.json says daq_encoding "
+            f"{encoding!r}; set daq_encoding to \"text\"",
+            file=name,
+            field="daq_encoding",
+        )
     if len(raw) % scan_bytes:
         raise InputFormatError(
             f"size {len(raw)} bytes is not a whole number of scans of {len(chans)} {encoding} "

@@ -16,10 +16,13 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = Path("/usr/bin/chromium")
-SAMPLE = Path("/work/shared/field-data/samples/theresienwiese-1998")
+FIELD_DATA = Path(os.environ.get("FIELD_DATA_DIR", "/work/shared/field-data"))
+SAMPLE = FIELD_DATA / "samples" / "theresienwiese-1998"
 DIST = REPO / "frontend" / "dist"
 CHROMIUM_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    # WebGL (scattergl traces) rendered in software: no GPU here
+    "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
     "--disable-component-update", "--disable-sync", "--no-first-run",
 ]
 

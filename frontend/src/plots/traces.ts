@@ -12,11 +12,23 @@ export interface TraceOpts {
   unit?: string;
 }
 
-/** A WebGL scatter trace; the default for every time series and trajectory. */
+/**
+ * Traces with at least this many points are drawn with WebGL (scattergl); smaller ones as SVG.
+ * A browser keeps at most ~16 WebGL contexts per page and every scattergl plot takes some, so a
+ * dashboard of a dozen WebGL plots loses the oldest ones (blank plots). The server decimates
+ * every series to max_points, so SVG is the common case and WebGL serves the big traces.
+ */
+export const GL_MIN_POINTS = 5000;
+
+export function traceType(n: number): 'scatter' | 'scattergl' {
+  return n >= GL_MIN_POINTS ? 'scattergl' : 'scatter';
+}
+
+/** A scatter trace: WebGL for big traces, SVG otherwise (see GL_MIN_POINTS). */
 export function glTrace(name: string, x: number[], y: number[], o: TraceOpts): Data {
   const mode = o.mode ?? 'lines';
   const t: Data = {
-    type: 'scattergl',
+    type: traceType(x.length),
     name,
     x,
     y,
@@ -35,7 +47,7 @@ export function bandTraces(x: number[], sd: number[], k: number, color: string, 
   const lower = sd.map((s) => -k * s);
   return [
     {
-      type: 'scattergl',
+      type: traceType(x.length),
       name: `${HELPER_PREFIX}${label} lower`,
       x,
       y: lower,
@@ -45,7 +57,7 @@ export function bandTraces(x: number[], sd: number[], k: number, color: string, 
       hoverinfo: 'skip',
     },
     {
-      type: 'scattergl',
+      type: traceType(x.length),
       name: label,
       x,
       y: upper,

@@ -1,0 +1,218 @@
+"""Accounts: sign-in / sign-out (session cookie + CSRF token), me, users (admin), API tokens."""
+
+from __future__ import annotations
+
+import logging
+from datetime import UTC, datetime
+
+from fastapi import APIRouter, Request, Response
+from pydantic import BaseModel, ConfigDict, Field
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+
+from backend import auth
+from backend.api.deps import DbDep, SettingsDep, err
+from backend.auth import AdminUser, AnyPrincipal, CurrentUser
+from backend.errors import AppError, conflict, not_found
+from backend.models import ApiToken, AuthSession, User
+
+log = logging.getLogger(__name__)
+router = APIRouter(prefix="/auth", tags=["auth"])
+
+
+class LoginBody(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    email: str = Field(max_length=254)
+    password: str = Field(max_length=1024)
+
+
+class UserPublic(BaseModel):
+    id: str
+    email: str
+    is_admin: bool
+    created_at: datetime
+
+
+class Me(BaseModel):
+    mode: str
+    user: UserPublic | None
+    via: str = Field(description="local | session | token | link")
+    read_only: bool
+    link: dict[str, str] | None = Field(None, description="{object_type, object_id} of the "
+                                        "X-Share-Token, when signed in through a link")
+
+
+class LoginResult(BaseModel):
+    user: UserPublic
+    csrf_token: str = Field(description="send as X-CSRF-Token on POST/PATCH/DELETE "
+                            "(also in the fr_csrf cookie)")
+    expires_in_s: float
+
+
+class UserCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    email: str = Field(max_length=254)
+    password: str = Field(max_length=1024)
+    is_admin: bool = False
+
+
+class UserList(BaseModel):
+    items: list[UserPublic]
+
+
+class TokenCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(default="token", max_length=200)
+    read_only: bool = False
+
+
+class TokenPublic(BaseModel):
+    id: str
+    name: str
+    read_only: bool
+    created_at: datetime
+    last_used_at: datetime | None
+    revoked_at: datetime | None
+
+
+class TokenCreated(TokenPublic):
+    token: str = Field(description="the secret: shown once, send as 'Authorization: Bearer ...'")
+
+
+class TokenList(BaseModel):
+    items: list[TokenPublic]
+
+
+def _accounts_only(settings: SettingsDep) -> None:
+    if settings.AUTH_MODE != "accounts":
+        raise conflict("AUTH_MODE=local: single-user mode, no accounts, sign-in or tokens")
+
+
+def _user_public(u: User) -> UserPublic:
+    return UserPublic(id=u.id, email=u.email, is_admin=u.is_admin, created_at=u.created_at)
+
+
+def _token_public(t: ApiToken) -> TokenPublic:
+    return TokenPublic(id=t.id, name=t.name, read_only=t.read_only, created_at=t.created_at,
+                       last_used_at=t.last_used_at, revoked_at=t.revoked_at)
+
+
+def _set_cookie(response: Response, settings: SettingsDep, key: str, value: str,
+                http_only: bool) -> None:
+    response.set_cookie(key, value, max_age=int(settings.SESSION_TTL_S), path="/",
+                        httponly=http_only, samesite="lax", secure=settings.COOKIE_SECURE)
+
+
+@router.post("/login", response_model=LoginResult, responses=err(401, 409, 422, 429))
+def login(body: LoginBody, response: Response, db: DbDep, settings: SettingsDep,
+          request: Request) -> LoginResult:
+    _accounts_only(settings)
+    email = body.email.strip().lower()
+    limiter: auth.LoginLimiter = request.app.state.login_limiter
+    if limiter.blocked(email):
+        raise AppError(429, "too_many_requests",
+                       "too many failed sign-ins for this account; try again in 15 minutes")
+    with db.session() as s:
+        u = s.scalar(select(User).where(User.email == email))
+        stored = u.password_hash if u is not None and not u.disabled else None
+    if not auth.verify_password(body.password, stored) or u is None:
+        limiter.failed(email)
+        log.info("failed sign-in for %s", email)
+        raise AppError(401, "unauthorized", "wrong e-mail or password")
+    limiter.succeeded(email)
+    secret, csrf = auth.create_session(db, settings, u.id)
+    _set_cookie(response, settings, auth.SESSION_COOKIE, secret, http_only=True)
+    _set_cookie(response, settings, auth.CSRF_COOKIE, csrf, http_only=False)
+    log.info("sign-in of %s", email)
+    return LoginResult(user=_user_public(u), csrf_token=csrf, expires_in_s=settings.SESSION_TTL_S)
+
+
+@router.post("/logout", status_code=204, response_class=Response, responses=err(401, 403))
+def logout(p: CurrentUser, db: DbDep, settings: SettingsDep) -> Response:
+    """Ends the browser session (cookie auth; needs X-CSRF-Token). With a token: nothing."""
+    if p.via == "session" and p.credential_id:
+        with db.session() as s:
+            s.query(AuthSession).filter(AuthSession.id == p.credential_id).delete()
+    response = Response(status_code=204)
+    for key in (auth.SESSION_COOKIE, auth.CSRF_COOKIE):
+        response.delete_cookie(key, path="/", samesite="lax", secure=settings.COOKIE_SECURE,
+                               httponly=key == auth.SESSION_COOKIE)
+    return response
+
+
+@router.get("/me", response_model=Me, responses=err(401))
+def me(p: AnyPrincipal, db: DbDep) -> Me:
+    user = None
+    if p.user_id is not None:
+        with db.session() as s:
+            u = s.get(User, p.user_id)
+            user = _user_public(u) if u is not None else None
+    link = {"object_type": p.link[0], "object_id": p.link[1]} if p.link else None
+    return Me(mode=p.mode, user=user, via=p.via, read_only=p.read_only, link=link)
+
+
+@router.post("/users", response_model=UserPublic, status_code=201,
+             responses=err(401, 403, 409, 422))
+def create_user(body: UserCreate, p: AdminUser, db: DbDep, settings: SettingsDep) -> UserPublic:
+    _accounts_only(settings)
+    email = auth.normalise_email(body.email)
+    auth.validate_password(body.password)
+    try:
+        with db.session() as s:
+            u = User(email=email, password_hash=auth.hash_password(body.password),
+                     is_admin=body.is_admin)
+            s.add(u)
+            s.flush()
+            out = _user_public(u)
+    except IntegrityError as exc:
+        raise conflict(f"a user {email!r} exists already") from exc
+    log.info("user %s created by %s", email, p.email)
+    return out
+
+
+@router.get("/users", response_model=UserList, responses=err(401, 403))
+def list_users(p: AdminUser, db: DbDep, settings: SettingsDep) -> UserList:
+    _accounts_only(settings)
+    with db.session() as s:
+        rows = s.scalars(select(User).where(User.email != auth.LOCAL_EMAIL)
+                         .order_by(User.created_at, User.id)).all()
+        return UserList(items=[_user_public(u) for u in rows])
+
+
+@router.post("/tokens", response_model=TokenCreated, status_code=201,
+             responses=err(401, 403, 409, 422))
+def create_token(body: TokenCreate, p: CurrentUser, db: DbDep,
+                 settings: SettingsDep) -> TokenCreated:
+    _accounts_only(settings)
+    assert p.user_id is not None
+    secret = auth.new_secret()
+    with db.session() as s:
+        t = ApiToken(user_id=p.user_id, name=body.name, read_only=body.read_only,
+                     token_sha256=auth.sha256_hex(secret))
+        s.add(t)
+        s.flush()
+        pub = _token_public(t)
+    log.info("API token %s (%s) created for %s", pub.id, "read-only" if pub.read_only
+             else "read-write", p.email)
+    return TokenCreated(**pub.model_dump(), token=secret)
+
+
+@router.get("/tokens", response_model=TokenList, responses=err(401))
+def list_tokens(p: CurrentUser, db: DbDep) -> TokenList:
+    with db.session() as s:
+        rows = s.scalars(select(ApiToken).where(ApiToken.user_id == p.user_id)
+                         .order_by(ApiToken.created_at, ApiToken.id)).all()
+        return TokenList(items=[_token_public(t) for t in rows])
+
+
+@router.delete("/tokens/{token_id}", status_code=204, response_class=Response,
+               responses=err(401, 404))
+def revoke_token(token_id: str, p: CurrentUser, db: DbDep) -> Response:
+    with db.session() as s:
+        t = s.get(ApiToken, token_id)
+        if t is None or t.user_id != p.user_id:
+            raise not_found("token", token_id)
+        if t.revoked_at is None:
+            t.revoked_at = datetime.now(UTC)
+    log.info("API token %s revoked by %s", token_id, p.email)
+    return Response(status_code=204)

@@ -1,0 +1,501 @@
+"""Who is asking, and what may they see (docs/security.md).
+
+AUTH_MODE=local: every request acts as the one local user (created on start); no checks.
+AUTH_MODE=accounts: a request is authenticated by
+  1. ``Authorization: Bearer <api token>`` (random, stored as sha256; may be read-only), or
+  2. the session cookie of a browser sign-in (HttpOnly, SameSite=Lax; unsafe methods need the
+     double-submit header ``X-CSRF-Token`` equal to the ``fr_csrf`` cookie), or
+  3. ``X-Share-Token: <link token>``: read-only access to one shared object (and what it
+     contains), for anonymous viewers of an unlisted link.
+Access to recordings / solutions / comparisons: the owner, members of a team it is shared with
+(``read`` or ``write``), the holder of a share link (read). Solutions also follow their
+recording; jobs follow their solution (solve) or recording (process). An object one may not read
+is reported as 404 (no existence leak); one that may be read but not changed gives 403.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import hmac
+import logging
+import re
+import secrets
+import threading
+import time
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+from typing import Annotated, Any
+
+from fastapi import Depends, Request
+from sqlalchemy import ColumnElement, and_, false, or_, select, true
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from backend.config import Settings
+from backend.db import Database
+from backend.errors import AppError, not_found
+from backend.models import (
+    ApiToken,
+    AuthSession,
+    Comparison,
+    Job,
+    Recording,
+    Share,
+    ShareLink,
+    Solution,
+    TeamMember,
+    User,
+)
+
+log = logging.getLogger(__name__)
+
+LOCAL_EMAIL = "local@localhost"
+SESSION_COOKIE = "fr_session"
+CSRF_COOKIE = "fr_csrf"
+CSRF_HEADER = "X-CSRF-Token"
+SHARE_HEADER = "X-Share-Token"
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+MIN_PASSWORD_LEN = 10
+MIN_SECRET_KEY_LEN = 32
+WEAK_SECRETS = frozenset({"change-me", "changeme", "secret", "dev", "development", "test",
+                          "password", "please-change-me", "insecure", "default", ""})
+TOKEN_LAST_USED_EVERY_S = 60.0
+# object types of shares and links, and their models
+OBJECT_TYPES: dict[str, Any] = {"recording": Recording, "solution": Solution,
+                                "comparison": Comparison}
+
+
+class InsecureConfigError(RuntimeError):
+    """The configuration is unsafe for AUTH_MODE=accounts (refused at start)."""
+
+
+# --- secrets, hashes ---------------------------------------------------------------------------
+
+def new_secret() -> str:
+    """A random URL-safe secret (256 bits)."""
+    return secrets.token_urlsafe(32)
+
+
+def sha256_hex(secret: str) -> str:
+    return hashlib.sha256(secret.encode()).hexdigest()
+
+
+SCRYPT_N, SCRYPT_R, SCRYPT_P = 2**14, 8, 1
+
+
+def _b64(b: bytes) -> str:
+    return base64.b64encode(b).decode()
+
+
+def hash_password(password: str, salt: bytes | None = None) -> str:
+    """scrypt (RFC 7914) with a per-user 16-byte salt: ``scrypt$n$r$p$salt$hash``."""
+    salt = salt or secrets.token_bytes(16)
+    dk = hashlib.scrypt(password.encode(), salt=salt, n=SCRYPT_N, r=SCRYPT_R, p=SCRYPT_P,
+                        maxmem=64 * 1024 * 1024, dklen=32)
+    return f"scrypt${SCRYPT_N}${SCRYPT_R}${SCRYPT_P}${_b64(salt)}${_b64(dk)}"
+
+
+def verify_password(password: str, stored: str | None) -> bool:
+    if not stored:
+        hash_password(password)  # same cost for unknown users (no timing oracle)
+        return False
+    try:
+        algo, n, r, p, salt_b64, dk_b64 = stored.split("$")
+        if algo != "scrypt":
+            return False
+        salt, want = base64.b64decode(salt_b64), base64.b64decode(dk_b64)
+        got = hashlib.scrypt(password.encode(), salt=salt, n=int(n), r=int(r), p=int(p),
+                             maxmem=64 * 1024 * 1024, dklen=len(want))
+    except (ValueError, TypeError):
+        return False
+    return hmac.compare_digest(got, want)
+
+
+def csrf_for(settings: Settings, session_secret: str) -> str:
+    """The CSRF token of a session: HMAC(SECRET_KEY, session secret), so it is bound to it."""
+    return hmac.new(settings.SECRET_KEY.encode(), b"csrf:" + session_secret.encode(),
+                    hashlib.sha256).hexdigest()
+
+
+def check_secret_key(settings: Settings) -> None:
+    """Refuse a default or weak SECRET_KEY outside the local mode."""
+    if settings.AUTH_MODE == "local":
+        return
+    key = settings.SECRET_KEY
+    if (key.lower() in WEAK_SECRETS or len(key) < MIN_SECRET_KEY_LEN
+            or len(set(key)) < 10):
+        raise InsecureConfigError(
+            "AUTH_MODE=accounts needs a strong SECRET_KEY (at least "
+            f"{MIN_SECRET_KEY_LEN} random characters; the default or a weak value is refused). "
+            "Generate one with: python -c \"import secrets; print(secrets.token_urlsafe(48))\"")
+
+
+def validate_password(password: str) -> None:
+    if len(password) < MIN_PASSWORD_LEN:
+        raise AppError(422, "validation_error",
+                       f"password: at least {MIN_PASSWORD_LEN} characters",
+                       [{"field": "password",
+                         "message": f"at least {MIN_PASSWORD_LEN} characters"}])
+
+
+# --- users at start ----------------------------------------------------------------------------
+
+def _get_or_create_user(db: Database, email: str, password_hash: str | None,
+                        is_admin: bool) -> tuple[str, bool]:
+    with db.session() as s:
+        uid = s.scalar(select(User.id).where(User.email == email))
+    if uid is not None:
+        return uid, False
+    try:
+        with db.session() as s:
+            u = User(email=email, password_hash=password_hash, is_admin=is_admin)
+            s.add(u)
+            s.flush()
+            return u.id, True
+    except IntegrityError:  # created concurrently by another process
+        with db.session() as s:
+            uid = s.scalar(select(User.id).where(User.email == email))
+        assert uid is not None
+        return uid, False
+
+
+def ensure_local_user(db: Database) -> str:
+    """The user every request acts as in AUTH_MODE=local (it cannot sign in)."""
+    uid, _ = _get_or_create_user(db, LOCAL_EMAIL, None, is_admin=True)
+    return uid
+
+
+def bootstrap_admin(db: Database, settings: Settings) -> str | None:
+    """First run of AUTH_MODE=accounts: ADMIN_EMAIL/ADMIN_PASSWORD become an admin when no admin
+    with a password exists yet. Returns the new admin's id or None."""
+    with db.session() as s:
+        have_admin = s.scalar(select(User.id).where(User.is_admin.is_(True),
+                                                    User.password_hash.is_not(None)).limit(1))
+    if have_admin is not None:
+        return None
+    if not settings.ADMIN_EMAIL or not settings.ADMIN_PASSWORD:
+        log.warning("AUTH_MODE=accounts and no admin account yet: set ADMIN_EMAIL and "
+                    "ADMIN_PASSWORD for the first start to create one")
+        return None
+    if len(settings.ADMIN_PASSWORD) < MIN_PASSWORD_LEN:
+        raise InsecureConfigError(f"ADMIN_PASSWORD: at least {MIN_PASSWORD_LEN} characters")
+    email = normalise_email(settings.ADMIN_EMAIL)
+    uid, created = _get_or_create_user(db, email, hash_password(settings.ADMIN_PASSWORD),
+                                       is_admin=True)
+    if created:
+        log.info("bootstrap admin account created for %s (from ADMIN_EMAIL)", email)
+    return uid if created else None
+
+
+def normalise_email(email: str) -> str:
+    e = email.strip().lower()
+    if not re.fullmatch(r"[^@\s]+@[^@\s]+", e) or len(e) > 254:
+        raise AppError(422, "validation_error", "email: not an e-mail address",
+                       [{"field": "email", "message": "not an e-mail address"}])
+    return e
+
+
+# --- the principal of a request ----------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Principal:
+    mode: str  # "local" | "accounts"
+    user_id: str | None = None
+    email: str | None = None
+    is_admin: bool = False
+    via: str = "anonymous"  # local | session | token | link | anonymous
+    read_only: bool = False
+    link: tuple[str, str] | None = None  # (object type, id) granted by X-Share-Token
+    credential_id: str | None = None  # id of the session / token / link used
+
+    @property
+    def all_access(self) -> bool:
+        return self.mode == "local"
+
+
+def _unauthorized(msg: str = "authentication required: sign in or send "
+                  "'Authorization: Bearer <token>'") -> AppError:
+    return AppError(401, "unauthorized", msg)
+
+
+def _forbidden(msg: str) -> AppError:
+    return AppError(403, "forbidden", msg)
+
+
+def _user_principal(s: Session, user_id: str, via: str, read_only: bool,
+                    credential_id: str) -> Principal | None:
+    u = s.get(User, user_id)
+    if u is None or u.disabled:
+        return None
+    return Principal(mode="accounts", user_id=u.id, email=u.email, is_admin=u.is_admin,
+                     via=via, read_only=read_only, credential_id=credential_id)
+
+
+def resolve(request: Request, db: Database, settings: Settings) -> Principal:
+    """The principal of a request (no policy besides credentials being valid)."""
+    if settings.AUTH_MODE == "local":
+        return Principal(mode="local", user_id=request.app.state.local_user_id,
+                         email=LOCAL_EMAIL, is_admin=True, via="local")
+    now = datetime.now(UTC)
+    authz = request.headers.get("authorization")
+    if authz:
+        scheme, _, secret = authz.partition(" ")
+        if scheme.lower() != "bearer" or not secret.strip():
+            raise _unauthorized("Authorization: expected 'Bearer <token>'")
+        with db.session() as s:
+            tok = s.scalar(select(ApiToken).where(
+                ApiToken.token_sha256 == sha256_hex(secret.strip())))
+            if tok is None or tok.revoked_at is not None:
+                raise _unauthorized("invalid or revoked API token")
+            p = _user_principal(s, tok.user_id, "token", tok.read_only, tok.id)
+            if p is None:
+                raise _unauthorized("invalid or revoked API token")
+            last = tok.last_used_at
+            if last is None or (now - last).total_seconds() > TOKEN_LAST_USED_EVERY_S:
+                tok.last_used_at = now
+        return p
+    cookie = request.cookies.get(SESSION_COOKIE)
+    if cookie:
+        with db.session() as s:
+            sess = s.scalar(select(AuthSession).where(
+                AuthSession.token_sha256 == sha256_hex(cookie)))
+            p = None
+            if sess is not None and sess.expires_at > now:
+                p = _user_principal(s, sess.user_id, "session", False, sess.id)
+        if p is not None:
+            if request.method not in SAFE_METHODS:
+                header = request.headers.get(CSRF_HEADER, "")
+                want = csrf_for(settings, cookie)
+                if not (header and hmac.compare_digest(header, want)
+                        and hmac.compare_digest(request.cookies.get(CSRF_COOKIE, ""), want)):
+                    raise _forbidden(f"CSRF check failed: send the {CSRF_HEADER} header with "
+                                     f"the value of the {CSRF_COOKIE} cookie")
+            return p
+        # an expired / unknown session cookie: treated as anonymous (the login page works)
+    link = request.headers.get(SHARE_HEADER)
+    if link:
+        found = find_link(db, link)
+        if found is None:
+            raise AppError(404, "not_found", "share link not found or revoked")
+        return Principal(mode="accounts", via="link", read_only=True,
+                         link=(found.object_type, found.object_id), credential_id=found.id)
+    return Principal(mode="accounts")
+
+
+def find_link(db: Database, secret: str) -> ShareLink | None:
+    with db.session() as s:
+        ln = s.scalar(select(ShareLink).where(ShareLink.token_sha256 == sha256_hex(secret)))
+    if ln is None or ln.revoked_at is not None:
+        return None
+    return ln
+
+
+def authenticate(request: Request) -> Principal:
+    """Router-wide dependency: resolve the principal, enforce CSRF and read-only credentials,
+    refuse anonymous requests to every route not in PUBLIC_ROUTES."""
+    cached = getattr(request.state, "principal", None)
+    if cached is not None:
+        return cached  # type: ignore[no-any-return]
+    p = resolve(request, request.app.state.db, request.app.state.settings)
+    route = request.scope.get("route")
+    path = getattr(route, "path", "")
+    if p.read_only and request.method not in SAFE_METHODS and path not in READ_ONLY_WRITES:
+        raise _forbidden("this credential is read-only")
+    if p.user_id is None and p.link is None and path not in PUBLIC_ROUTES:
+        raise _unauthorized()
+    request.state.principal = p
+    return p
+
+
+# route templates (full paths) that anonymous requests may call
+PUBLIC_ROUTES = frozenset({
+    "/api/v1/health", "/api/v1/info", "/api/v1/config/defaults", "/api/v1/auth/login",
+    "/api/v1/shared/{token}",
+})
+# unsafe routes a read-only credential may still call (they change nothing of the user's data)
+READ_ONLY_WRITES = frozenset({"/api/v1/auth/login"})
+
+
+def _viewer(p: Annotated[Principal, Depends(authenticate)]) -> Principal:
+    if p.user_id is None and p.link is None:
+        raise _unauthorized()
+    return p
+
+
+def _user(p: Annotated[Principal, Depends(authenticate)]) -> Principal:
+    if p.user_id is None:
+        raise _unauthorized()
+    return p
+
+
+def _admin(p: Annotated[Principal, Depends(_user)]) -> Principal:
+    if not p.is_admin:
+        raise _forbidden("admin only")
+    return p
+
+
+Viewer = Annotated[Principal, Depends(_viewer)]  # a user or a share-link holder
+CurrentUser = Annotated[Principal, Depends(_user)]  # a signed-in user / token / local user
+AdminUser = Annotated[Principal, Depends(_admin)]
+AnyPrincipal = Annotated[Principal, Depends(authenticate)]
+
+
+# --- access rules as SQL -----------------------------------------------------------------------
+
+def _team_ids(uid: str) -> Any:
+    return select(TeamMember.team_id).where(TeamMember.user_id == uid)
+
+
+def _shared_ids(otype: str, uid: str, write: bool) -> Any:
+    q = select(Share.object_id).where(Share.object_type == otype,
+                                      Share.team_id.in_(_team_ids(uid)))
+    if write:
+        q = q.where(Share.permission == "write")
+    return q
+
+
+def _own_clause(p: Principal, model: Any, otype: str, write: bool) -> ColumnElement[bool]:
+    if p.all_access:
+        return true()
+    conds: list[ColumnElement[bool]] = []
+    if p.user_id is not None:
+        conds += [model.owner_id == p.user_id,
+                  model.id.in_(_shared_ids(otype, p.user_id, write))]
+    if p.link is not None and p.link[0] == otype and not write:
+        conds.append(model.id == p.link[1])
+    return or_(*conds) if conds else false()
+
+
+def recording_clause(p: Principal, write: bool = False) -> ColumnElement[bool]:
+    return _own_clause(p, Recording, "recording", write)
+
+
+def solution_clause(p: Principal, write: bool = False) -> ColumnElement[bool]:
+    if p.all_access:
+        return true()
+    recs = select(Recording.id).where(recording_clause(p, write))
+    return or_(_own_clause(p, Solution, "solution", write), Solution.recording_id.in_(recs))
+
+
+def comparison_clause(p: Principal, write: bool = False) -> ColumnElement[bool]:
+    return _own_clause(p, Comparison, "comparison", write)
+
+
+def job_clause(p: Principal, write: bool = False) -> ColumnElement[bool]:
+    if p.all_access:
+        return true()
+    recs = select(Recording.id).where(recording_clause(p, write))
+    sols = select(Solution.id).where(solution_clause(p, write))
+    return or_(and_(Job.solution_id.is_(None), Job.recording_id.in_(recs)),
+               Job.solution_id.in_(sols))
+
+
+CLAUSES = {"recording": (Recording, recording_clause), "solution": (Solution, solution_clause),
+           "comparison": (Comparison, comparison_clause), "job": (Job, job_clause)}
+
+
+def require(db: Database, p: Principal, otype: str, obj_id: str,
+            need: str = "read") -> None:
+    """404 unless ``p`` may read the object; 403 when it may read but ``need`` is
+    ``write`` (owner or team write share) or ``owner`` and that is not granted."""
+    model, clause = CLAUSES[otype]
+    with db.session() as s:
+        if s.scalar(select(model.id).where(model.id == obj_id, clause(p))) is None:
+            raise not_found(otype, obj_id)
+        if need == "read" or p.all_access:
+            return
+        if need == "write":
+            ok = s.scalar(select(model.id).where(model.id == obj_id, clause(p, write=True)))
+        else:  # owner
+            ok = s.scalar(select(model.id).where(model.id == obj_id,
+                                                 model.owner_id == p.user_id))
+    if ok is None:
+        raise _forbidden(f"{otype} {obj_id!r}: no {need} permission")
+
+
+def readable_solution_ids(db: Database, owner_id: str | None, mode: str,
+                          ids: list[str]) -> set[str]:
+    """Of ``ids``, the solutions the user ``owner_id`` may read now."""
+    p = Principal(mode=mode, user_id=owner_id)
+    with db.session() as s:
+        return set(s.scalars(select(Solution.id).where(Solution.id.in_(ids),
+                                                       solution_clause(p))))
+
+
+def create_session(db: Database, settings: Settings, user_id: str) -> tuple[str, str]:
+    """A new browser session: (session secret for the cookie, its CSRF token)."""
+    secret = new_secret()
+    now = datetime.now(UTC)
+    with db.session() as s:
+        s.query(AuthSession).filter(AuthSession.expires_at <= now).delete()
+        s.add(AuthSession(user_id=user_id, token_sha256=sha256_hex(secret),
+                          expires_at=now + timedelta(seconds=settings.SESSION_TTL_S)))
+    return secret, csrf_for(settings, secret)
+
+
+# --- failed sign-ins: a small in-process limiter per e-mail -----------------------------------
+
+class LoginLimiter:
+    def __init__(self, max_failures: int = 10, window_s: float = 900.0) -> None:
+        self.max_failures = max_failures
+        self.window_s = window_s
+        self._fail: dict[str, list[float]] = {}
+        self._lock = threading.Lock()
+
+    def blocked(self, key: str) -> bool:
+        now = time.monotonic()
+        with self._lock:
+            xs = [t for t in self._fail.get(key, []) if now - t < self.window_s]
+            self._fail[key] = xs
+            return len(xs) >= self.max_failures
+
+    def failed(self, key: str) -> None:
+        with self._lock:
+            self._fail.setdefault(key, []).append(time.monotonic())
+
+    def succeeded(self, key: str) -> None:
+        with self._lock:
+            self._fail.pop(key, None)
+
+
+# --- no secrets in logs ------------------------------------------------------------------------
+
+_REDACT = [
+    (re.compile(r"(?i)(bearer\s+)[A-Za-z0-9._~+/=-]+"), r"\1[redacted]"),
+    (re.compile(r"(/shared/)[A-Za-z0-9_-]+"), r"\1[redacted]"),
+    (re.compile(r"(?i)((?:password|token|secret|session|csrf)[\"']?\s*[:=]\s*[\"']?)"
+                r"[^\s\"'&,;]+"), r"\1[redacted]"),
+]
+
+
+def redact(text: str) -> str:
+    for pat, rep in _REDACT:
+        text = pat.sub(rep, text)
+    return text
+
+
+class RedactFilter(logging.Filter):
+    """Rewrites a record's message so that tokens, share links and passwords do not reach a
+    log (installed on the root logger's handlers and on uvicorn's loggers)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        try:
+            msg = record.getMessage()
+        except Exception:
+            return True
+        clean = redact(msg)
+        if clean != msg:
+            record.msg, record.args = clean, None
+        return True
+
+
+def install_log_redaction() -> None:
+    f = RedactFilter()
+    for name in ("", "uvicorn", "uvicorn.access", "uvicorn.error", "backend"):
+        lg = logging.getLogger(name)
+        if not any(isinstance(x, RedactFilter) for x in lg.filters):
+            lg.addFilter(f)
+        for h in lg.handlers:
+            if not any(isinstance(x, RedactFilter) for x in h.filters):
+                h.addFilter(f)
