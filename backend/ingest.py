@@ -127,6 +127,11 @@ def new_staging(settings: Settings) -> StagedUpload:
                         preprocess_check=settings.UPLOAD_PREPROCESS_CHECK)
 
 
+def open_staging_file(path: Path) -> BinaryIO:
+    """The file an uploaded part streams into (tests replace it to simulate a full disk)."""
+    return open(path, "wb")  # noqa: SIM115
+
+
 class _PartSink:
     """Receives the parser's callbacks; writes file parts straight to disk, hashing them."""
 
@@ -192,7 +197,7 @@ class _PartSink:
                 raise AppError(422, "input_format", f"duplicate file {name!r} in the upload",
                                [{"file": name, "message": "duplicate file name"}])
             self._fname = name
-            self._fh = open(self.staged.run_dir / name, "wb")  # noqa: SIM115
+            self._fh = open_staging_file(self.staged.run_dir / name)
             self._hash = hashlib.sha256()
             self._size = 0
 
@@ -295,7 +300,16 @@ def bundle_hash(files: dict[str, StagedFile]) -> str:
     return h.hexdigest()
 
 
+IMULOG_JSON = "imulog.json"
+
+
 def file_roles(run_doc: dict[str, Any]) -> dict[str, str]:
+    if run_doc.get("format") == "imu-log/1":  # a timestamped IMU log (docs/real-data.md)
+        roles = {IMULOG_JSON: "imulog_json"}
+        for key, role in (("imu_file", "imu"), ("pos_file", "gps"), ("tag_file", "tag")):
+            if isinstance(run_doc.get(key), str):
+                roles[run_doc[key]] = role
+        return roles
     roles = {RUN_JSON: "run_json"}
     if isinstance(run_doc.get("daq_file"), str):
         roles[run_doc["daq_file"]] = "daq"
@@ -321,16 +335,19 @@ def validate_staged(staged: StagedUpload,
 
     if "run_json" in staged.fields and staged.fields["run_json"].strip():
         staged.add_bytes(RUN_JSON, staged.fields["run_json"].encode("utf-8"))
-    if RUN_JSON not in staged.files:
+    meta = IMULOG_JSON if IMULOG_JSON in staged.files and RUN_JSON not in staged.files \
+        else RUN_JSON
+    if meta not in staged.files:
         raise InputFormatError("run.json is missing: add it to files[] or send the form field "
-                               "run_json", file=RUN_JSON)
+                               "run_json (or add imulog.json for a timestamped IMU log)",
+                               file=RUN_JSON)
     try:
-        run_doc = json.loads(staged.files[RUN_JSON].path.read_text("utf-8"))
+        run_doc = json.loads(staged.files[meta].path.read_text("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         line = getattr(exc, "lineno", None)
-        raise InputFormatError(f"not valid JSON: {exc}", file=RUN_JSON, line=line) from exc
+        raise InputFormatError(f"not valid JSON: {exc}", file=meta, line=line) from exc
     if not isinstance(run_doc, dict):
-        raise InputFormatError("must be a JSON object", file=RUN_JSON, line=1)
+        raise InputFormatError("must be a JSON object", file=meta, line=1)
     rec = load_recording(staged.run_dir, {n: n for n in staged.files})
     if staged.preprocess_check if preprocess_check is None else preprocess_check:
         # ~1 s for a 12-minute run: a recording that cannot be processed (no PPS, no marker,

@@ -85,7 +85,7 @@ class RecordingFilePublic(BaseModel):
     name: str
     sha256: str
     size_bytes: int
-    role: Literal["run_json", "daq", "calibration", "gps", "other"]
+    role: Literal["run_json", "daq", "calibration", "gps", "imulog_json", "imu", "tag", "other"]
 
 
 class RecordingPublic(BaseModel):

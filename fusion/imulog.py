@@ -49,7 +49,7 @@ from fusion.errors import ConfigError, InputFormatError, ProcessingError
 from fusion.gps import GpsTrack, single_antenna_track
 from fusion.io import ImuLog, PosSolution, RunMeta, TimeTag, read_imu_csv, read_pos, read_timetag
 from fusion.io.imu_csv import COLUMN_KEYS
-from fusion.pipeline import Preprocessed, Solution, _track_series
+from fusion.pipeline import Preprocessed, Solution, track_series
 from fusion.timebase import t_gps_s_to_gpst_calendar, t_gps_s_to_week_sow
 from fusion.timeoffset import (
     TimeOffsetEstimate,
@@ -899,8 +899,8 @@ def load_imu_log_recording(
         imu_series[f"omega_{ax}_deg_s"] = imu.omega_b_deg_s[:, i]
     imu_series["temperature_degC"] = imu.temperature_degC
     series: dict[str, dict[str, FloatArray]] = {"imu": imu_series,
-                                                "gps_carrier_phase": _track_series(tr)}
-    return Preprocessed(run=run, sync=sync,  # type: ignore[arg-type]  # see docs/real-data.md
+                                                "gps_carrier_phase": track_series(tr)}
+    return Preprocessed(run=run, sync=sync,
                         t_gps_s=t_gps_s, imu=imu, tracks=tracks, report=report, series=series)
 
 

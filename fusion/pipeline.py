@@ -16,7 +16,7 @@ import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -55,6 +55,10 @@ from fusion.smoother import rts_smooth
 from fusion.strapdown import integrate
 from fusion.timebase import t_gps_s_to_week_sow, week_sow_to_t_gps_s
 from fusion.timesync import ClockSync, synchronise
+
+if TYPE_CHECKING:
+    from fusion.imulog import TickSync
+    from fusion.imulog_bundle import ImuLogBundle
 
 FloatArray = npt.NDArray[np.float64]
 Progress = Callable[[str, float], None]
@@ -99,14 +103,31 @@ def _named(
     return p, display_names.get(name, name)
 
 
-def load_recording(run_dir: Path | str, display_names: dict[str, str] | None = None) -> Recording:
-    """Read run.json and every file it names; every format error names file, line, field."""
+def load_recording(
+    run_dir: Path | str, display_names: dict[str, str] | None = None
+) -> Recording | ImuLogBundle:
+    """Read a recording folder; every format error names file, line and field.
+
+    A folder holds either ``run.json`` (the paper's DAQ in volts + DGPS .pos files, formats
+    README sections 1-5) or ``imulog.json`` (a timestamped IMU log + RTKLIB solution, section 6;
+    see docs/real-data.md).
+    """
     run_dir = Path(run_dir)
     names = dict(display_names or {})
     run_path = run_dir / "run.json"
+    imulog_path = run_dir / "imulog.json"
+    if imulog_path.is_file():
+        if run_path.is_file():
+            raise InputFormatError(
+                "a recording has either run.json (DAQ in volts) or imulog.json (timestamped IMU "
+                "log), not both", file="imulog.json")
+        from fusion.imulog_bundle import read_imulog_bundle
+
+        return read_imulog_bundle(run_dir, names)
     if not run_path.is_file():
-        raise InputFormatError("run.json is missing: the recording's metadata file is required",
-                               file="run.json")
+        raise InputFormatError(
+            "run.json is missing: a recording needs its metadata file (run.json, or imulog.json "
+            "for a timestamped IMU log)", file="run.json")
     run = read_run(run_path, display_name=names.get("run.json", "run.json"))
     p, shown = _named(run_dir, run.daq_file, names, "daq_file")
     daq = read_daq(p, encoding=run.daq_encoding, channels=run.daq_channels, display_name=shown)
@@ -131,7 +152,7 @@ def load_truth(path: Path | str) -> Truth:
 @dataclass(frozen=True)
 class Preprocessed:
     run: RunMeta
-    sync: ClockSync
+    sync: ClockSync | TickSync
     t_gps_s: FloatArray
     imu: CalibratedImu
     tracks: dict[str, GpsTrack]
@@ -139,7 +160,7 @@ class Preprocessed:
     series: dict[str, dict[str, FloatArray]]
 
 
-def _track_series(tr: GpsTrack) -> dict[str, FloatArray]:
+def track_series(tr: GpsTrack) -> dict[str, FloatArray]:
     out: dict[str, FloatArray] = {
         "t_gps_s": tr.t_gps_s,
         "north_m": tr.p_ned_m[:, 0],
@@ -162,9 +183,13 @@ def _track_series(tr: GpsTrack) -> dict[str, FloatArray]:
     return out
 
 
-def preprocess(rec: Recording, progress: Progress | None = None) -> Preprocessed:
+def preprocess(rec: Recording | ImuLogBundle, progress: Progress | None = None) -> Preprocessed:
     """Time sync (PPS/marker), calibration with turn-on biases, and the GPS tracks."""
     progress = progress or _noop
+    if not isinstance(rec, Recording):
+        from fusion.imulog_bundle import preprocess_imulog_bundle
+
+        return preprocess_imulog_bundle(rec, progress)
     run = rec.run
     daq_name = rec.display_names.get(run.daq_file, run.daq_file)
     progress("sync", 0.05)
@@ -233,7 +258,7 @@ def preprocess(rec: Recording, progress: Progress | None = None) -> Preprocessed
                            "time_reference_V": rec.daq.channel("time_reference")},
     }
     for kind, tr in tracks.items():
-        series[f"gps_{kind}"] = _track_series(tr)
+        series[f"gps_{kind}"] = track_series(tr)
     progress("done", 1.0)
     return Preprocessed(run=run, sync=sync, t_gps_s=t_gps_s, imu=imu, tracks=tracks,
                         report=report, series=series)

@@ -28,14 +28,46 @@ log = logging.getLogger(__name__)
 
 POLL_S = 0.5
 SUPERVISE_EVERY_S = 2.0
+# temp folders (uploads in progress, job inputs, half-written results) older than this belong to
+# a process that died: removed at start and every SWEEP_EVERY_S
+STALE_TMP_S = 24 * 3600.0
+SWEEP_EVERY_S = 600.0
 
 
 def worker_id_for(pid: int) -> str:
     return f"local:{socket.gethostname()}:{pid}"
 
 
-def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = None) -> int:
-    """Claim and run jobs until ``stop`` is set (or ``max_jobs`` done). Returns jobs run."""
+def sweep_stale_temp(settings: Settings, older_than_s: float) -> int:
+    """Remove what dead processes left in tmp/ (uploads, job inputs) and the hidden temp folders
+    of results/ and processed/, when older than ``older_than_s``. Returns folders removed."""
+    import shutil
+
+    cutoff = time.time() - older_than_s
+    n = 0
+    candidates = [*settings.tmp_dir.glob("*"), *settings.results_dir.glob(".*"),
+                  *settings.processed_dir.glob(".*")]
+    for d in candidates:
+        try:
+            if d.stat().st_mtime >= cutoff:
+                continue
+        except OSError:
+            continue
+        if d.is_dir():
+            shutil.rmtree(d, ignore_errors=True)
+        else:
+            d.unlink(missing_ok=True)
+        n += 1
+    return n
+
+
+def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = None,
+                parent_pid: int | None = None) -> int:
+    """Claim and run jobs until ``stop`` is set (or ``max_jobs`` done). Returns jobs run.
+
+    ``parent_pid``: the server that spawned this worker; when it is gone (killed with SIGKILL,
+    so it could not set ``stop``) the worker exits after its current job instead of living on
+    as an orphan that keeps claiming jobs."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from backend.jobs.tasks import run_claimed
 
@@ -44,6 +76,9 @@ def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = Non
     done = 0
     try:
         while stop is None or not stop.is_set():
+            if parent_pid is not None and os.getppid() != parent_pid:
+                log.warning("server process %s is gone: worker %s exits", parent_pid, wid)
+                break
             try:
                 job_id = state.claim_next(db, wid)
             except Exception:
@@ -64,11 +99,11 @@ def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = Non
     return done
 
 
-def _worker_main(settings_doc: dict[str, Any], stop: Any) -> None:
+def _worker_main(settings_doc: dict[str, Any], stop: Any, parent_pid: int | None = None) -> None:
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
     os.environ["OMP_NUM_THREADS"] = "1"
     logging.basicConfig(level=logging.INFO)
-    worker_loop(Settings(**settings_doc), stop)
+    worker_loop(Settings(**settings_doc), stop, parent_pid=parent_pid)
 
 
 class LocalWorkerPool:
@@ -83,15 +118,24 @@ class LocalWorkerPool:
         self.db = Database(settings.DATABASE_URL)
         self._sup_stop = threading.Event()
         self._sup: threading.Thread | None = None
+        self._last_sweep = time.monotonic()
 
     def _spawn(self) -> BaseProcess:
         p = self.ctx.Process(target=_worker_main, name="fieldrun-worker",
-                             args=(self.settings.model_dump(), self.stop_event), daemon=True)
+                             args=(self.settings.model_dump(), self.stop_event, os.getpid()),
+                             daemon=True)
         p.start()
         log.info("started worker pid %s", p.pid)
         return p
 
     def start(self) -> None:
+        try:
+            swept = sweep_stale_temp(self.settings, STALE_TMP_S)
+            if swept:
+                log.info("removed %d temp folders left by dead processes", swept)
+        except OSError:
+            log.warning("sweeping stale temp folders failed", exc_info=True)
+        self._last_sweep = time.monotonic()
         self.procs = [self._spawn() for _ in range(self.n)]
         self._sup = threading.Thread(target=self._supervise, daemon=True, name="job-supervisor")
         self._sup.start()
@@ -125,6 +169,9 @@ class LocalWorkerPool:
                 state.finish(s, job_id, JobStatus.failed,
                              {"code": "timeout", "message": f"job exceeded its time limit of "
                               f"{timeout_s or self.settings.JOB_TIMEOUT_S:g} s", "details": []})
+                job = s.get(Job, job_id)
+            if job is not None:
+                self._discard(job)
         # 2. dead workers: their running jobs are failed and requeued, the worker restarted
         for i, p in enumerate(self.procs):
             if not p.is_alive() and not self.stop_event.is_set():
@@ -133,13 +180,30 @@ class LocalWorkerPool:
                     self._fail_jobs_of(wid)
                 self.procs[i] = self._spawn()
         # 3. stale heartbeats (any worker, e.g. of a previous server run)
-        state.recover_stale(self.db, self.settings.HEARTBEAT_STALE_S)
+        for old_id, _new in state.recover_stale(self.db, self.settings.HEARTBEAT_STALE_S):
+            with self.db.session() as s:
+                job = s.get(Job, old_id)
+            if job is not None:
+                self._discard(job)
+        # 4. now and then: temp folders of processes that died long ago
+        if time.monotonic() - self._last_sweep > SWEEP_EVERY_S:
+            self._last_sweep = time.monotonic()
+            sweep_stale_temp(self.settings, STALE_TMP_S)
+
+    def _discard(self, job: Job) -> None:
+        from backend.jobs.tasks import discard_partial_outputs
+
+        try:
+            discard_partial_outputs(self.settings, job)
+        except OSError:
+            log.warning("could not remove the partial outputs of job %s", job.id, exc_info=True)
 
     def _fail_jobs_of(self, wid: str) -> None:
         with self.db.session() as s:
             jobs = list(s.scalars(select(Job).where(Job.status == JobStatus.running,
                                                     Job.worker_id == wid)))
         for job in jobs:
+            self._discard(job)  # the worker is dead: nothing writes these any more
             with self.db.session() as s:
                 if state.finish(s, job.id, JobStatus.failed,
                                 {"code": "worker_lost", "message": f"worker {wid} died",

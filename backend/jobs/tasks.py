@@ -109,13 +109,15 @@ class _Heartbeat(threading.Thread):
                 log.warning("heartbeat of job %s failed", self.job_id, exc_info=True)
 
 
-def materialise(db: Database, settings: Settings, recording_id: str) -> Path:
-    """Lay the recording's files out under their original names in a temp folder."""
+def materialise(db: Database, settings: Settings, recording_id: str,
+                job_id: str | None = None) -> Path:
+    """Lay the recording's files out under their original names in a temp folder
+    (tmp/job-<job id>-<random>, so that the folder of a killed job can be found again)."""
     with db.session() as s:
         files = list(s.execute(select(RecordingFile.name, RecordingFile.sha256)
                                .where(RecordingFile.recording_id == recording_id)))
     settings.tmp_dir.mkdir(parents=True, exist_ok=True)
-    d = settings.tmp_dir / f"job-{uuid.uuid4().hex}"
+    d = settings.tmp_dir / f"job-{job_id or 'none'}-{uuid.uuid4().hex}"
     d.mkdir()
     for name, sha in files:
         src = blobs.blob_path(settings.blobs_dir, sha)
@@ -136,7 +138,7 @@ def _load_and_preprocess(run_dir: Path, progress: Callable[[str, float], None]) 
 
 
 def _process(db: Database, settings: Settings, job: Job, progress: Progress) -> None:
-    run_dir = materialise(db, settings, job.recording_id)
+    run_dir = materialise(db, settings, job.recording_id, job.id)
     try:
         pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.9))
     finally:
@@ -166,7 +168,7 @@ def _solve(db: Database, settings: Settings, job: Job, progress: Progress) -> No
             raise state.JobLostError(job.id)
         config_doc = dict(sol_row.config)
     cfg = parse_config(config_doc)
-    run_dir = materialise(db, settings, job.recording_id)
+    run_dir = materialise(db, settings, job.recording_id, job.id)
     try:
         pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.3))
         truth = load_truth(run_dir / TRUTH_FILE) if (run_dir / TRUTH_FILE).exists() else None
@@ -231,6 +233,20 @@ def run_claimed(db: Database, settings: Settings, job_id: str, worker_id: str) -
 def _cleanup_outputs(settings: Settings, job: Job) -> None:
     if job.kind == JobKind.solve and job.solution_id:
         shutil.rmtree(settings.results_dir / job.solution_id, ignore_errors=True)
+
+
+def discard_partial_outputs(settings: Settings, job: Job) -> None:
+    """What a job that died (killed worker, timeout) may have left half-written: its temp input
+    folder and the hidden temp folders of results.write_tables. A finished output folder of a
+    failed solve is removed too (it is never served: the solution is not succeeded)."""
+    for d in settings.tmp_dir.glob(f"job-{job.id}-*"):
+        shutil.rmtree(d, ignore_errors=True)
+    target = job.solution_id if job.kind == JobKind.solve else job.recording_id
+    base = settings.results_dir if job.kind == JobKind.solve else settings.processed_dir
+    if target:
+        for d in base.glob(f".{target}.*"):
+            shutil.rmtree(d, ignore_errors=True)
+    _cleanup_outputs(settings, job)
 
 
 def execute(db: Database, settings: Settings, job_id: str, worker_id: str | None = None) -> str:
