@@ -23,9 +23,10 @@ import re
 import secrets
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 from fastapi import Depends, Request
 from sqlalchemy import ColumnElement, and_, false, or_, select, true
@@ -293,28 +294,30 @@ def find_link(db: Database, secret: str) -> ShareLink | None:
 
 def authenticate(request: Request) -> Principal:
     """Router-wide dependency: resolve the principal, enforce CSRF and read-only credentials,
-    refuse anonymous requests to every route not in PUBLIC_ROUTES."""
+    refuse anonymous requests to every route not marked with ``public``."""
     cached = getattr(request.state, "principal", None)
     if cached is not None:
         return cached  # type: ignore[no-any-return]
     p = resolve(request, request.app.state.db, request.app.state.settings)
-    route = request.scope.get("route")
-    path = getattr(route, "path", "")
-    if p.read_only and request.method not in SAFE_METHODS and path not in READ_ONLY_WRITES:
+    endpoint = getattr(request.scope.get("route"), "endpoint", None)
+    is_public = getattr(endpoint, PUBLIC_ATTR, False)
+    if p.read_only and request.method not in SAFE_METHODS and not is_public:
         raise _forbidden("this credential is read-only")
-    if p.user_id is None and p.link is None and path not in PUBLIC_ROUTES:
+    if p.user_id is None and p.link is None and not is_public:
         raise _unauthorized()
     request.state.principal = p
     return p
 
 
-# route templates (full paths) that anonymous requests may call
-PUBLIC_ROUTES = frozenset({
-    "/api/v1/health", "/api/v1/info", "/api/v1/config/defaults", "/api/v1/auth/login",
-    "/api/v1/shared/{token}",
-})
-# unsafe routes a read-only credential may still call (they change nothing of the user's data)
-READ_ONLY_WRITES = frozenset({"/api/v1/auth/login"})
+PUBLIC_ATTR = "__auth_public__"
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def public(fn: F) -> F:
+    """Marks a route function that anonymous requests may call (health, info, sign-in, link
+    viewer). Every other route needs a user (or a share link, where the route allows it)."""
+    setattr(fn, PUBLIC_ATTR, True)
+    return fn
 
 
 def _viewer(p: Annotated[Principal, Depends(authenticate)]) -> Principal:

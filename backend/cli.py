@@ -14,7 +14,7 @@ def _serve(settings: Settings) -> int:
     import uvicorn
 
     from backend.auth import InsecureConfigError, check_secret_key
-    from backend.db import Database, DatabaseNotAtHeadError, check_at_head
+    from backend.db import Database
     from backend.jobs import state
     from backend.jobs.dispatch import requeue_all
     from backend.main import create_app
@@ -25,11 +25,10 @@ def _serve(settings: Settings) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     db = Database(settings.DATABASE_URL)
-    try:
-        check_at_head(db.engine)
-    except DatabaseNotAtHeadError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    from backend.startup import wait_for_database
+
+    if (code := wait_for_database(db, settings)) is not None:  # bounded retries, clear errors
+        return code
     settings.ensure_dirs()
     recovered = state.recover_stale(db, stale_after_s=settings.HEARTBEAT_STALE_S)
     for old, new in recovered:

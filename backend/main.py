@@ -53,7 +53,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
     security.install(app, settings, API)
     _start_auth(app, settings, db)
 
-    # every route authenticates (auth.authenticate); anonymous only on auth.PUBLIC_ROUTES
+    # every route authenticates (auth.authenticate); anonymous only on @auth.public routes
     api = APIRouter(prefix=API, dependencies=[Depends(auth.authenticate)])
     for r in (service.router, auth_accounts.router, auth_sharing.router, recordings.router,
               solutions.router, jobs.router, comparisons.router):

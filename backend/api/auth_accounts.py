@@ -104,6 +104,7 @@ def _set_cookie(response: Response, settings: SettingsDep, key: str, value: str,
 
 
 @router.post("/login", response_model=LoginResult, responses=err(401, 409, 422, 429))
+@auth.public
 def login(body: LoginBody, response: Response, db: DbDep, settings: SettingsDep,
           request: Request) -> LoginResult:
     _accounts_only(settings)

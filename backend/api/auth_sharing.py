@@ -291,6 +291,7 @@ def comparison_for_viewer(db: Database, comp_id: str, mode: str) -> ComparisonPu
 
 
 @router.get("/shared/{token}", response_model=SharedObject, responses=err(404))
+@auth.public
 def open_link(token: str, db: DbDep, settings: SettingsDep) -> SharedObject:
     """The object behind an unlisted link (no sign-in). Its series, files, solutions... are read
     with the header ``X-Share-Token: <token>``."""

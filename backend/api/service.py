@@ -7,6 +7,7 @@ from sqlalchemy import text
 
 import fusion
 from backend.api.deps import DbDep, SettingsDep, err
+from backend.auth import public
 from backend.jobs.tasks import code_version
 from backend.schemas import ConfigDefaults, Health, Info
 
@@ -14,6 +15,7 @@ router = APIRouter(tags=["service"])
 
 
 @router.get("/health", response_model=Health, responses=err(500))
+@public
 def health(db: DbDep) -> Health:
     with db.session() as s:
         s.execute(text("SELECT 1"))
@@ -21,6 +23,7 @@ def health(db: DbDep) -> Health:
 
 
 @router.get("/info", response_model=Info)
+@public
 def info(settings: SettingsDep) -> Info:
     return Info(name="imu-dgps-fieldrun", version=fusion.__version__, code_version=code_version(),
                 mode="local single-user" if settings.AUTH_MODE == "local" else "accounts",
@@ -29,6 +32,7 @@ def info(settings: SettingsDep) -> Info:
 
 
 @router.get("/config/defaults", response_model=ConfigDefaults)
+@public
 def config_defaults() -> ConfigDefaults:
     from fusion.config import default_config_dict
 

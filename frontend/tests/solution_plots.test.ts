@@ -55,7 +55,7 @@ describe('solution plots', () => {
   it('trajectory: east on x, north on y, equal aspect, all sources, cursor last', () => {
     const s = trajectorySpec(d, 'light');
     const fused = trace(s, 'fused (LKF)');
-    expect(fused.type).toBe(d.series.fused_east_m.length >= 5000 ? 'scattergl' : 'scatter');
+    expect(fused.type).toBe((d.series.fused_east_m ?? []).length >= 5000 ? 'scattergl' : 'scatter');
     expect(fused.x).toBe(d.series.fused_east_m);
     expect(fused.y).toBe(d.series.fused_north_m);
     expect(trace(s, 'GPS centre').x.length).toBe(60);

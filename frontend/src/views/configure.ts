@@ -1,7 +1,10 @@
 /** The configure form: one card per configuration, started together with solutions:batch. */
 import { api } from '../api/client';
 import type { ConfigDefaults, Json, JsonObject } from '../api/types';
-import { formatOutages, merge, parseOutages, PRESETS, updateMode } from '../lib/configform';
+import {
+  AUGMENTED_HELP, buildConfig, formatOutages, merge, MODELS, PRESETS, unitOf, updateMode, valueText,
+  type ConfigFormValues, type UpdateMode,
+} from '../lib/configform';
 import { clear, errorBox, h } from '../ui/dom';
 import { errorOf } from './common';
 
@@ -11,6 +14,10 @@ const OBS = ['position', 'velocity', 'heading'];
 const ENUMS: Record<string, string[]> = {
   loop: ['closed', 'open'],
   velocity_method: ['central', 'spline', 'backward'],
+};
+const AUG_ENUMS: Record<string, string[]> = {
+  formulation: ['ekf', 'lkf'],
+  bias_model: ['gauss_markov', 'random_walk'],
 };
 
 class ConfigCard {
@@ -52,7 +59,7 @@ class ConfigCard {
     outages.value = formatOutages(initial.outages_gps_sow);
     const extra: HTMLElement[] = [];
     for (const [k, v] of Object.entries(dflt)) {
-      if (['gps_solution', 'update', 'observations', 'outages_gps_sow', 'noise'].includes(k)) continue;
+      if (['gps_solution', 'update', 'observations', 'outages_gps_sow', 'noise', 'model', 'smoother', 'augmented'].includes(k)) continue;
       const cur = initial[k] ?? v;
       if (typeof v === 'boolean') {
         const cb = h('input', { type: 'checkbox', checked: cur === true });
@@ -66,6 +73,30 @@ class ConfigCard {
         extra.push(field(k, k, inp, desc(k)));
       }
     }
+    const modelSel = h('select', { class: 'cfg-model' }, MODELS.map((m) => h('option', { value: m.value, selected: m.value === (initial.model ?? 'paper_lkf') }, m.label)));
+    const smootherCb = h('input', { type: 'checkbox', class: 'cfg-smoother', checked: initial.smoother === true });
+    const augD = (dflt.augmented ?? {}) as Record<string, Json>;
+    const augI = (initial.augmented ?? {}) as Record<string, Json>;
+    const augFields = Object.entries(augD).map(([k, v]) => {
+      const cur = augI[k] ?? v;
+      const unit = unitOf(k);
+      const label = `${k}${unit ? ` (${unit})` : ''}`;
+      const help = `default ${valueText(v)}${AUGMENTED_HELP[k] ? ' — ' + AUGMENTED_HELP[k] : ''}`;
+      if (typeof v === 'boolean') return field(`augmented.${k}`, label, h('input', { type: 'checkbox', checked: cur === true }), help);
+      if (typeof v === 'string') {
+        const opts = AUG_ENUMS[k] ?? [v];
+        return field(`augmented.${k}`, label, h('select', {}, opts.map((o) => h('option', { value: o, selected: o === cur }, o))), help);
+      }
+      if (Array.isArray(v)) return field(`augmented.${k}`, label, h('input', { type: 'text', value: valueText(cur) }), help);
+      return field(`augmented.${k}`, label, h('input', { type: 'number', step: 'any', min: '0', value: valueText(cur) }), help);
+    });
+    const augBox = h('details', { class: 'augmented-settings' },
+      h('summary', {}, 'Augmented model settings (defaults shown)'),
+      h('p', { class: 'muted' }, desc('augmented') ?? ''),
+      h('div', { class: 'grid3' }, augFields));
+    const syncModel = () => { augBox.hidden = modelSel.value !== 'augmented'; };
+    modelSel.addEventListener('change', syncModel);
+    syncModel();
     const noiseD = (dflt.noise ?? {}) as Record<string, Json>;
     const noiseI = (initial.noise ?? {}) as Record<string, Json>;
     const noise = Object.entries(noiseD).map(([k, v]) => {
@@ -77,6 +108,8 @@ class ConfigCard {
       h('legend', {}, `Configuration ${this.n}`),
       h('div', { class: 'grid3' },
         field('name', 'Name', nameIn),
+        field('model', 'Filter model', modelSel, desc('model')),
+        field('smoother', 'RTS smoother', smootherCb, desc('smoother')),
         field('gps_solution', 'GPS solution', kindSel, desc('gps_solution')),
         field('update.mode', 'Update schedule', modeSel, desc('update')),
         field('update.every_s', 'every (s)', every),
@@ -86,41 +119,35 @@ class ConfigCard {
       field('outages_gps_sow', 'GPS outages', outages, desc('outages_gps_sow')),
       h('div', { class: 'grid3' }, extra),
       h('details', {}, h('summary', {}, 'Noise (paper defaults shown)'), h('div', { class: 'grid3' }, noise)),
+      augBox,
       h('div', { class: 'row' }, h('button', { type: 'button', class: 'secondary small', onclick: () => onRemove(this) }, 'Remove')),
     );
   }
 
-  read(): { name: string; config: JsonObject; errors: string[] } {
-    const errors: string[] = [];
+  /** The raw form state (strings and booleans); buildConfig turns it into a configuration. */
+  values(): ConfigFormValues {
     const get = (k: string) => this.inputs.get(k);
     const val = (k: string) => get(k)?.value ?? '';
-    const num = (k: string) => {
-      const x = Number(val(k));
-      if (val(k).trim() === '' || !Number.isFinite(x)) errors.push(`${k}: not a number`);
-      return x;
+    const raw = (inp: HTMLInputElement | HTMLSelectElement | HTMLTextAreaElement): string | boolean =>
+      inp instanceof HTMLInputElement && inp.type === 'checkbox' ? inp.checked : inp.value;
+    const v: ConfigFormValues = {
+      model: val('model'), gps_solution: val('gps_solution'), update_mode: val('update.mode') as UpdateMode,
+      every_s: val('update.every_s'), random_sigma_s: val('update.random_sigma_s'), seed: val('update.seed'),
+      observations: OBS.filter((o) => (get(`observations.${o}`) as HTMLInputElement | undefined)?.checked),
+      outages: val('outages_gps_sow'), smoother: (get('smoother') as HTMLInputElement | undefined)?.checked === true,
+      extra: {}, noise: {}, augmented: {},
     };
-    const config: JsonObject = { gps_solution: val('gps_solution') };
-    const mode = val('update.mode');
-    config.update = mode === 'all_epochs' ? { all_epochs: true }
-      : mode === 'random_sigma_s' ? { random_sigma_s: num('update.random_sigma_s'), seed: Math.round(num('update.seed')) }
-        : { every_s: num('update.every_s') };
-    config.observations = OBS.filter((o) => (get(`observations.${o}`) as HTMLInputElement | undefined)?.checked);
-    if ((config.observations as string[]).length === 0) errors.push('observations: choose at least one');
-    const out = parseOutages(val('outages_gps_sow'));
-    errors.push(...out.errors);
-    config.outages_gps_sow = out.outages;
-    const noise: JsonObject = {};
     for (const [k, inp] of this.inputs) {
-      if (k.startsWith('noise.')) noise[k.slice(6)] = num(k);
-      else if (!k.includes('.') && !['name', 'gps_solution', 'outages_gps_sow'].includes(k)) {
-        if (inp instanceof HTMLInputElement && inp.type === 'checkbox') config[k] = inp.checked;
-        else if (inp.dataset.json) {
-          try { config[k] = JSON.parse(inp.value) as Json; } catch { errors.push(`${k}: not valid JSON`); }
-        } else config[k] = inp.value;
-      }
+      if (k.startsWith('noise.')) v.noise[k.slice(6)] = inp.value;
+      else if (k.startsWith('augmented.')) v.augmented[k.slice(10)] = raw(inp);
+      else if (!k.includes('.') && !['name', 'model', 'smoother', 'gps_solution', 'outages_gps_sow'].includes(k)) v.extra[k] = raw(inp);
     }
-    config.noise = noise;
-    return { name: val('name').trim(), config, errors };
+    return v;
+  }
+
+  read(): { name: string; config: JsonObject; errors: string[] } {
+    const { config, errors } = buildConfig(this.values(), this.defaults.config);
+    return { name: (this.inputs.get('name')?.value ?? '').trim(), config, errors };
   }
 }
 

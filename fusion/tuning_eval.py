@@ -1,0 +1,301 @@
+"""Prepared filter inputs of one recording, for running many configurations fast.
+
+``solve`` recomputes everything per call (alignment, reference spline, INS-alone run, the
+measurement arrays). ``PreparedRecording`` computes them once and caches what depends on the
+configuration by the parts it depends on:
+
+* per recording: dt, the inputs (raw and interval means), the reference (truth or the
+  carrier-phase spline), the "driving" mask;
+* per ``gps_solution``: the alignment (``pipeline._initial_state``) and the track's gaps;
+* per (gps_solution, interval_mean_inputs): the INS-alone trajectory;
+* per (gps_solution, schedule, observations, outages, velocity_method, use_reported_sd): the
+  measurement epochs, z and the reported sds; R and P0/Qc are rebuilt from ``cfg.noise`` per run.
+
+It mirrors the measurement code of ``fusion.pipeline.solve`` line by line (the tests check that
+its metrics equal ``solve``'s for several configurations); if ``solve`` changes, change this too
+(better: ``solve`` could call a shared ``prepare_measurements``, see the tuning report).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from fusion.config import FilterConfig
+from fusion.errors import ProcessingError
+from fusion.io.truth import Truth
+from fusion.kalman import run_lkf
+from fusion.metrics import error_metrics, nis_diagnostics, sigma_honesty
+from fusion.pipeline import (
+    Alignment,
+    FilterOutput,
+    Preprocessed,
+    _gps_velocity,
+    _initial_state,
+    _interval_means,
+    _outage_windows,
+    _reference,
+    _run_filter,
+)
+from fusion.schedule import select_update_epochs
+from fusion.strapdown import integrate
+
+FloatArray = npt.NDArray[np.float64]
+LOG_2PI = float(np.log(2.0 * np.pi))
+
+__all__ = ["METRICS", "Measurements", "PreparedRecording", "innovation_log_likelihood"]
+
+#: the per-configuration figures of a sweep row (None where not computable)
+METRICS = (
+    "horizontal_rms_m", "horizontal_p95_m", "horizontal_max_m", "heading_rms_deg",
+    "velocity_rms_m_s", "outage_max_error_m", "nis_mean_over_dof", "nis_fraction_outside_95",
+    "within_2_sigma", "log_likelihood", "n_updates",
+)
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """The GPS updates of one schedule/observation set (rows without any observation dropped)."""
+
+    k_ep: npt.NDArray[np.int64]  # epoch index in the track
+    idx: npt.NDArray[np.int64]  # IMU sample of each update
+    shift: FloatArray  # t[idx] - t_fix (s)
+    z: FloatArray  # (m, 5), NaN where unobserved
+    sd_pos: FloatArray | None  # reported horizontal sd (max of north/east) when use_reported_sd
+    sd_psi: FloatArray | None  # reported heading sd (NaN -> 0) when use_reported_sd
+    outages: list[tuple[float, float]]  # configured windows as t_gps_s
+
+    def R(self, cfg: FilterConfig) -> FloatArray:
+        """R_k diagonal (m, 5) as ``solve`` builds it: max(configured, reported sd)^2."""
+        nz = cfg.noise
+        m = self.idx.size
+        R = np.full((m, 5), np.nan)
+        if "position" in cfg.observations:
+            R[:, 0:2] = (np.maximum(nz.r_position_m, np.nan_to_num(self.sd_pos)) ** 2)[..., None] \
+                if self.sd_pos is not None else nz.r_position_m**2
+        if "velocity" in cfg.observations:
+            R[:, 2:4] = nz.r_velocity_m_s**2
+        if "heading" in cfg.observations:
+            sd_psi = self.sd_psi if self.sd_psi is not None else 0.0
+            R[:, 4] = np.maximum(nz.r_heading_rad, sd_psi) ** 2
+        return np.where(np.isfinite(self.z), R, 1.0)
+
+    @property
+    def dof(self) -> FloatArray:
+        return np.sum(np.isfinite(self.z), axis=1).astype(np.float64)
+
+
+def innovation_log_likelihood(innov: FloatArray, S_diag: FloatArray, nis: FloatArray,
+                              logdet_S: FloatArray | None = None) -> tuple[float, int]:
+    """Gaussian innovation log-likelihood ``sum_k -0.5 (log det S_k + nu_k^T S_k^-1 nu_k
+    + d_k log 2 pi)`` over the applied updates, and their number.
+
+    ``nis`` is the full quadratic form (the filter's Cholesky solve). Without ``logdet_S`` the
+    determinant is the product of ``S_diag`` over the observed components: exact for one
+    component, an upper bound otherwise (Hadamard) that ignores the correlations of S (for
+    position-only updates the north-east correlation of P, which is small beside R).
+    """
+    ok = np.isfinite(nis)
+    if not np.any(ok):
+        return float("nan"), 0
+    obs = np.isfinite(innov[ok])
+    d = np.sum(obs, axis=1)
+    if logdet_S is None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            logdet = np.sum(np.where(obs, np.log(np.where(obs, S_diag[ok], 1.0)), 0.0), axis=1)
+    else:
+        logdet = logdet_S[ok]
+    ll = -0.5 * float(np.sum(logdet + nis[ok] + d * LOG_2PI))
+    return ll, int(np.count_nonzero(ok))
+
+
+class PreparedRecording:
+    """One preprocessed recording (and optional truth), ready for many filter runs."""
+
+    def __init__(self, pre: Preprocessed, truth: Truth | None = None) -> None:
+        self.pre = pre
+        t = pre.t_gps_s
+        n = t.size
+        self.t = t
+        dt = np.empty(n)
+        dt[:-1] = np.diff(t)
+        dt[-1] = dt[-2] if n > 1 else 0.0
+        self.dt = dt
+        f_b = np.ascontiguousarray(pre.imu.f_b_m_s2[:, :2])
+        omega = np.ascontiguousarray(pre.imu.omega_z_nav_rad_s)
+        self._inputs = {False: (f_b, omega), True: _interval_means(f_b, omega)}
+        self.ref_kind, self.ref, self.ref_psi = _reference(pre, truth)
+        self.driving = np.hypot(self.ref[:, 2], self.ref[:, 3]) > 1.0
+        self._align: dict[str, Alignment] = {}
+        self._ins: dict[tuple[str, bool], FloatArray] = {}
+        self._meas: dict[tuple[Any, ...], Measurements] = {}
+        self.measurement_builds = 0  # how often the measurement arrays were built (cache test)
+
+    # ------------------------------------------------------------------ cached pieces
+    def track(self, gps_solution: str) -> Any:
+        if gps_solution not in self.pre.tracks:
+            raise ProcessingError(
+                f"the recording has no {gps_solution} solution (it has: "
+                f"{', '.join(sorted(self.pre.tracks))})")
+        return self.pre.tracks[gps_solution]
+
+    def alignment(self, gps_solution: str) -> Alignment:
+        if gps_solution not in self._align:
+            self._align[gps_solution] = _initial_state(self.pre, self.track(gps_solution))
+        return self._align[gps_solution]
+
+    def inputs(self, cfg: FilterConfig) -> tuple[FloatArray, FloatArray]:
+        return self._inputs[bool(cfg.interval_mean_inputs)]
+
+    def ins(self, cfg: FilterConfig) -> FloatArray:
+        key = (cfg.gps_solution, bool(cfg.interval_mean_inputs))
+        if key not in self._ins:
+            al = self.alignment(cfg.gps_solution)
+            f_b, omega = self.inputs(cfg)
+            self._ins[key] = integrate(al.nav0, f_b, omega, self.dt, start=al.start_idx)
+        return self._ins[key]
+
+    @staticmethod
+    def measurement_key(cfg: FilterConfig) -> tuple[Any, ...]:
+        return (cfg.gps_solution, tuple(sorted(cfg.update.to_dict().items())), cfg.observations,
+                cfg.outages_gps_sow,
+                cfg.velocity_method if "velocity" in cfg.observations else None,
+                cfg.use_reported_sd)
+
+    def measurements(self, cfg: FilterConfig) -> Measurements:
+        """The update epochs and observations of ``solve`` for this configuration (cached)."""
+        key = self.measurement_key(cfg)
+        if key in self._meas:
+            return self._meas[key]
+        self.measurement_builds += 1
+        tr = self.track(cfg.gps_solution)
+        t = self.t
+        i0 = self.alignment(cfg.gps_solution).start_idx
+        outages = _outage_windows(self.pre, cfg)
+        usable = np.isfinite(tr.p_ned_m[:, 0]) & (tr.t_gps_s > t[i0]) & (tr.t_gps_s <= t[-1])
+        for a, b in outages:
+            usable &= ~((tr.t_gps_s >= a) & (tr.t_gps_s <= b))
+        sel = select_update_epochs(tr.t_gps_s, usable, cfg.update)
+        k_ep = np.flatnonzero(sel)
+        idx = np.searchsorted(t, tr.t_gps_s[k_ep], side="left").astype(np.int64)
+        shift = t[idx] - tr.t_gps_s[k_ep]
+        z = np.full((k_ep.size, 5), np.nan)
+        if "position" in cfg.observations:
+            z[:, 0:2] = tr.p_ned_m[k_ep, :2]
+        if "velocity" in cfg.observations:
+            z[:, 2:4] = _gps_velocity(tr, cfg.velocity_method)[k_ep]
+        if "heading" in cfg.observations:
+            z[:, 4] = tr.psi_rad[k_ep]
+        keep = np.any(np.isfinite(z), axis=1)
+        sd_pos = sd_psi = None
+        if cfg.use_reported_sd:
+            sd_pos = np.maximum(tr.sd_n_m, tr.sd_e_m)[k_ep][keep]
+            sd_psi = np.nan_to_num(tr.sd_psi_rad[k_ep], nan=0.0)[keep]
+        meas = Measurements(k_ep=k_ep[keep], idx=idx[keep], shift=shift[keep], z=z[keep],
+                            sd_pos=sd_pos, sd_psi=sd_psi, outages=outages)
+        self._meas[key] = meas
+        return meas
+
+    # ------------------------------------------------------------------ runs
+    def filter_args(self, cfg: FilterConfig) -> tuple[Any, ...]:
+        """The arguments of ``pipeline._run_filter`` / ``run_lkf`` for this configuration."""
+        al = self.alignment(cfg.gps_solution)
+        meas = self.measurements(cfg)
+        nz = cfg.noise
+        P0 = np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
+                                  nz.p0_velocity_m_s, nz.p0_heading_rad]),
+                        np.nan_to_num(al.sd) if cfg.use_reported_sd else 0.0) ** 2
+        qc = np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s,
+                       nz.q_velocity_m_s, nz.q_heading_rad]) ** 2
+        f_b, omega = self.inputs(cfg)
+        return (al.nav0, al.start_idx, f_b, omega, self.dt, P0, qc, meas.idx, meas.shift,
+                meas.z, meas.R(cfg))
+
+    def run(self, cfg: FilterConfig) -> FilterOutput:
+        """The filter of ``solve`` (forward pass and, when configured, the smoother)."""
+        return _run_filter(cfg, *self.filter_args(cfg))
+
+    def log_likelihood(self, cfg: FilterConfig, full: bool | None = None) -> tuple[float, int]:
+        """Innovation log-likelihood of the forward pass (see ``innovation_log_likelihood``).
+
+        ``full`` (default: for the paper's LKF) takes log det S from the full prior covariance
+        (``run_lkf(store_smoother=True)``: S = H P_k^- H^T + R at the first update of each
+        sample); otherwise from S's diagonal. The augmented model offers the diagonal only.
+        """
+        if full is None:
+            full = cfg.model == "paper_lkf"
+        if not full or cfg.model != "paper_lkf":
+            cfg_fwd = cfg if not cfg.smoother else _no_smoother(cfg)
+            out = self.run(cfg_fwd)
+            return innovation_log_likelihood(out.innov, out.S_diag, out.nis)
+        args = self.filter_args(cfg)
+        res = run_lkf(*args, closed_loop=(cfg.loop == "closed"), store_smoother=True)
+        assert res.P_prior is not None
+        idx, z, R = args[7], args[9], args[10]
+        logdet = _full_logdet(res.P_prior, idx, z, R, res.innov, res.S_diag)
+        return innovation_log_likelihood(res.innov, res.S_diag, res.nis, logdet)
+
+    def score(self, cfg: FilterConfig) -> dict[str, Any]:
+        """The sweep's figures of one configuration (the same numbers as ``solve().metrics``)."""
+        out = self.run(cfg)
+        al = self.alignment(cfg.gps_solution)
+        meas = self.measurements(cfg)
+        tr = self.track(cfg.gps_solution)
+        t, i0 = self.t, al.start_idx
+        best = out.nav_smoothed if out.nav_smoothed is not None else out.nav
+        best_P = out.P_smoothed_diag if out.P_smoothed_diag is not None else out.P_diag
+        sd = np.sqrt(np.maximum(best_P, 0.0))
+        natural = [(a, b) for a, b in tr.outages() if b > t[i0] and a < t[-1]]
+        scored = self.driving & (np.arange(t.size) >= i0)
+        em = error_metrics(fused=best, ins=self.ins(cfg), ref=self.ref, ref_psi=self.ref_psi,
+                           mask=scored, t_gps_s=t, outages=meas.outages + natural)
+        err_ne = np.column_stack([best[:, 0] - self.ref[:, 0], best[:, 1] - self.ref[:, 1]])
+        honesty = sigma_honesty(err_ne, sd[:, :2], scored)
+        nis = nis_diagnostics(out.nis, meas.dof)
+        ll, _ = innovation_log_likelihood(out.innov, out.S_diag, out.nis)
+        outage_errs = [o["max_error_m"] for o in em["outages"] if o.get("max_error_m") is not None]
+        return {
+            "horizontal_rms_m": em["horizontal_rms_m"],
+            "horizontal_p95_m": em["horizontal_p95_m"],
+            "horizontal_max_m": em["horizontal_max_m"],
+            "heading_rms_deg": em["heading_rms_deg"],
+            "velocity_rms_m_s": em["velocity_rms_m_s"],
+            "outage_max_error_m": max(outage_errs) if outage_errs else None,
+            "nis_mean_over_dof": nis.get("mean_nis_over_dof"),
+            "nis_fraction_outside_95": nis.get("fraction_outside_95"),
+            "within_2_sigma": honesty.get("within_2_sigma"),
+            "log_likelihood": ll if np.isfinite(ll) else None,
+            "n_updates": int(meas.idx.size),
+        }
+
+
+def _no_smoother(cfg: FilterConfig) -> FilterConfig:
+    import dataclasses
+
+    return dataclasses.replace(cfg, smoother=False)
+
+
+def _full_logdet(P_prior: FloatArray, idx: npt.NDArray[np.int64], z: FloatArray, R: FloatArray,
+                 innov: FloatArray, S_diag: FloatArray) -> FloatArray:
+    """log det (H P_k^- H^T + R) per update; the diagonal product where P_k^- is not the prior
+    of that update (a second update at the same sample)."""
+    m = idx.size
+    obs = np.isfinite(innov) & np.isfinite(z)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.sum(np.where(obs, np.log(np.where(obs, S_diag, 1.0)), 0.0), axis=1)
+    first = np.ones(m, dtype=bool)
+    first[1:] = idx[1:] != idx[:-1]
+    patterns: dict[tuple[bool, ...], list[int]] = {}
+    for j in np.flatnonzero(first & np.any(obs, axis=1)):
+        patterns.setdefault(tuple(obs[j]), []).append(int(j))
+    for pat, rows in patterns.items():
+        sel = np.flatnonzero(pat)
+        js = np.asarray(rows)
+        S = P_prior[idx[js]][:, sel][:, :, sel] + np.einsum("ki,ij->kij", R[js][:, sel],
+                                                             np.eye(sel.size))
+        sign, ld = np.linalg.slogdet(S)
+        out[js] = np.where(sign > 0, ld, out[js])
+    return out
