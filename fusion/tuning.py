@@ -1,0 +1,376 @@
+"""Tuning: sweeps of configurations over one recording, and innovation-likelihood autotuning.
+
+    space = parse_sweep({"base": {...}, "grid": {"noise.q_position_m": [0.1, 1, 5],
+                                                  "update.every_s": [1, 4]}})
+    res = sweep(pre, space, truth=truth)            # one row per configuration
+    res.best("horizontal_rms_m").config; res.to_dict()  # JSON-safe, for the service
+
+    tune = autotune(pre, parse_config({}), params=("noise.q_position_m", "noise.q_velocity_m_s",
+                                                    "noise.q_heading_rad"))
+    tune.config, tune.values, tune.log_likelihood_after, tune.metrics_before/after
+
+Only the filter and the metrics run per configuration: alignment, reference, INS-alone run and
+the measurement arrays are prepared once (``fusion.tuning_eval.PreparedRecording``).
+
+The tuning criterion (Mehra's maximum-likelihood adaptive filtering) is the Gaussian innovation
+log-likelihood of the forward pass over the GPS updates, ``sum_k -0.5 (log det S_k +
+nu_k^T S_k^-1 nu_k + d_k log 2 pi)`` with ``S_k = H P_k^- H^T + R_k`` (section V's update).
+It needs no truth, so it works on field recordings. Limits: with ``use_reported_sd`` the
+position R is ``max(r_position_m, reported sd)^2``, so r_position_m below the reported sd has
+no effect; the augmented model's pseudo-measurements (NHC, ZUPT) are not in the sum, and its
+log det S is the diagonal approximation (see ``innovation_log_likelihood``).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import multiprocessing
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from fusion.config import FilterConfig, parse_config
+from fusion.errors import ConfigError, FusionError
+from fusion.io.truth import Truth
+from fusion.pipeline import Preprocessed
+from fusion.tuning_eval import METRICS, PreparedRecording, innovation_log_likelihood
+from fusion.tuning_space import (
+    MAX_RUNS,
+    SweepSpace,
+    check_key,
+    config_value,
+    parse_sweep,
+    set_dotted,
+)
+
+__all__ = [
+    "DEFAULT_TUNE_PARAMS", "MAX_RUNS", "METRICS", "PreparedRecording", "SweepResult", "SweepRow",
+    "SweepSpace", "TuneResult", "autotune", "innovation_log_likelihood", "parse_sweep", "sweep",
+]
+
+Progress = Callable[[str, float], None]
+
+#: how ``best`` ranks each metric: "min", "max", or a target value approached in |x - target|
+#: (in log ratio for the NIS ratio, whose ideal is 1)
+METRIC_GOAL: dict[str, str | float] = {
+    "horizontal_rms_m": "min", "horizontal_p95_m": "min", "horizontal_max_m": "min",
+    "heading_rms_deg": "min", "velocity_rms_m_s": "min", "outage_max_error_m": "min",
+    "nis_mean_over_dof": 1.0, "nis_fraction_outside_95": 0.05, "within_2_sigma": 0.954,
+    "log_likelihood": "max",
+}
+
+DEFAULT_TUNE_PARAMS = ("noise.q_position_m", "noise.q_velocity_m_s", "noise.q_heading_rad",
+                       "noise.r_position_m")
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_safe(x) for x in v]
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, float | np.floating):
+        return float(v) if math.isfinite(v) else None
+    return v
+
+
+# --------------------------------------------------------------------------- sweep
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    index: int
+    values: dict[str, Any]  # the varied values (dotted keys)
+    config: dict[str, Any]  # FilterConfig.to_dict()
+    metrics: dict[str, Any] | None  # METRICS; None when the run failed
+    elapsed_s: float
+    error: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return _json_safe({"index": self.index, "values": self.values, "config": self.config,
+                           "metrics": self.metrics, "elapsed_s": self.elapsed_s,
+                           "error": self.error})
+
+
+def _rank(metric: str, value: float) -> float:
+    goal = METRIC_GOAL.get(metric, "min")
+    if goal == "min":
+        return value
+    if goal == "max":
+        return -value
+    if metric == "nis_mean_over_dof":
+        return abs(math.log(value)) if value > 0 else math.inf
+    return abs(value - float(goal))
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    params: tuple[str, ...]
+    kind: str
+    rows: tuple[SweepRow, ...]
+    reference: str  # "truth" | "carrier_phase" | "none": what the errors are against
+    elapsed_s: float
+    prepare_s: float
+    n_jobs: int
+    base: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def configs_per_s(self) -> float:
+        run_s = self.elapsed_s - self.prepare_s
+        return len(self.rows) / run_s if run_s > 0 else math.inf
+
+    def best(self, metric: str = "horizontal_rms_m") -> SweepRow:
+        """The row best by ``metric`` (see METRIC_GOAL); failed rows and None values skipped."""
+        if metric not in METRICS or metric == "n_updates":
+            raise ConfigError("metric", f"unknown metric {metric!r} (allowed: "
+                              f"{', '.join(m for m in METRICS if m != 'n_updates')})")
+        scored = [(r, r.metrics[metric]) for r in self.rows
+                  if r.metrics is not None and r.metrics.get(metric) is not None]
+        if not scored:
+            raise ValueError(f"no configuration of the sweep has a value of {metric}")
+        return min(scored, key=lambda rv: (_rank(metric, float(rv[1])), rv[0].index))[0]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe: the varied keys, the metric names, one row per configuration."""
+        return _json_safe({
+            "kind": self.kind, "params": list(self.params), "metrics": list(METRICS),
+            "metric_goal": METRIC_GOAL, "reference": self.reference, "base": self.base,
+            "n_runs": len(self.rows), "n_failed": sum(r.metrics is None for r in self.rows),
+            "elapsed_s": self.elapsed_s, "prepare_s": self.prepare_s, "n_jobs": self.n_jobs,
+            "configs_per_s": self.configs_per_s, "rows": [r.to_dict() for r in self.rows],
+        })
+
+
+def _run_row(prep: PreparedRecording, i: int, values: dict[str, Any],
+             cfg: FilterConfig) -> SweepRow:
+    t0 = time.perf_counter()
+    try:
+        metrics: dict[str, Any] | None = prep.score(cfg)
+        err = None
+    except (FusionError, ValueError, np.linalg.LinAlgError) as exc:  # e.g. S not PD
+        metrics, err = None, f"{type(exc).__name__}: {exc}"
+    return SweepRow(index=i, values=values, config=cfg.to_dict(), metrics=metrics,
+                    elapsed_s=time.perf_counter() - t0, error=err)
+
+
+# the prepared recording and space of a parallel sweep, inherited by forked workers
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_rows(chunk: Sequence[int]) -> list[SweepRow]:
+    prep, space = _WORKER["prep"], _WORKER["space"]
+    return [_run_row(prep, i, space.points[i], space.configs[i]) for i in chunk]
+
+
+def sweep(pre: Preprocessed | PreparedRecording, space: SweepSpace | dict[str, Any],
+          truth: Truth | None = None, progress: Progress | None = None,
+          n_jobs: int = 1) -> SweepResult:
+    """Run every configuration of ``space`` (a SweepSpace or a sweep document) on one recording.
+
+    ``pre`` may be a ``PreparedRecording`` (reused across sweeps; then ``truth`` is ignored).
+    ``n_jobs > 1`` forks worker processes (POSIX; falls back to one process where forking is
+    not possible, e.g. inside a daemonic worker). Failed runs (a filter error) are rows with
+    ``metrics=None`` and the error text.
+    """
+    progress = progress or (lambda phase, fraction: None)
+    t_start = time.perf_counter()
+    if not isinstance(space, SweepSpace):
+        space = parse_sweep(space)
+    prep = pre if isinstance(pre, PreparedRecording) else PreparedRecording(pre, truth)
+    progress("prepare", 0.0)
+    for cfg in space.configs:  # the measurement arrays, once per schedule/observation key
+        try:
+            prep.measurements(cfg)
+            prep.ins(cfg)
+        except FusionError:
+            pass  # reported by its row
+    prepare_s = time.perf_counter() - t_start
+    n = len(space)
+    rows: list[SweepRow | None] = [None] * n
+    jobs = max(1, min(int(n_jobs), n))
+    done = 0
+    if jobs > 1:
+        try:
+            ctx = multiprocessing.get_context("fork")
+            _run_row(prep, 0, space.points[0], space.configs[0])  # compile numba before forking
+            _WORKER.update(prep=prep, space=space)
+            chunks = [list(range(i, n, jobs * 4)) for i in range(jobs * 4)]
+            with ctx.Pool(jobs) as pool:
+                for part in pool.imap_unordered(_worker_rows, [c for c in chunks if c]):
+                    for r in part:
+                        rows[r.index] = r
+                    done += len(part)
+                    progress("sweep", done / n)
+        except (ValueError, AssertionError, OSError):  # no fork / daemonic process
+            jobs, done = 1, 0
+        finally:
+            _WORKER.clear()
+    if jobs == 1:
+        for i in range(n):
+            rows[i] = _run_row(prep, i, space.points[i], space.configs[i])
+            progress("sweep", (i + 1) / n)
+    progress("done", 1.0)
+    return SweepResult(params=space.params, kind=space.kind,
+                       rows=tuple(r for r in rows if r is not None), reference=prep.ref_kind,
+                       elapsed_s=time.perf_counter() - t_start, prepare_s=prepare_s,
+                       n_jobs=jobs, base=copy.deepcopy(space.base))
+
+
+# --------------------------------------------------------------------------- autotune
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    config: FilterConfig  # the base with the values found
+    params: tuple[str, ...]
+    values_before: dict[str, float]
+    values: dict[str, float]  # the values found
+    bounds: dict[str, tuple[float, float]]
+    log_likelihood_before: float
+    log_likelihood_after: float
+    likelihood: str  # "full" (log det of the full S) | "diagonal" (product of S's diagonal)
+    trace: tuple[dict[str, Any], ...]  # every evaluation: values, log_likelihood
+    metrics_before: dict[str, Any]
+    metrics_after: dict[str, Any]
+    n_evaluations: int
+    elapsed_s: float
+    method: str
+    message: str
+    at_bound: tuple[str, ...] = ()  # parameters that ended at (within 1 % of) a bound
+
+    def to_dict(self) -> dict[str, Any]:
+        return _json_safe({
+            "config": self.config.to_dict(), "params": list(self.params),
+            "values_before": self.values_before, "values": self.values,
+            "bounds": {k: list(v) for k, v in self.bounds.items()},
+            "log_likelihood_before": self.log_likelihood_before,
+            "log_likelihood_after": self.log_likelihood_after, "likelihood": self.likelihood,
+            "trace": list(self.trace), "metrics_before": self.metrics_before,
+            "metrics_after": self.metrics_after, "n_evaluations": self.n_evaluations,
+            "elapsed_s": self.elapsed_s, "method": self.method, "message": self.message,
+            "at_bound": list(self.at_bound),
+        })
+
+
+def _with_values(base_doc: dict[str, Any], values: dict[str, float]) -> FilterConfig:
+    d = copy.deepcopy(base_doc)
+    for k, v in values.items():
+        set_dotted(d, k, float(v))
+    return parse_config(d)
+
+
+def autotune(
+    pre: Preprocessed | PreparedRecording,
+    base: FilterConfig,
+    params: Sequence[str] = DEFAULT_TUNE_PARAMS,
+    truth: Truth | None = None,
+    bounds: dict[str, tuple[float, float]] | None = None,
+    *,
+    method: str = "Nelder-Mead",
+    max_evaluations: int = 120,
+    likelihood: str = "auto",
+    progress: Progress | None = None,
+) -> TuneResult:
+    """Choose the noise values ``params`` by maximising the innovation log-likelihood.
+
+    Optimises log10 of each value with scipy (``Nelder-Mead`` with bounds, or ``L-BFGS-B`` with
+    numeric gradients); one filter run per evaluation. Default bounds: 1/1000 .. 1000 times the
+    base value (within the configuration's (0, 1e4]). ``likelihood``: "full" (exact log det S,
+    paper_lkf only), "diagonal", or "auto" (full for paper_lkf). ``truth`` only scores the
+    metrics before/after; the criterion never sees it.
+    """
+    from scipy.optimize import minimize
+
+    t_start = time.perf_counter()
+    progress = progress or (lambda phase, fraction: None)
+    if method not in ("Nelder-Mead", "L-BFGS-B"):
+        raise ConfigError("method", f"must be 'Nelder-Mead' or 'L-BFGS-B', got {method!r}")
+    if likelihood not in ("auto", "full", "diagonal"):
+        raise ConfigError("likelihood", f"must be auto, full or diagonal, got {likelihood!r}")
+    if likelihood == "full" and base.model != "paper_lkf":
+        raise ConfigError("likelihood", "the full log det S needs model paper_lkf")
+    full = base.model == "paper_lkf" if likelihood == "auto" else likelihood == "full"
+    if not params:
+        raise ConfigError("params", "name at least one parameter to tune")
+    base_doc = base.to_dict()
+    x0: dict[str, float] = {}
+    for k in params:
+        check_key(k, "params")
+        v = config_value(base_doc, k)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+            raise ConfigError(f"params.{k}", f"must name a positive numeric setting of the "
+                              f"{base.model} configuration, its value is {v!r}")
+        x0[k] = float(v)
+    bnd: dict[str, tuple[float, float]] = {}
+    for k in params:
+        lo, hi = (bounds or {}).get(k, (x0[k] / 1e3, x0[k] * 1e3))
+        lo, hi = max(float(lo), 1e-9), min(float(hi), 1e4)
+        if not 0 < lo < hi:
+            raise ConfigError(f"bounds.{k}", f"needs 0 < lo < hi, got [{lo:g}, {hi:g}]")
+        bnd[k] = (lo, hi)
+    for k in bounds or {}:
+        if k not in params:
+            raise ConfigError(f"bounds.{k}", "bounds given for a parameter that is not tuned")
+    prep = pre if isinstance(pre, PreparedRecording) else PreparedRecording(pre, truth)
+    keys = tuple(params)
+    lb = np.log10([bnd[k][0] for k in keys])
+    ub = np.log10([bnd[k][1] for k in keys])
+    trace: list[dict[str, Any]] = []
+
+    def loglik(theta: np.ndarray) -> float:
+        vals = {k: float(10.0 ** np.clip(x, a, b)) for k, x, a, b in zip(keys, theta, lb, ub,
+                                                                         strict=True)}
+        try:
+            ll, _ = prep.log_likelihood(_with_values(base_doc, vals), full=full)
+        except (FusionError, ValueError, np.linalg.LinAlgError):
+            ll = float("nan")
+        trace.append({"values": vals, "log_likelihood": ll if math.isfinite(ll) else None})
+        progress("autotune", min(1.0, len(trace) / max_evaluations))
+        return ll
+
+    def objective(theta: np.ndarray) -> float:
+        ll = loglik(theta)
+        return -ll if math.isfinite(ll) else 1e300
+
+    theta0 = np.clip(np.log10([x0[k] for k in keys]), lb, ub)
+    ll0 = loglik(theta0)
+    if not math.isfinite(ll0):
+        raise FusionError("the base configuration gives no innovation likelihood (no GPS "
+                          "update applied, or the filter failed)")
+    if method == "Nelder-Mead":
+        # a simplex of one decade per parameter (toward the inside of the bounds)
+        simplex = [theta0]
+        for i in range(len(keys)):
+            p = theta0.copy()
+            p[i] = p[i] - 1.0 if p[i] - 1.0 >= lb[i] else p[i] + 1.0
+            simplex.append(np.clip(p, lb, ub))
+        opt = minimize(objective, theta0, method="Nelder-Mead", bounds=list(zip(lb, ub,
+                                                                               strict=True)),
+                       options={"maxfev": max_evaluations, "initial_simplex": np.array(simplex),
+                                "xatol": 1e-3, "fatol": 1e-3})
+    else:
+        opt = minimize(objective, theta0, method="L-BFGS-B",
+                       bounds=list(zip(lb, ub, strict=True)),
+                       options={"maxfun": max_evaluations, "eps": 1e-4})
+    # the best evaluation seen (the optimiser's x may be a later, equal-or-worse point)
+    finite = [tr for tr in trace if tr["log_likelihood"] is not None]
+    best_tr = max(finite, key=lambda tr: tr["log_likelihood"])
+    values = dict(best_tr["values"])
+    cfg_after = _with_values(base_doc, values)
+    at_bound = tuple(k for k in keys if values[k] <= bnd[k][0] * 1.01
+                     or values[k] >= bnd[k][1] / 1.01)
+    progress("metrics", 1.0)
+    return TuneResult(
+        config=cfg_after, params=keys, values_before=x0, values=values, bounds=bnd,
+        log_likelihood_before=ll0, log_likelihood_after=float(best_tr["log_likelihood"]),
+        likelihood="full" if full else "diagonal", trace=tuple(trace),
+        metrics_before=prep.score(base), metrics_after=prep.score(cfg_after),
+        n_evaluations=len(trace), elapsed_s=time.perf_counter() - t_start, method=method,
+        message=str(opt.message), at_bound=at_bound)

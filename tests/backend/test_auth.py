@@ -1,0 +1,341 @@
+"""Accounts, sessions + CSRF, API tokens, teams and shares, links, the local mode, SECRET_KEY,
+security headers, CORS, secrets kept out of logs."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import logging
+import secrets
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from backend_testutil import folder_files
+from fastapi.testclient import TestClient
+from sqlalchemy import select
+from test_access_matrix import ADMIN, API, PW, accounts_settings, bearer, login, new_token
+
+from backend import auth
+from backend.config import Settings
+from backend.db import Database
+from backend.jobs.tasks import execute
+from backend.main import create_app
+from backend.models import ApiToken, AuthSession, ShareLink, User
+
+
+@pytest.fixture
+def acc(settings: Settings) -> Settings:
+    return accounts_settings(settings)
+
+
+@pytest.fixture
+def ac(acc: Settings, db: Database) -> Iterator[TestClient]:
+    """A client of an AUTH_MODE=accounts app with users a@ and b@ (password PW)."""
+    with TestClient(create_app(acc, db)) as c:
+        csrf = login(c, *ADMIN)
+        for email in ("a@example.org", "b@example.org"):
+            r = c.post(f"{API}/auth/users", json={"email": email, "password": PW},
+                       headers={"X-CSRF-Token": csrf})
+            assert r.status_code == 201, r.text
+        c.cookies.clear()
+        yield c
+
+
+def _upload(c: TestClient, headers: dict[str, str], folder: Path) -> dict:
+    r = c.post(f"{API}/recordings", files=folder_files(folder), headers=headers)
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+# --- passwords, secrets --------------------------------------------------------------------------
+
+def test_password_hash_is_salted_scrypt() -> None:
+    h1, h2 = auth.hash_password("a long password"), auth.hash_password("a long password")
+    assert h1 != h2 and h1.startswith("scrypt$16384$8$1$")
+    algo, n, r, p, salt, dk = h1.split("$")
+    want = hashlib.scrypt(b"a long password", salt=base64.b64decode(salt), n=int(n), r=int(r),
+                          p=int(p), dklen=32)
+    assert base64.b64decode(dk) == want
+    assert auth.verify_password("a long password", h1)
+    assert not auth.verify_password("a long passwore", h1)
+    assert not auth.verify_password("x", None) and not auth.verify_password("x", "garbage")
+
+
+@pytest.mark.parametrize("key", ["change-me", "secret", "short-but-random-Xq9", "a" * 64])
+def test_weak_secret_key_refused_outside_local_mode(settings: Settings, db: Database,
+                                                    key: str) -> None:
+    s = settings.model_copy(update={"AUTH_MODE": "accounts", "SECRET_KEY": key})
+    with pytest.raises(auth.InsecureConfigError, match="SECRET_KEY"):
+        create_app(s, db)
+    # the local mode accepts the default
+    create_app(settings.model_copy(update={"SECRET_KEY": key}), db)
+
+
+def test_cli_serve_refuses_default_secret_key(settings: Settings,
+                                              monkeypatch: pytest.MonkeyPatch,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    from backend.cli import main
+
+    monkeypatch.setenv("DATABASE_URL", settings.DATABASE_URL)
+    monkeypatch.setenv("AUTH_MODE", "accounts")
+    monkeypatch.delenv("SECRET_KEY", raising=False)
+    assert main(["serve"]) == 2
+    assert "SECRET_KEY" in capsys.readouterr().err
+
+
+# --- local mode ----------------------------------------------------------------------------------
+
+def test_local_mode_is_single_user_and_says_so(settings: Settings, db: Database,
+                                               caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.INFO), TestClient(create_app(settings, db)) as c:
+        assert c.get(f"{API}/info").json()["mode"] == "local single-user"
+        me = c.get(f"{API}/auth/me").json()
+        assert me["mode"] == "local" and me["via"] == "local"
+        assert me["user"]["email"] == auth.LOCAL_EMAIL
+        r = c.post(f"{API}/auth/login", json={"email": "a@b.c", "password": "x" * 12})
+        assert r.status_code == 409 and "AUTH_MODE=local" in r.json()["error"]["message"]
+        # Authorization headers are ignored: everything acts as the local user
+        assert c.get(f"{API}/recordings", headers=bearer("nonsense")).status_code == 200
+    assert "AUTH_MODE=local" in caplog.text and "without sign-in" in caplog.text
+
+
+# --- sessions, CSRF --------------------------------------------------------------------------------
+
+def test_login_cookie_csrf_logout(ac: TestClient, db: Database) -> None:
+    assert ac.get(f"{API}/auth/me").status_code == 401
+    assert ac.post(f"{API}/auth/login",
+                   json={"email": "a@example.org", "password": "wrong password"}
+                   ).status_code == 401
+    r = ac.post(f"{API}/auth/login", json={"email": "A@Example.org ", "password": PW})
+    assert r.status_code == 200
+    cookies = r.headers.get_list("set-cookie")
+    sess = next(x for x in cookies if x.startswith(f"{auth.SESSION_COOKIE}="))
+    csrf_c = next(x for x in cookies if x.startswith(f"{auth.CSRF_COOKIE}="))
+    assert "HttpOnly" in sess and "samesite=lax" in sess.lower() and "Secure" not in sess
+    assert "HttpOnly" not in csrf_c and "samesite=lax" in csrf_c.lower()
+    csrf = r.json()["csrf_token"]
+    assert ac.cookies[auth.CSRF_COOKIE] == csrf
+    secret = ac.cookies[auth.SESSION_COOKIE]
+    with db.session() as s:  # the session secret is stored only as its sha256
+        row = s.scalar(select(AuthSession))
+        assert row is not None and row.token_sha256 == hashlib.sha256(secret.encode()).hexdigest()
+    me = ac.get(f"{API}/auth/me").json()
+    assert me["via"] == "session" and me["user"]["email"] == "a@example.org"
+    # unsafe methods with the cookie need the double-submit header
+    assert ac.post(f"{API}/teams", json={"name": "t"}).status_code == 403
+    assert ac.post(f"{API}/teams", json={"name": "t"},
+                   headers={"X-CSRF-Token": "0" * 64}).status_code == 403
+    ok = ac.post(f"{API}/teams", json={"name": "t"}, headers={"X-CSRF-Token": csrf})
+    assert ok.status_code == 201
+    assert ac.post(f"{API}/auth/logout").status_code == 403
+    assert ac.post(f"{API}/auth/logout", headers={"X-CSRF-Token": csrf}).status_code == 204
+    # the old cookie no longer works even when replayed
+    ac.cookies.set(auth.SESSION_COOKIE, secret)
+    assert ac.get(f"{API}/auth/me").status_code == 401
+
+
+def test_secure_cookie_and_hsts_when_configured(acc: Settings, db: Database) -> None:
+    s = acc.model_copy(update={"COOKIE_SECURE": True})
+    with TestClient(create_app(s, db), base_url="https://testserver") as c:
+        r = c.post(f"{API}/auth/login", json={"email": ADMIN[0], "password": ADMIN[1]})
+        assert all("Secure" in x for x in r.headers.get_list("set-cookie"))
+        assert r.headers["Strict-Transport-Security"].startswith("max-age=")
+
+
+def test_failed_logins_are_limited(ac: TestClient) -> None:
+    for _ in range(10):
+        r = ac.post(f"{API}/auth/login", json={"email": "b@example.org", "password": "nope" * 3})
+        assert r.status_code == 401
+    r = ac.post(f"{API}/auth/login", json={"email": "b@example.org", "password": PW})
+    assert r.status_code == 429
+    assert ac.post(f"{API}/auth/login",
+                   json={"email": "a@example.org", "password": PW}).status_code == 200
+
+
+# --- users, tokens -------------------------------------------------------------------------------
+
+def test_users_admin_only_and_bootstrap_once(ac: TestClient, acc: Settings,
+                                             db: Database) -> None:
+    tb = bearer(new_token(ac, "b@example.org", PW))
+    assert ac.post(f"{API}/auth/users", json={"email": "c@example.org", "password": PW},
+                   headers=tb).status_code == 403
+    ta = bearer(new_token(ac, *ADMIN))
+    users = ac.get(f"{API}/auth/users", headers=ta).json()["items"]
+    assert [u["email"] for u in users] == [ADMIN[0], "a@example.org", "b@example.org"]
+    assert ac.post(f"{API}/auth/users", json={"email": "a@example.org", "password": PW},
+                   headers=ta).status_code == 409
+    r = ac.post(f"{API}/auth/users", json={"email": "c@example.org", "password": "short"},
+                headers=ta)
+    assert r.status_code == 422 and "password" in r.json()["error"]["message"]
+    # a second start with other ADMIN_* values creates no second admin
+    create_app(acc.model_copy(update={"ADMIN_EMAIL": "evil@example.org"}), db)
+    with db.session() as s:
+        assert s.scalar(select(User).where(User.email == "evil@example.org")) is None
+
+
+def test_tokens_hashed_listed_read_only_revoked(ac: TestClient, db: Database) -> None:
+    full = new_token(ac, "a@example.org", PW)
+    ro = new_token(ac, "a@example.org", PW, read_only=True)
+    with db.session() as s:
+        rows = s.scalars(select(ApiToken)).all()
+        stored = {r.token_sha256 for r in rows}
+    assert hashlib.sha256(full.encode()).hexdigest() in stored and full not in stored
+    listed = ac.get(f"{API}/auth/tokens", headers=bearer(full))
+    assert full not in listed.text and ro not in listed.text
+    items = listed.json()["items"]
+    assert [t["read_only"] for t in items] == [False, True] and "token" not in items[0]
+    assert ac.get(f"{API}/auth/me", headers=bearer(ro)).json()["read_only"] is True
+    assert ac.get(f"{API}/recordings", headers=bearer(ro)).status_code == 200
+    assert ac.post(f"{API}/teams", json={"name": "x"}, headers=bearer(ro)).status_code == 403
+    ro_id = next(t["id"] for t in items if t["read_only"])
+    assert ac.delete(f"{API}/auth/tokens/{ro_id}", headers=bearer(full)).status_code == 204
+    r = ac.get(f"{API}/recordings", headers=bearer(ro))
+    assert r.status_code == 401 and r.json()["error"]["code"] == "unauthorized"
+    assert ac.get(f"{API}/recordings", headers=bearer("x" + full)).status_code == 401
+    assert ac.get(f"{API}/recordings", headers={"Authorization": "Basic abc"}).status_code == 401
+
+
+# --- teams, shares, links ------------------------------------------------------------------------
+
+def test_team_shares_read_then_write_then_revoked(ac: TestClient, sim_dir: Path) -> None:
+    a = bearer(new_token(ac, "a@example.org", PW))
+    b = bearer(new_token(ac, "b@example.org", PW))
+    rec = _upload(ac, a, sim_dir)
+    rid = rec["id"]
+    team = ac.post(f"{API}/teams", json={"name": "field crew"}, headers=a).json()
+    # A cannot share with a team A is not in; B cannot add members to A's team
+    bteam = ac.post(f"{API}/teams", json={"name": "b only"}, headers=b).json()
+    assert ac.post(f"{API}/recordings/{rid}/shares", json={"team_id": bteam["id"]},
+                   headers=a).status_code == 404
+    assert ac.post(f"{API}/teams/{team['id']}/members", json={"email": "b@example.org"},
+                   headers=b).status_code == 404
+    r = ac.post(f"{API}/teams/{team['id']}/members", json={"email": "b@example.org"}, headers=a)
+    assert r.status_code == 201 and len(r.json()["members"]) == 2
+    assert ac.get(f"{API}/recordings/{rid}", headers=b).status_code == 404  # not shared yet
+    share = ac.post(f"{API}/recordings/{rid}/shares",
+                    json={"team_id": team["id"], "permission": "read"}, headers=a).json()
+    assert ac.get(f"{API}/recordings/{rid}", headers=b).status_code == 200
+    assert [x["id"] for x in ac.get(f"{API}/recordings", headers=b).json()["items"]] == [rid]
+    assert ac.patch(f"{API}/recordings/{rid}", json={"name": "x"}, headers=b).status_code == 403
+    assert ac.get(f"{API}/recordings/{rid}/shares", headers=b).status_code == 403
+    ac.post(f"{API}/recordings/{rid}/shares",
+            json={"team_id": team["id"], "permission": "write"}, headers=a)
+    assert ac.patch(f"{API}/recordings/{rid}", json={"name": "renamed by B"},
+                    headers=b).status_code == 200
+    sol = ac.post(f"{API}/recordings/{rid}/solutions", json={}, headers=b)
+    assert sol.status_code == 202
+    assert ac.get(f"{API}/jobs/{sol.json()['job']['id']}", headers=a).status_code == 200
+    assert ac.delete(f"{API}/recordings/{rid}", headers=b).status_code == 403  # owner only
+    # B leaves the team: access ends
+    assert ac.delete(f"{API}/teams/{team['id']}/members/{ac.get(f'{API}/auth/me', headers=b).json()['user']['id']}",
+                     headers=b).status_code == 204
+    assert ac.get(f"{API}/recordings/{rid}", headers=b).status_code == 404
+    assert ac.delete(f"{API}/recordings/{rid}/shares/{share['id']}", headers=a).status_code == 204
+    assert ac.get(f"{API}/recordings/{rid}/shares", headers=a).json()["teams"] == []
+
+
+def test_share_link_read_only_and_revocable(ac: TestClient, db: Database, acc: Settings,
+                                            sim_dir: Path) -> None:
+    a = bearer(new_token(ac, "a@example.org", PW))
+    rec = _upload(ac, a, sim_dir)
+    assert execute(db, acc, rec["job"]["id"]) == "succeeded"
+    other = ac.post(f"{API}/teams", json={"name": "x"}, headers=a).json()
+    link = ac.post(f"{API}/recordings/{rec['id']}/links", headers=a).json()
+    tok = link["token"]
+    with db.session() as s:  # stored as sha256 only
+        assert s.scalar(select(ShareLink.token_sha256)) == hashlib.sha256(tok.encode()).hexdigest()
+    assert tok not in ac.get(f"{API}/recordings/{rec['id']}/shares", headers=a).text
+    r = ac.get(f"{API}/shared/{tok}")
+    assert r.status_code == 200 and r.json()["recording"]["id"] == rec["id"]
+    h = {auth.SHARE_HEADER: tok}
+    s = ac.get(f"{API}/recordings/{rec['id']}/series/imu", params={"max_points": 50}, headers=h)
+    assert s.status_code == 200 and len(s.json()["t_gps_s"]) <= 50
+    assert [x["id"] for x in ac.get(f"{API}/recordings", headers=h).json()["items"]] == [rec["id"]]
+    assert ac.patch(f"{API}/recordings/{rec['id']}", json={"name": "x"},
+                    headers=h).status_code == 403
+    assert ac.get(f"{API}/teams/{other['id']}", headers=h).status_code == 401
+    assert ac.delete(f"{API}/recordings/{rec['id']}/links/{link['id']}",
+                     headers=a).status_code == 204
+    assert ac.get(f"{API}/shared/{tok}").status_code == 404
+    assert ac.get(f"{API}/recordings/{rec['id']}", headers=h).status_code == 404
+
+
+def test_comparison_shows_only_what_its_owner_may_read(ac: TestClient, db: Database,
+                                                       acc: Settings, sim_dir: Path) -> None:
+    a = bearer(new_token(ac, "a@example.org", PW))
+    b = bearer(new_token(ac, "b@example.org", PW))
+    rec = _upload(ac, a, sim_dir)
+    sol = ac.post(f"{API}/recordings/{rec['id']}/solutions", json={}, headers=a).json()
+    team = ac.post(f"{API}/teams", json={"name": "t"}, headers=a).json()
+    ac.post(f"{API}/teams/{team['id']}/members", json={"email": "b@example.org"}, headers=a)
+    share = ac.post(f"{API}/solutions/{sol['id']}/shares", json={"team_id": team["id"]},
+                    headers=a).json()
+    comp = ac.post(f"{API}/comparisons", json={"solution_ids": [sol["id"]]}, headers=b)
+    assert comp.status_code == 201
+    cid = comp.json()["id"]
+    assert [x["id"] for x in ac.get(f"{API}/comparisons/{cid}", headers=b).json()["solutions"]] \
+        == [sol["id"]]
+    assert ac.get(f"{API}/comparisons/{cid}", headers=a).status_code == 404  # B's comparison
+    ac.delete(f"{API}/solutions/{sol['id']}/shares/{share['id']}", headers=a)
+    after = ac.get(f"{API}/comparisons/{cid}", headers=b).json()
+    assert after["solutions"] == [] and sol["id"] not in str(after["metrics"])
+
+
+# --- headers, CORS, logs ---------------------------------------------------------------------------
+
+def test_security_headers_and_closed_cors(client: TestClient) -> None:
+    r = client.get(f"{API}/health", headers={"Origin": "https://evil.example"})
+    h = r.headers
+    assert h["X-Content-Type-Options"] == "nosniff" and h["X-Frame-Options"] == "DENY"
+    assert h["Referrer-Policy"] == "no-referrer" and h["Cache-Control"] == "no-store"
+    csp = dict(p.strip().split(" ", 1) for p in h["Content-Security-Policy"].split(";"))
+    assert csp["script-src"].split()[0] == "'self'" and "'unsafe-inline'" not in csp["script-src"]
+    assert csp["style-src"].startswith("'self'") and csp["frame-ancestors"] == "'none'"
+    assert "access-control-allow-origin" not in h
+    pre = client.options(f"{API}/recordings", headers={
+        "Origin": "https://evil.example", "Access-Control-Request-Method": "POST"})
+    assert "access-control-allow-origin" not in pre.headers
+
+
+def test_cors_only_for_configured_origins(settings: Settings, db: Database) -> None:
+    s = settings.model_copy(update={"CORS_ORIGINS": "https://ui.example.org"})
+    with TestClient(create_app(s, db)) as c:
+        ok = c.options(f"{API}/recordings", headers={
+            "Origin": "https://ui.example.org", "Access-Control-Request-Method": "POST",
+            "Access-Control-Request-Headers": "X-CSRF-Token"})
+        assert ok.headers["access-control-allow-origin"] == "https://ui.example.org"
+        assert ok.headers["access-control-allow-credentials"] == "true"
+        bad = c.get(f"{API}/health", headers={"Origin": "https://evil.example"})
+        assert "access-control-allow-origin" not in bad.headers
+
+
+def test_no_secrets_in_logs(acc: Settings, db: Database, sim_dir: Path,
+                            caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.DEBUG), TestClient(create_app(acc, db)) as c:
+        csrf = login(c, *ADMIN)
+        session = c.cookies[auth.SESSION_COOKIE]
+        c.post(f"{API}/auth/users", json={"email": "a@example.org", "password": PW},
+               headers={"X-CSRF-Token": csrf})
+        c.post(f"{API}/auth/login", json={"email": "a@example.org", "password": "bad " + PW})
+        tok = new_token(c, "a@example.org", PW)
+        rec = _upload(c, bearer(tok), sim_dir)
+        link = c.post(f"{API}/recordings/{rec['id']}/links", headers=bearer(tok)).json()["token"]
+        c.get(f"{API}/shared/{link}")
+        c.get(f"{API}/recordings", headers={auth.SHARE_HEADER: link})
+        c.get(f"{API}/recordings", headers=bearer(tok + "x"))
+    server = "\n".join(r.getMessage() for r in caplog.records if not r.name.startswith("httpx"))
+    assert "sign-in of a@example.org" in server and "failed sign-in" in server
+    for secret in (PW, ADMIN[1], tok, link, session, csrf, acc.SECRET_KEY):
+        assert secret not in server
+    # the filter on uvicorn's access log and the root handlers
+    line = f'127.0.0.1:1 - "GET /api/v1/shared/{link}?x=1 HTTP/1.1" 200'
+    assert link not in auth.redact(line) and "/shared/[redacted]" in auth.redact(line)
+    assert tok not in auth.redact(f"Authorization: Bearer {tok}")
+    assert PW not in auth.redact(f'{{"password": "{PW}"}}'.replace(" battery", ""))
+
+
+def test_secret_generation_is_random() -> None:
+    xs = {auth.new_secret() for _ in range(100)}
+    assert len(xs) == 100 and all(len(x) >= 43 for x in xs)
+    assert secrets.compare_digest(auth.sha256_hex("abc"), hashlib.sha256(b"abc").hexdigest())
