@@ -2,11 +2,10 @@
 
     space = parse_sweep({"base": {...}, "grid": {"noise.q_position_m": [0.1, 1, 5],
                                                   "update.every_s": [1, 4]}})
-    res = sweep(pre, space, truth=truth)            # one row per configuration
+    res = sweep(pre, None, space, truth=truth)           # one row per configuration
     res.best("horizontal_rms_m").config; res.to_dict()  # JSON-safe, for the service
 
-    tune = autotune(pre, parse_config({}), params=("noise.q_position_m", "noise.q_velocity_m_s",
-                                                    "noise.q_heading_rad"))
+    tune = autotune(pre, parse_config({}))           # DEFAULT_TUNE_PARAMS of the model
     tune.config, tune.values, tune.log_likelihood_after, tune.metrics_before/after
 
 Only the filter and the metrics run per configuration: alignment, reference, INS-alone run and
@@ -63,8 +62,16 @@ METRIC_GOAL: dict[str, str | float] = {
     "log_likelihood": "max",
 }
 
-DEFAULT_TUNE_PARAMS = ("noise.q_position_m", "noise.q_velocity_m_s", "noise.q_heading_rad",
-                       "noise.r_position_m")
+#: the parameters tuned when none are named, per model
+DEFAULT_TUNE_PARAMS: dict[str, tuple[str, ...]] = {
+    "paper_lkf": ("noise.q_position_m", "noise.q_velocity_m_s", "noise.q_heading_rad",
+                  "noise.r_position_m"),
+    "augmented": ("augmented.acc_noise_m_s2_sqrt_hz", "augmented.gyro_noise_rad_s_sqrt_hz",
+                  "augmented.pos_noise_m_sqrt_hz", "noise.r_position_m"),
+}
+#: settings a model does not read (tuning them would be a flat search)
+UNUSED_BY_MODEL = {"augmented": ("noise.q_position_m", "noise.q_velocity_m_s",
+                                 "noise.q_heading_rad")}
 
 
 def _json_safe(v: Any) -> Any:
@@ -169,10 +176,13 @@ def _worker_rows(chunk: Sequence[int]) -> list[SweepRow]:
     return [_run_row(prep, i, space.points[i], space.configs[i]) for i in chunk]
 
 
-def sweep(pre: Preprocessed | PreparedRecording, space: SweepSpace | dict[str, Any],
-          truth: Truth | None = None, progress: Progress | None = None,
-          n_jobs: int = 1) -> SweepResult:
+def sweep(pre: Preprocessed | PreparedRecording, base: FilterConfig | None,
+          space: SweepSpace | dict[str, Any], truth: Truth | None = None,
+          progress: Progress | None = None, n_jobs: int = 1) -> SweepResult:
     """Run every configuration of ``space`` (a SweepSpace or a sweep document) on one recording.
+
+    ``base`` given: the space's varied values are applied onto ``base.to_dict()`` (instead of
+    the sweep document's own "base"); None: onto the document's base.
 
     ``pre`` may be a ``PreparedRecording`` (reused across sweeps; then ``truth`` is ignored).
     ``n_jobs > 1`` forks worker processes (POSIX; falls back to one process where forking is
@@ -183,6 +193,8 @@ def sweep(pre: Preprocessed | PreparedRecording, space: SweepSpace | dict[str, A
     t_start = time.perf_counter()
     if not isinstance(space, SweepSpace):
         space = parse_sweep(space)
+    if base is not None:
+        space = space.rebase(base)
     prep = pre if isinstance(pre, PreparedRecording) else PreparedRecording(pre, truth)
     progress("prepare", 0.0)
     for cfg in space.configs:  # the measurement arrays, once per schedule/observation key
@@ -244,6 +256,7 @@ class TuneResult:
     method: str
     message: str
     at_bound: tuple[str, ...] = ()  # parameters that ended at (within 1 % of) a bound
+    notes: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return _json_safe({
@@ -255,7 +268,7 @@ class TuneResult:
             "trace": list(self.trace), "metrics_before": self.metrics_before,
             "metrics_after": self.metrics_after, "n_evaluations": self.n_evaluations,
             "elapsed_s": self.elapsed_s, "method": self.method, "message": self.message,
-            "at_bound": list(self.at_bound),
+            "at_bound": list(self.at_bound), "notes": list(self.notes),
         })
 
 
@@ -269,7 +282,7 @@ def _with_values(base_doc: dict[str, Any], values: dict[str, float]) -> FilterCo
 def autotune(
     pre: Preprocessed | PreparedRecording,
     base: FilterConfig,
-    params: Sequence[str] = DEFAULT_TUNE_PARAMS,
+    params: Sequence[str] | None = None,
     truth: Truth | None = None,
     bounds: dict[str, tuple[float, float]] | None = None,
     *,
@@ -281,7 +294,7 @@ def autotune(
     """Choose the noise values ``params`` by maximising the innovation log-likelihood.
 
     Optimises log10 of each value with scipy (``Nelder-Mead`` with bounds, or ``L-BFGS-B`` with
-    numeric gradients); one filter run per evaluation. Default bounds: 1/1000 .. 1000 times the
+    numeric gradients); one filter run per evaluation. Default bounds: 1e-5 .. 1e3 times the
     base value (within the configuration's (0, 1e4]). ``likelihood``: "full" (exact log det S,
     paper_lkf only), "diagonal", or "auto" (full for paper_lkf). ``truth`` only scores the
     metrics before/after; the criterion never sees it.
@@ -297,8 +310,14 @@ def autotune(
     if likelihood == "full" and base.model != "paper_lkf":
         raise ConfigError("likelihood", "the full log det S needs model paper_lkf")
     full = base.model == "paper_lkf" if likelihood == "auto" else likelihood == "full"
+    if params is None:
+        params = DEFAULT_TUNE_PARAMS[base.model]
     if not params:
         raise ConfigError("params", "name at least one parameter to tune")
+    for k in params:
+        if k in UNUSED_BY_MODEL.get(base.model, ()):
+            raise ConfigError(f"params.{k}", f"not used by the {base.model} model (its process "
+                              "noise is in augmented.*)")
     base_doc = base.to_dict()
     x0: dict[str, float] = {}
     for k in params:
@@ -310,7 +329,7 @@ def autotune(
         x0[k] = float(v)
     bnd: dict[str, tuple[float, float]] = {}
     for k in params:
-        lo, hi = (bounds or {}).get(k, (x0[k] / 1e3, x0[k] * 1e3))
+        lo, hi = (bounds or {}).get(k, (x0[k] / 1e5, x0[k] * 1e3))
         lo, hi = max(float(lo), 1e-9), min(float(hi), 1e4)
         if not 0 < lo < hi:
             raise ConfigError(f"bounds.{k}", f"needs 0 < lo < hi, got [{lo:g}, {hi:g}]")
@@ -366,6 +385,15 @@ def autotune(
     cfg_after = _with_values(base_doc, values)
     at_bound = tuple(k for k in keys if values[k] <= bnd[k][0] * 1.01
                      or values[k] >= bnd[k][1] / 1.01)
+    notes = []
+    if cfg_after.use_reported_sd and "noise.r_position_m" in keys \
+            and "position" in cfg_after.observations:
+        sd = prep.measurements(cfg_after).sd_pos
+        sd_min = float(np.nanmin(sd)) if sd is not None and np.any(np.isfinite(sd)) else None
+        if sd_min is not None and values["noise.r_position_m"] < sd_min:
+            notes.append(f"r_position_m {values['noise.r_position_m']:.3g} m is below every "
+                         f"reported sd (>= {sd_min:.3g} m): with use_reported_sd the reported "
+                         "sd is the position R, any value below it gives the same filter")
     progress("metrics", 1.0)
     return TuneResult(
         config=cfg_after, params=keys, values_before=x0, values=values, bounds=bnd,
@@ -373,4 +401,4 @@ def autotune(
         likelihood="full" if full else "diagonal", trace=tuple(trace),
         metrics_before=prep.score(base), metrics_after=prep.score(cfg_after),
         n_evaluations=len(trace), elapsed_s=time.perf_counter() - t_start, method=method,
-        message=str(opt.message), at_bound=at_bound)
+        message=str(opt.message), at_bound=at_bound, notes=tuple(notes))

@@ -28,7 +28,7 @@ from fusion.config import FilterConfig
 from fusion.errors import ProcessingError
 from fusion.io.truth import Truth
 from fusion.kalman import run_lkf
-from fusion.metrics import error_metrics, nis_diagnostics, sigma_honesty
+from fusion.metrics import _stats, error_metrics, nis_diagnostics, sigma_honesty, wrap_pi
 from fusion.pipeline import (
     Alignment,
     FilterOutput,
@@ -132,6 +132,8 @@ class PreparedRecording:
         self._align: dict[str, Alignment] = {}
         self._ins: dict[tuple[str, bool], FloatArray] = {}
         self._meas: dict[tuple[Any, ...], Measurements] = {}
+        self._cache: dict[str, Any] = {}
+        self._chi2: dict[float, tuple[float, float]] = {}
         self.measurement_builds = 0  # how often the measurement arrays were built (cache test)
 
     # ------------------------------------------------------------------ cached pieces
@@ -231,45 +233,105 @@ class PreparedRecording:
             cfg_fwd = cfg if not cfg.smoother else _no_smoother(cfg)
             out = self.run(cfg_fwd)
             return innovation_log_likelihood(out.innov, out.S_diag, out.nis)
-        args = self.filter_args(cfg)
-        res = run_lkf(*args, closed_loop=(cfg.loop == "closed"), store_smoother=True)
+        nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R = self.filter_args(cfg)
+        res = run_lkf(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
+                      closed_loop=(cfg.loop == "closed"), store_smoother=True)
         assert res.P_prior is not None
-        idx, z, R = args[7], args[9], args[10]
         logdet = _full_logdet(res.P_prior, idx, z, R, res.innov, res.S_diag)
         return innovation_log_likelihood(res.innov, res.S_diag, res.nis, logdet)
 
+    def _scored(self, gps_solution: str) -> npt.NDArray[np.int64]:
+        """Indices of the samples ``solve`` scores (driving, from the filter start)."""
+        key = f"scored:{gps_solution}"
+        if key not in self._cache:
+            i0 = self.alignment(gps_solution).start_idx
+            self._cache[key] = np.flatnonzero(self.driving & (np.arange(self.t.size) >= i0))
+        return self._cache[key]
+
+    def _chi2_bounds(self, dof: FloatArray) -> tuple[FloatArray, FloatArray]:
+        from scipy.stats import chi2
+
+        lo, hi = np.empty_like(dof), np.empty_like(dof)
+        for d in np.unique(dof):
+            if d not in self._chi2:
+                self._chi2[float(d)] = (float(chi2.ppf(0.025, d)), float(chi2.ppf(0.975, d)))
+            w = dof == d
+            lo[w], hi[w] = self._chi2[float(d)]
+        return lo, hi
+
     def score(self, cfg: FilterConfig) -> dict[str, Any]:
-        """The sweep's figures of one configuration (the same numbers as ``solve().metrics``)."""
+        """The sweep's figures of one configuration: the numbers of ``solve().metrics``
+        (``fusion.metrics.error_metrics`` / ``sigma_honesty`` / ``nis_diagnostics``), computed
+        on the scored samples only."""
         out = self.run(cfg)
-        al = self.alignment(cfg.gps_solution)
         meas = self.measurements(cfg)
         tr = self.track(cfg.gps_solution)
-        t, i0 = self.t, al.start_idx
+        t, i0 = self.t, self.alignment(cfg.gps_solution).start_idx
         best = out.nav_smoothed if out.nav_smoothed is not None else out.nav
         best_P = out.P_smoothed_diag if out.P_smoothed_diag is not None else out.P_diag
-        sd = np.sqrt(np.maximum(best_P, 0.0))
+        sc = self._scored(cfg.gps_solution)
+        fb, rf = best[sc], self.ref[sc]
+        err_ne = fb[:, :2] - rf[:, :2]
+        e_h = np.hypot(err_ne[:, 0], err_ne[:, 1])
+        m = np.isfinite(e_h)
+        h = _stats(e_h[m])
+        e_psi = np.degrees(np.abs(wrap_pi(fb[m, 4] - self.ref_psi[sc][m])))
+        e_v = np.hypot(fb[m, 2] - rf[m, 2], fb[m, 3] - rf[m, 3])
+        # sigma_honesty: |error / sigma| of north and east
+        sd = np.sqrt(np.maximum(best_P[sc, :2], 0.0))
+        ok = np.isfinite(err_ne) & np.isfinite(sd) & (sd > 0)
+        zz = np.abs(err_ne[ok] / sd[ok])
+        within2 = float(np.mean(zz <= 2.0)) if zz.size else None
+        # nis_diagnostics
+        dof = meas.dof
+        okn = np.isfinite(out.nis) & (dof > 0)
+        nis_ratio = frac = None
+        if np.any(okn):
+            v, d = out.nis[okn], dof[okn]
+            lo, hi = self._chi2_bounds(d)
+            nis_ratio = float(np.mean(v) / np.mean(d))
+            frac = float(np.mean((v < lo) | (v > hi)))
+        # outages (configured and the track's own gaps while filtering): max error inside
+        natural = [(a, b) for a, b in tr.outages() if b > t[i0] and a < t[-1]]
+        worst = None
+        for a, b in meas.outages + natural:
+            lo_i, hi_i = np.searchsorted(t, a, "left"), np.searchsorted(t, b, "right")
+            e_w = np.hypot(best[lo_i:hi_i, 0] - self.ref[lo_i:hi_i, 0],
+                           best[lo_i:hi_i, 1] - self.ref[lo_i:hi_i, 1])
+            e_w = e_w[np.isfinite(e_w)]
+            if e_w.size:
+                worst = max(worst or 0.0, float(np.max(e_w)))
+        ll, _ = innovation_log_likelihood(out.innov, out.S_diag, out.nis)
+        return {
+            "horizontal_rms_m": h["rms"],
+            "horizontal_p95_m": h["p95"],
+            "horizontal_max_m": h["max"],
+            "heading_rms_deg": _stats(e_psi)["rms"],
+            "velocity_rms_m_s": _stats(e_v)["rms"],
+            "outage_max_error_m": worst,
+            "nis_mean_over_dof": nis_ratio,
+            "nis_fraction_outside_95": frac,
+            "within_2_sigma": within2,
+            "log_likelihood": ll if np.isfinite(ll) else None,
+            "n_updates": int(meas.idx.size),
+        }
+
+    def score_full(self, cfg: FilterConfig) -> dict[str, Any]:
+        """``solve``'s own metric functions on all samples (slower; the check of ``score``)."""
+        out = self.run(cfg)
+        meas = self.measurements(cfg)
+        tr = self.track(cfg.gps_solution)
+        t, i0 = self.t, self.alignment(cfg.gps_solution).start_idx
+        best = out.nav_smoothed if out.nav_smoothed is not None else out.nav
+        best_P = out.P_smoothed_diag if out.P_smoothed_diag is not None else out.P_diag
         natural = [(a, b) for a, b in tr.outages() if b > t[i0] and a < t[-1]]
         scored = self.driving & (np.arange(t.size) >= i0)
         em = error_metrics(fused=best, ins=self.ins(cfg), ref=self.ref, ref_psi=self.ref_psi,
                            mask=scored, t_gps_s=t, outages=meas.outages + natural)
-        err_ne = np.column_stack([best[:, 0] - self.ref[:, 0], best[:, 1] - self.ref[:, 1]])
-        honesty = sigma_honesty(err_ne, sd[:, :2], scored)
-        nis = nis_diagnostics(out.nis, meas.dof)
-        ll, _ = innovation_log_likelihood(out.innov, out.S_diag, out.nis)
-        outage_errs = [o["max_error_m"] for o in em["outages"] if o.get("max_error_m") is not None]
-        return {
-            "horizontal_rms_m": em["horizontal_rms_m"],
-            "horizontal_p95_m": em["horizontal_p95_m"],
-            "horizontal_max_m": em["horizontal_max_m"],
-            "heading_rms_deg": em["heading_rms_deg"],
-            "velocity_rms_m_s": em["velocity_rms_m_s"],
-            "outage_max_error_m": max(outage_errs) if outage_errs else None,
-            "nis_mean_over_dof": nis.get("mean_nis_over_dof"),
-            "nis_fraction_outside_95": nis.get("fraction_outside_95"),
-            "within_2_sigma": honesty.get("within_2_sigma"),
-            "log_likelihood": ll if np.isfinite(ll) else None,
-            "n_updates": int(meas.idx.size),
-        }
+        err_ne = best[:, :2] - self.ref[:, :2]
+        honesty = sigma_honesty(err_ne, np.sqrt(np.maximum(best_P[:, :2], 0.0)), scored)
+        return {"error_metrics": em, "sigma_honesty": honesty,
+                "nis": nis_diagnostics(out.nis, meas.dof)}
 
 
 def _no_smoother(cfg: FilterConfig) -> FilterConfig:

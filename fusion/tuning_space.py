@@ -32,7 +32,7 @@ from fusion.config import NOISE_HELP, TOP_KEYS, FilterConfig, parse_config
 from fusion.errors import ConfigError
 from fusion.models.settings import AugmentedSettings
 
-__all__ = ["MAX_RUNS", "SweepSpace", "config_value", "parse_sweep", "set_dotted"]
+__all__ = ["MAX_RUNS", "SweepSpace", "config_value", "expand", "parse_sweep", "set_dotted"]
 
 #: the largest number of configurations one sweep may hold
 MAX_RUNS = 500
@@ -124,6 +124,11 @@ class SweepSpace:
     def __len__(self) -> int:
         return len(self.configs)
 
+    def rebase(self, base: FilterConfig | dict[str, Any]) -> SweepSpace:
+        """The same varied values applied onto another base configuration."""
+        doc = base.to_dict() if isinstance(base, FilterConfig) else base
+        return expand(doc, self.kind, self.params, list(self.points), self.seed)
+
     def to_dict(self) -> dict[str, Any]:
         return {"base": copy.deepcopy(self.base), "kind": self.kind, "params": list(self.params),
                 "n_runs": len(self.configs), "seed": self.seed}
@@ -208,6 +213,12 @@ def parse_sweep(doc: dict[str, Any], max_runs: int = MAX_RUNS) -> SweepSpace:
         rng = np.random.default_rng(seed)
         cols = {k: _random_values(k, spec, n, rng) for k, spec in space.items()}
         points = [{k: cols[k][i] for k in params} for i in range(n)]
+    return expand(base, kind, params, points, seed)
+
+
+def expand(base: dict[str, Any], kind: str, params: tuple[str, ...],
+           points: list[dict[str, Any]], seed: int | None = None) -> SweepSpace:
+    """Apply each point's values onto ``base`` and validate every configuration."""
     docs, configs = [], []
     for p in points:
         d = copy.deepcopy(base)

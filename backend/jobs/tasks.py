@@ -137,6 +137,45 @@ def _load_and_preprocess(run_dir: Path, progress: Callable[[str, float], None]) 
     return preprocess(rec, progress=progress)
 
 
+PREPROCESSED_CACHE = "preprocessed.pkl"
+
+
+def _cache_path(settings: Settings, recording_id: str) -> Path:
+    return settings.processed_dir / recording_id / PREPROCESSED_CACHE
+
+
+def _write_cache(settings: Settings, recording_id: str, pre: Any) -> None:
+    """Keep the preprocessed recording for the solve jobs (written by the service only, under
+    DATA_DIR; tagged with the fusion version so that a new core recomputes it)."""
+    import pickle
+
+    from fusion import __version__
+
+    path = _cache_path(settings, recording_id)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp-{uuid.uuid4().hex}")
+    with tmp.open("wb") as fh:
+        pickle.dump({"fusion_version": __version__, "pre": pre}, fh,
+                    protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+
+
+def _read_cache(settings: Settings, recording_id: str) -> Any | None:
+    import pickle
+
+    from fusion import __version__
+
+    path = _cache_path(settings, recording_id)
+    try:
+        with path.open("rb") as fh:
+            doc = pickle.load(fh)  # noqa: S301 - our own file under DATA_DIR
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
+        return None
+    if not isinstance(doc, dict) or doc.get("fusion_version") != __version__:
+        return None
+    return doc.get("pre")
+
+
 def _process(db: Database, settings: Settings, job: Job, progress: Progress) -> None:
     run_dir = materialise(db, settings, job.recording_id, job.id)
     try:
@@ -144,6 +183,7 @@ def _process(db: Database, settings: Settings, job: Job, progress: Progress) -> 
     finally:
         shutil.rmtree(run_dir, ignore_errors=True)
     progress("write", 0.92)
+    _write_cache(settings, job.recording_id, pre)
     series = {name: cols for name, cols in pre.series.items() if cols}
     out = settings.processed_dir / job.recording_id
     write_tables(out, series)
@@ -170,7 +210,9 @@ def _solve(db: Database, settings: Settings, job: Job, progress: Progress) -> No
     cfg = parse_config(config_doc)
     run_dir = materialise(db, settings, job.recording_id, job.id)
     try:
-        pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.3))
+        pre = _read_cache(settings, job.recording_id)
+        if pre is None:  # processed by an older core, or the cache was removed
+            pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.3))
         truth = load_truth(run_dir / TRUTH_FILE) if (run_dir / TRUTH_FILE).exists() else None
     finally:
         shutil.rmtree(run_dir, ignore_errors=True)
