@@ -37,6 +37,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from fusion.nblinalg import chol_solve as _chol_solve
+from fusion.nblinalg import cholesky as _cholesky
 from fusion.strapdown import mechanise_step
 
 __all__ = [
@@ -186,39 +188,6 @@ def van_loan_q(F: NDArray, Qc: NDArray, dt_s: float) -> NDArray[np.float64]:
 # ---------------------------------------------------------------------------------------------
 # numba core
 # ---------------------------------------------------------------------------------------------
-
-
-@njit(cache=True)
-def _cholesky(S: NDArray[np.float64], m: int, L: NDArray[np.float64]) -> bool:
-    """Lower Cholesky factor of S[:m, :m] into L; False if S is not positive definite."""
-    for i in range(m):
-        for j in range(i + 1):
-            acc = S[i, j]
-            for p in range(j):
-                acc -= L[i, p] * L[j, p]
-            if i == j:
-                if not acc > 0.0:
-                    return False
-                L[i, i] = math.sqrt(acc)
-            else:
-                L[i, j] = acc / L[j, j]
-    return True
-
-
-@njit(cache=True)
-def _chol_solve(L: NDArray[np.float64], m: int, b: NDArray[np.float64],
-                x: NDArray[np.float64]) -> None:
-    """Solve (L L^T) x = b for the leading m entries (b and x may be the same array)."""
-    for i in range(m):
-        acc = b[i]
-        for p in range(i):
-            acc -= L[i, p] * x[p]
-        x[i] = acc / L[i, i]
-    for i in range(m - 1, -1, -1):
-        acc = x[i]
-        for p in range(i + 1, m):
-            acc -= L[p, i] * x[p]
-        x[i] = acc / L[i, i]
 
 
 @njit(cache=True)

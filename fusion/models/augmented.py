@@ -86,6 +86,8 @@ from fusion.errors import ProcessingError
 from fusion.models.constraints import detect_standstill
 from fusion.models.rts import rts_smooth_total
 from fusion.models.settings import AugmentedSettings
+from fusion.nblinalg import chol_solve as _solve2
+from fusion.nblinalg import cholesky as _chol2
 from fusion.strapdown import mechanise_step
 
 __all__ = ["STATE_NAMES", "AugmentedResult", "discretise", "error_dynamics", "run_augmented"]
@@ -296,36 +298,6 @@ def _update(dx, P, H, nu, Rd, mo, nx, S, L, K, col, y, IKH, A) -> float:
             P[i, p] = acc
             P[p, i] = acc
     return nis
-
-
-@njit(cache=True)
-def _chol2(S, m, L) -> bool:
-    for i in range(m):
-        for j in range(i + 1):
-            acc = S[i, j]
-            for p in range(j):
-                acc -= L[i, p] * L[j, p]
-            if i == j:
-                if not acc > 0.0:
-                    return False
-                L[i, i] = math.sqrt(acc)
-            else:
-                L[i, j] = acc / L[j, j]
-    return True
-
-
-@njit(cache=True)
-def _solve2(L, m, b, x) -> None:
-    for i in range(m):
-        acc = b[i]
-        for p in range(i):
-            acc -= L[i, p] * x[p]
-        x[i] = acc / L[i, i]
-    for i in range(m - 1, -1, -1):
-        acc = x[i]
-        for p in range(i + 1, m):
-            acc -= L[p, i] * x[p]
-        x[i] = acc / L[i, i]
 
 
 @njit(cache=True)

@@ -23,38 +23,10 @@ from numba import njit
 from numpy.typing import NDArray
 
 from fusion.errors import ProcessingError
+from fusion.nblinalg import chol_solve as _chol_solve
+from fusion.nblinalg import cholesky as _chol
 
 __all__ = ["rts_smooth_total"]
-
-
-@njit(cache=True)
-def _chol(S, m, L) -> bool:
-    for i in range(m):
-        for j in range(i + 1):
-            acc = S[i, j]
-            for p in range(j):
-                acc -= L[i, p] * L[j, p]
-            if i == j:
-                if not acc > 0.0:
-                    return False
-                L[i, i] = math.sqrt(acc)
-            else:
-                L[i, j] = acc / L[j, j]
-    return True
-
-
-@njit(cache=True)
-def _chol_solve(L, m, b, x) -> None:
-    for i in range(m):
-        acc = b[i]
-        for p in range(i):
-            acc -= L[i, p] * x[p]
-        x[i] = acc / L[i, i]
-    for i in range(m - 1, -1, -1):
-        acc = x[i]
-        for p in range(i + 1, m):
-            acc -= L[p, i] * x[p]
-        x[i] = acc / L[i, i]
 
 
 @njit(cache=True)
