@@ -233,8 +233,10 @@ def _user_principal(s: Session, user_id: str, via: str, read_only: bool,
                      via=via, read_only=read_only, credential_id=credential_id)
 
 
-def resolve(request: Request, db: Database, settings: Settings) -> Principal:
-    """The principal of a request (no policy besides credentials being valid)."""
+def resolve(request: Request, db: Database, settings: Settings,
+            check_csrf: bool = True) -> Principal:
+    """The principal of a request (no policy besides credentials being valid and, for cookie
+    sessions on unsafe methods, the CSRF header when ``check_csrf``)."""
     if settings.AUTH_MODE == "local":
         return Principal(mode="local", user_id=request.app.state.local_user_id,
                          email=LOCAL_EMAIL, is_admin=True, via="local")
@@ -265,7 +267,7 @@ def resolve(request: Request, db: Database, settings: Settings) -> Principal:
             if sess is not None and sess.expires_at > now:
                 p = _user_principal(s, sess.user_id, "session", False, sess.id)
         if p is not None:
-            if request.method not in SAFE_METHODS:
+            if check_csrf and request.method not in SAFE_METHODS:
                 header = request.headers.get(CSRF_HEADER, "")
                 want = csrf_for(settings, cookie)
                 if not (header and hmac.compare_digest(header, want)
@@ -298,9 +300,11 @@ def authenticate(request: Request) -> Principal:
     cached = getattr(request.state, "principal", None)
     if cached is not None:
         return cached  # type: ignore[no-any-return]
-    p = resolve(request, request.app.state.db, request.app.state.settings)
     endpoint = getattr(request.scope.get("route"), "endpoint", None)
     is_public = getattr(endpoint, PUBLIC_ATTR, False)
+    # public routes change no user data (sign-in makes a new session): no CSRF check there
+    p = resolve(request, request.app.state.db, request.app.state.settings,
+                check_csrf=not is_public)
     if p.read_only and request.method not in SAFE_METHODS and not is_public:
         raise _forbidden("this credential is read-only")
     if p.user_id is None and p.link is None and not is_public:
@@ -394,8 +398,9 @@ def job_clause(p: Principal, write: bool = False) -> ColumnElement[bool]:
                Job.solution_id.in_(sols))
 
 
-CLAUSES = {"recording": (Recording, recording_clause), "solution": (Solution, solution_clause),
-           "comparison": (Comparison, comparison_clause), "job": (Job, job_clause)}
+CLAUSES: dict[str, tuple[Any, Callable[..., ColumnElement[bool]]]] = {
+    "recording": (Recording, recording_clause), "solution": (Solution, solution_clause),
+    "comparison": (Comparison, comparison_clause), "job": (Job, job_clause)}
 
 
 def require(db: Database, p: Principal, otype: str, obj_id: str,

@@ -12,6 +12,7 @@ import hashlib
 import json
 import logging
 import shutil
+import threading
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -331,7 +332,6 @@ def validate_staged(staged: StagedUpload,
     preprocessing (time sync, rest phase, calibration, GPS overlap); return the run.json
     document. Raises InputFormatError / ProcessingError (422) naming the file."""
     from fusion.errors import InputFormatError
-    from fusion.pipeline import load_recording, preprocess
 
     if "run_json" in staged.fields and staged.fields["run_json"].strip():
         staged.add_bytes(RUN_JSON, staged.fields["run_json"].encode("utf-8"))
@@ -348,12 +348,67 @@ def validate_staged(staged: StagedUpload,
         raise InputFormatError(f"not valid JSON: {exc}", file=meta, line=line) from exc
     if not isinstance(run_doc, dict):
         raise InputFormatError("must be a JSON object", file=meta, line=1)
-    rec = load_recording(staged.run_dir, {n: n for n in staged.files})
-    if staged.preprocess_check if preprocess_check is None else preprocess_check:
-        # ~1 s for a 12-minute run: a recording that cannot be processed (no PPS, no marker,
-        # marker outside, no rest phase, no GPS overlap) is refused now, and nothing is stored
-        preprocess(rec)
+    check_recording(staged.run_dir, sorted(staged.files),
+                    staged.preprocess_check if preprocess_check is None else preprocess_check)
     return run_doc
+
+
+def _check_here(run_dir: str, names: list[str], with_preprocess: bool) -> dict[str, Any] | None:
+    """load_recording (+ preprocess): None when good, else the error as a plain dict (fusion's
+    exceptions carry keyword fields that do not survive pickling between processes)."""
+    from fusion.errors import InputFormatError, ProcessingError
+    from fusion.pipeline import load_recording, preprocess
+
+    try:
+        rec = load_recording(Path(run_dir), {n: n for n in names})
+        if with_preprocess:
+            # ~1 s for a 12-minute run: a recording that cannot be processed (no PPS, no
+            # marker, marker outside, no rest phase, no GPS overlap) is refused now, and
+            # nothing is stored
+            preprocess(rec)
+    except InputFormatError as exc:
+        return {"kind": "input_format", **exc.to_dict()}
+    except ProcessingError as exc:
+        return {"kind": "processing", "message": exc.message, "file": exc.file}
+    return None
+
+
+_pool: Any = None
+_pool_lock = threading.Lock()
+
+
+def _check_pool() -> Any:
+    """One spawned process for the upload checks: the numerics run outside the server's GIL
+    (reads stay fast during uploads) and one at a time (bounded CPU next to the job workers)."""
+    global _pool
+    with _pool_lock:
+        if _pool is None:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            _pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+        return _pool
+
+
+def check_recording(run_dir: Path, names: list[str], with_preprocess: bool) -> None:
+    """Raise InputFormatError / ProcessingError when the staged recording is not usable."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    from fusion.errors import InputFormatError, ProcessingError
+
+    global _pool
+    try:
+        err = _check_pool().submit(_check_here, str(run_dir), names, with_preprocess).result()
+    except (BrokenProcessPool, OSError, RuntimeError):  # the check process died: run it here
+        log.warning("upload check process failed; checking in the server", exc_info=True)
+        with _pool_lock:
+            _pool = None
+        err = _check_here(str(run_dir), names, with_preprocess)
+    if err is None:
+        return
+    if err.pop("kind") == "input_format":
+        raise InputFormatError(err.pop("message"), **err)
+    raise ProcessingError(err["message"], file=err.get("file"))
 
 
 def store_recording(db: Database, settings: Settings, staged: StagedUpload,

@@ -171,7 +171,7 @@ def create_user(body: UserCreate, p: AdminUser, db: DbDep, settings: SettingsDep
     return out
 
 
-@router.get("/users", response_model=UserList, responses=err(401, 403))
+@router.get("/users", response_model=UserList, responses=err(401, 403, 409))
 def list_users(p: AdminUser, db: DbDep, settings: SettingsDep) -> UserList:
     _accounts_only(settings)
     with db.session() as s:

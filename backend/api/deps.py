@@ -22,7 +22,7 @@ def _settings(request: Request) -> Settings:
 DbDep = Annotated[Database, Depends(_db)]
 SettingsDep = Annotated[Settings, Depends(_settings)]
 Limit = Annotated[int, Query(ge=1, le=500, description="page size")]
-Offset = Annotated[int, Query(ge=0, description="rows to skip")]
+Offset = Annotated[int, Query(ge=0, le=2**31 - 1, description="rows to skip")]
 MaxPoints = Annotated[int, Query(ge=2, le=100_000, description="upper bound of returned points")]
 T0 = Annotated[float | None, Query(description="window start, t_gps_s (inclusive)")]
 T1 = Annotated[float | None, Query(description="window end, t_gps_s (inclusive)")]

@@ -100,7 +100,7 @@ def test_local_mode_is_single_user_and_says_so(settings: Settings, db: Database,
     assert "AUTH_MODE=local" in caplog.text and "without sign-in" in caplog.text
 
 
-# --- sessions, CSRF --------------------------------------------------------------------------------
+# --- sessions, CSRF ------------------------------------------------------------------------
 
 def test_login_cookie_csrf_logout(ac: TestClient, db: Database) -> None:
     assert ac.get(f"{API}/auth/me").status_code == 401
@@ -118,8 +118,8 @@ def test_login_cookie_csrf_logout(ac: TestClient, db: Database) -> None:
     assert ac.cookies[auth.CSRF_COOKIE] == csrf
     secret = ac.cookies[auth.SESSION_COOKIE]
     with db.session() as s:  # the session secret is stored only as its sha256
-        row = s.scalar(select(AuthSession))
-        assert row is not None and row.token_sha256 == hashlib.sha256(secret.encode()).hexdigest()
+        hashes = set(s.scalars(select(AuthSession.token_sha256)))
+    assert hashlib.sha256(secret.encode()).hexdigest() in hashes and secret not in hashes
     me = ac.get(f"{API}/auth/me").json()
     assert me["via"] == "session" and me["user"]["email"] == "a@example.org"
     # unsafe methods with the cookie need the double-submit header
@@ -228,8 +228,8 @@ def test_team_shares_read_then_write_then_revoked(ac: TestClient, sim_dir: Path)
     assert ac.get(f"{API}/jobs/{sol.json()['job']['id']}", headers=a).status_code == 200
     assert ac.delete(f"{API}/recordings/{rid}", headers=b).status_code == 403  # owner only
     # B leaves the team: access ends
-    assert ac.delete(f"{API}/teams/{team['id']}/members/{ac.get(f'{API}/auth/me', headers=b).json()['user']['id']}",
-                     headers=b).status_code == 204
+    b_id = ac.get(f"{API}/auth/me", headers=b).json()["user"]["id"]
+    assert ac.delete(f"{API}/teams/{team['id']}/members/{b_id}", headers=b).status_code == 204
     assert ac.get(f"{API}/recordings/{rid}", headers=b).status_code == 404
     assert ac.delete(f"{API}/recordings/{rid}/shares/{share['id']}", headers=a).status_code == 204
     assert ac.get(f"{API}/recordings/{rid}/shares", headers=a).json()["teams"] == []
@@ -282,7 +282,7 @@ def test_comparison_shows_only_what_its_owner_may_read(ac: TestClient, db: Datab
     assert after["solutions"] == [] and sol["id"] not in str(after["metrics"])
 
 
-# --- headers, CORS, logs ---------------------------------------------------------------------------
+# --- headers, CORS, logs -------------------------------------------------------------------
 
 def test_security_headers_and_closed_cors(client: TestClient) -> None:
     r = client.get(f"{API}/health", headers={"Origin": "https://evil.example"})

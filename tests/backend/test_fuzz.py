@@ -6,6 +6,7 @@ every response must match the documented status codes, content types and schemas
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
@@ -18,8 +19,31 @@ schemathesis = pytest.importorskip("schemathesis", reason="schemathesis not inst
                                    "(pip install -e '.[dev]')")
 from hypothesis import HealthCheck, Phase, given  # noqa: E402
 from hypothesis import settings as hsettings  # noqa: E402
+from schemathesis.specs.openapi.checks import positive_data_acceptance  # noqa: E402
 
-EXAMPLES_PER_OPERATION = 4
+EXAMPLES_PER_OPERATION = 8
+# the content of a recording (PPS pulses, GPS overlap, ...) cannot be expressed in a schema: a
+# schema-valid upload may rightly be refused with a 422, so that one check is off for it (all
+# the others stay on: no 5xx, documented status codes, content types and response schemas)
+CONTENT_CHECKED = {"POST /api/v1/recordings"}
+
+
+def fuzz_operation(op: Any) -> str | None:
+    """Run the generated cases of one operation; the failure text or None."""
+    excluded = [positive_data_acceptance] if op.label in CONTENT_CHECKED else []
+
+    @given(case=op.as_strategy())
+    @hsettings(max_examples=EXAMPLES_PER_OPERATION, deadline=None, derandomize=True,
+               phases=[Phase.explicit, Phase.generate], database=None,
+               suppress_health_check=list(HealthCheck))
+    def run(case: Any) -> None:
+        case.call_and_validate(excluded_checks=excluded)
+
+    try:
+        run()
+    except (Exception, BaseExceptionGroup) as exc:  # collect every operation's failure
+        return f"{op.label}: {type(exc).__name__}: {exc}"[:3000]
+    return None
 
 
 def test_api_fuzz(settings: Settings, db: Database, sim_dir: Path) -> None:
@@ -28,22 +52,7 @@ def test_api_fuzz(settings: Settings, db: Database, sim_dir: Path) -> None:
         files = [("files", (p.name, p.read_bytes())) for p in sorted(sim_dir.iterdir())]
         assert c.post("/api/v1/recordings", files=files).status_code == 201
         schema = schemathesis.openapi.from_asgi("/api/v1/openapi.json", app)
-        failures: list[str] = []
-        n_ops = 0
-        for result in schema.get_all_operations():
-            op = result.ok()
-            n_ops += 1
-
-            @given(case=op.as_strategy())
-            @hsettings(max_examples=EXAMPLES_PER_OPERATION, deadline=None, derandomize=True,
-                       phases=[Phase.explicit, Phase.generate], database=None,
-                       suppress_health_check=list(HealthCheck))
-            def run(case: schemathesis.Case) -> None:
-                case.call_and_validate()
-
-            try:
-                run()
-            except Exception as exc:  # collect every operation's failure, report them all
-                failures.append(f"{op.label}: {type(exc).__name__}: {exc}"[:3000])
-    assert n_ops > 20
+        ops = [result.ok() for result in schema.get_all_operations()]
+        failures = [f for f in map(fuzz_operation, ops) if f]
+    assert len(ops) > 20
     assert not failures, "\n\n".join(failures)
