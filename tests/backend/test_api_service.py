@@ -28,7 +28,11 @@ def test_config_defaults(client: TestClient) -> None:
     from fusion.config import FilterConfig
 
     doc = client.get("/api/v1/config/defaults").json()
+    # the augmented model's defaults ride along for the form (a config carries them only
+    # when "model" is "augmented")
+    aug = doc["config"].pop("augmented")
     assert doc["config"] == FilterConfig().to_dict()
+    assert aug == FilterConfig(model="augmented").to_dict()["augmented"]
     assert "noise.q_position_m" in doc["descriptions"]
 
 

@@ -76,24 +76,42 @@ def test_recording_sync_and_gps_plots(page, recording_url: str) -> None:  # type
     assert not page.errors  # type: ignore[attr-defined]
 
 
-def _start_two_and_wait(page, recording_url: str) -> list[str]:  # type: ignore[no-untyped-def]
+def _start_three_and_wait(page, recording_url: str) -> tuple[list[str], str]:  # type: ignore[no-untyped-def]
+    """cp 1 s (the default card), cp 4 s and augmented + RTS 4 s, started together; returns the
+    ids of the two paper-LKF solutions and the id of the augmented one."""
     page.goto(recording_url)
     page.wait_for_selector("#configure-form .config-card")
     page.click('button.preset[data-preset="cp 4 s"]')
-    assert page.locator("#configure-form .config-card").count() == 2
+    page.click('button.preset[data-preset="augmented + RTS, 4 s"]')
+    cards = page.locator("#configure-form .config-card")
+    assert cards.count() == 3
+    # the augmented card shows its settings (collapsible, defaults filled in); the others hide them
+    aug_card = cards.nth(2)
+    assert aug_card.locator(".cfg-model").input_value() == "augmented"
+    assert aug_card.locator(".cfg-smoother").is_checked()
+    assert aug_card.locator("details.augmented-settings").is_visible()
+    assert not cards.nth(0).locator("details.augmented-settings").is_visible()
+    aug_card.locator("details.augmented-settings summary").click()
+    tau = aug_card.locator('[data-key="augmented.acc_bias_tau_s"]')
+    assert float(tau.input_value()) > 0
     page.click("#start-configs")
     page.wait_for_selector("#configure-form .ok", timeout=30_000)
     page.wait_for_function(
         "() => document.querySelectorAll("
-        "'#solutions-table tr[data-status=\"succeeded\"]').length >= 2",
+        "'#solutions-table tr[data-status=\"succeeded\"]').length >= 3",
         timeout=600_000)
-    return page.eval_on_selector_all(
-        '#solutions-table tr[data-status="succeeded"]', "rows => rows.map(r => r.dataset.id)")
+    rows = page.eval_on_selector_all(
+        '#solutions-table tr[data-status="succeeded"]',
+        "rows => rows.map(r => [r.dataset.id, r.innerText])")
+    aug = [i for i, text in rows if "augmented" in text]
+    lkf = [i for i, text in rows if "augmented" not in text]
+    assert len(aug) == 1 and len(lkf) >= 2, rows
+    return lkf, aug[0]
 
 
 def test_solution_and_comparison(  # type: ignore[no-untyped-def]
         page, recording_url: str, screenshot_dir: Path | None) -> None:
-    ids = _start_two_and_wait(page, recording_url)
+    ids, aug_id = _start_three_and_wait(page, recording_url)
     assert len(ids) >= 2
 
     page.goto(f"/#/solutions/{ids[0]}")
@@ -131,6 +149,12 @@ def test_solution_and_comparison(  # type: ignore[no-untyped-def]
         page.wait_for_timeout(500)
         page.screenshot(path=str(screenshot_dir / "solution.png"), full_page=True)
 
+    # the paper's LKF (not smoothed): diagnostics, no forward/bias plots
+    page.wait_for_selector("#nis-summary")
+    assert page.locator('[data-plot="bias_acc"]').count() == 0
+    assert page.locator('[data-plot="forward_minus_smoothed"]').count() == 0
+    _check_augmented_solution(page, aug_id, screenshot_dir)
+
     # compare via the recording page selection
     page.goto(recording_url)
     page.wait_for_selector("#solutions-table")
@@ -159,7 +183,49 @@ def test_solution_and_comparison(  # type: ignore[no-untyped-def]
         _points(page, "compare_trajectory")
         page.wait_for_timeout(500)
         page.screenshot(path=str(screenshot_dir / "compare.png"), full_page=True)
+    # all three: diagnostics and forward-vs-smoothed rows in the metrics table
+    page.goto(f"/#/compare?ids={ids[0]},{ids[1]},{aug_id}&baseline={ids[0]}")
+    page.wait_for_selector("#metrics-table")
+    w2 = page.locator('#metrics-table tr[data-key="diagnostics.sigma_honesty.within_2_sigma"] td')
+    assert w2.count() == 3
+    assert all(re.match(r"^\d+\.\d+", w2.nth(i).inner_text()) for i in range(3))
+    fwd = page.locator('#metrics-table tr[data-key="forward.horizontal_rms_m"] td')
+    assert fwd.nth(0).inner_text().startswith("–") and re.match(r"^\d", fwd.nth(2).inner_text())
+    model_row = page.locator('#metrics-table tr[data-key="model"]').inner_text()
+    assert "augmented / smoothed" in model_row
     assert not page.errors  # type: ignore[attr-defined]
+
+
+def _check_augmented_solution(page, sol_id: str, screenshot_dir: Path | None) -> None:  # type: ignore[no-untyped-def]
+    """Diagnostics panel with numbers, forward vs smoothed traces, bias plots, whiteness bars."""
+    page.goto(f"/#/solutions/{sol_id}")
+    page.wait_for_selector("#diagnostics #nis-summary")
+    ratio = float(page.locator("#nis-summary td[data-value]").first.get_attribute("data-value"))
+    assert 0.1 < ratio < 10  # mean NIS / dof of a tuned filter is near 1
+    within = [float(page.locator(f'#sigma-honesty tr[data-k="{k}"] td[data-value]')
+                    .get_attribute("data-value")) for k in (1, 2, 3)]
+    assert 0 < within[0] < within[1] <= within[2] <= 1
+    fs = page.locator("#forward-vs-smoothed").inner_text()
+    assert "horizontal RMS (m)" in fs
+    white = _points(page, "whiteness")
+    assert any(k.startswith("north") and v == 5 for k, v in white.items())
+    nis = _points(page, "nis")
+    assert nis["NIS"] > 50  # 12 min with 4 s updates: ~130 updates
+    traj = _points(page, "trajectory")
+    assert traj["smoothed (RTS)"] > 500 and traj["forward filter"] > 500
+    north = _points(page, "north")
+    assert north["forward filter"] > 500
+    assert _points(page, "forward_minus_smoothed")["|forward − smoothed|"] > 500
+    acc = _points(page, "bias_acc")
+    assert acc["b ax"] > 500 and acc["b ay"] > 500
+    assert _points(page, "bias_gyro")["b gz"] > 500
+    for plot in ("nis", "whiteness", "bias_acc", "forward_minus_smoothed"):
+        title = page.evaluate(f"() => document.querySelector('[data-plot=\"{plot}\"]')"
+                              ".layout.yaxis.title.text")
+        assert re.search(r"\(.+\)", title), (plot, title)  # a unit on every axis
+    if screenshot_dir is not None:
+        page.wait_for_timeout(500)
+        page.screenshot(path=str(screenshot_dir / "solution_augmented.png"), full_page=True)
 
 
 def test_bad_file_shows_its_error(page, server: str, sample_dir: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -182,3 +248,45 @@ def test_bad_file_shows_its_error(page, server: str, sample_dir: Path, tmp_path:
     assert f"line {bad_i + 1}" in text
     assert page.locator("#upload-errors .error-box").count() == 1
     assert "#/upload" in page.url
+
+
+@pytest.fixture(scope="module")
+def real_drive_dir() -> Path:
+    from tests.e2e.conftest import FIELD_DATA
+
+    d = FIELD_DATA / "real" / "drive_0708"
+    if not (d / "imu_1934.csv").is_file():
+        pytest.skip(f"real drive recording not found at {d} (shared field data absent)")
+    return d
+
+
+def test_imu_log_form_builds_imulog_json(page, real_drive_dir: Path) -> None:  # type: ignore[no-untyped-def]
+    """Drop an IMU CSV + .pos + .tag (no run.json): the IMU log form appears with the files
+    guessed; filled as in docs/real-data.md, the upload is accepted and processed."""
+    page.goto("/#/upload")
+    page.set_input_files("#file-input", [str(real_drive_dir / f) for f in (
+        "imu_1934.csv", "imu_1934.csv.tag", "gnss_1934_sf.pos", "gnss_1934.ubx.tag")])
+    page.wait_for_selector("#imulog-form:not([hidden])")
+    assert page.locator("#run-form").is_hidden()
+    assert page.locator("#imulog-imu").input_value() == "imu_1934.csv"
+    assert page.locator("#imulog-pos").input_value() == "gnss_1934_sf.pos"
+    assert page.locator("#imulog-tag").input_value() == "imu_1934.csv.tag"  # not the GNSS tag
+    rows = page.locator("#imulog-rotations .rot-row")
+    for i, v in enumerate((180, 0, 180)):
+        rows.nth(0).locator("input").nth(i).fill(str(v))
+    page.click("#imulog-add-rot")
+    for i, v in enumerate((0, -6.79, 5.35)):
+        rows.nth(1).locator("input").nth(i).fill(str(v))
+    page.fill("#imulog-delay", "0.125")
+    page.fill("#imulog-lever-imu-2", "-0.65")
+    page.fill("#imulog-lever-ant-1", "-0.05")
+    page.fill("#imulog-lever-ant-2", "-0.65")
+    page.select_option("#imulog-pitch", "gps_grade")
+    page.fill("#rec-name", "drive 0708 (e2e)")
+    page.click("#upload-submit")
+    page.wait_for_url(re.compile(r".*#/recordings/[0-9a-f]+$"), timeout=120_000)
+    page.wait_for_selector("#solutions, #rec-status .error-box", timeout=300_000)
+    status = page.locator("#rec-status")
+    assert page.locator("#rec-status .error-box").count() == 0, status.inner_text()
+    assert "imulog.json" in page.locator("body").inner_text()  # listed among the files
+    assert not page.errors  # type: ignore[attr-defined]

@@ -21,7 +21,7 @@ export const PRESETS: ConfigPreset[] = [
 
 export const MODELS: { value: string; label: string }[] = [
   { value: 'paper_lkf', label: "paper's 5-state LKF" },
-  { value: 'augmented', label: 'augmented (bias states, NHC, ZUPT, lever arm)' },
+  { value: 'augmented', label: 'augmented (biases, NHC, ZUPT)' },
 ];
 
 /**

@@ -18,7 +18,25 @@ export interface SolutionData {
   innovations: Columns | null;
   /** Time origin (GPS s) of the shared time axis. */
   t0_gps_s: number;
+  /** config.model of the solution ("paper_lkf" | "augmented"); labels only. */
+  model?: string;
 }
+
+/** Colour of the forward filter's trace when the solution is smoothed. */
+export const FORWARD_COLOR = '#17becf';
+
+/** True when the series hold the forward filter next to the smoothed estimate. */
+export function isSmoothed(d: SolutionData): boolean {
+  return hasFinite(col(d.series, 'forward_north_m'));
+}
+
+/** Legend name of the solution's estimate: smoothed, augmented or the paper's LKF. */
+export function fusedLabel(d: SolutionData): string {
+  if (isSmoothed(d)) return 'smoothed (RTS)';
+  return d.model === 'augmented' ? 'fused (augmented)' : 'fused (LKF)';
+}
+
+const FORWARD_LABEL = 'forward filter';
 
 export function trajectorySpec(d: SolutionData, theme: ThemeName, title = 'x/y trajectory'): PlotSpec {
   const s = d.series;
@@ -39,7 +57,10 @@ export function trajectorySpec(d: SolutionData, theme: ThemeName, title = 'x/y t
   if (hasFinite(col(s, 'ref_east_m')))
     data.push(glTrace('reference', col(s, 'ref_east_m'), col(s, 'ref_north_m'),
       { color: ROLE_COLORS.reference, dash: 'dot', unit: 'm', visible: 'legendonly' }));
-  data.push(glTrace('fused (LKF)', col(s, 'fused_east_m'), col(s, 'fused_north_m'),
+  if (isSmoothed(d))
+    data.push(glTrace(FORWARD_LABEL, col(s, 'forward_east_m'), col(s, 'forward_north_m'),
+      { color: FORWARD_COLOR, dash: 'dash', unit: 'm' }));
+  data.push(glTrace(fusedLabel(d), col(s, 'fused_east_m'), col(s, 'fused_north_m'),
     { color: ROLE_COLORS.fused, unit: 'm', width: 2 }));
   data.push(cursorTrace(ROLE_COLORS.pps));
   const layout = baseLayout(title, 'east (m)', 'north (m)', theme);
@@ -60,7 +81,9 @@ export function componentSpec(d: SolutionData, c: Component, theme: ThemeName): 
   if (d.gps)
     data.push(glTrace('GPS', relTime(col(d.gps, 't_gps_s'), d.t0_gps_s), col(d.gps, `${c}_m`),
       { color: ROLE_COLORS.gps, mode: 'markers', size: 4, unit: 'm' }));
-  data.push(glTrace('fused (LKF)', t, col(s, `fused_${c}_m`), { color: ROLE_COLORS.fused, unit: 'm' }));
+  if (isSmoothed(d))
+    data.push(glTrace(FORWARD_LABEL, t, col(s, `forward_${c}_m`), { color: FORWARD_COLOR, dash: 'dash', unit: 'm' }));
+  data.push(glTrace(fusedLabel(d), t, col(s, `fused_${c}_m`), { color: ROLE_COLORS.fused, unit: 'm' }));
   return { data, layout: baseLayout(`${c}(t)`, TIME_AXIS_TITLE, `${c} (m)`, theme), name: c, timeAxis: true };
 }
 
@@ -75,14 +98,18 @@ export function headingSpec(d: SolutionData, theme: ThemeName): PlotSpec {
     const g = gapAtWraps(relTime(col(d.gps, 't_gps_s'), d.t0_gps_s), col(d.gps, 'heading_deg'));
     data.push(glTrace('GPS baseline', g.x, g.y, { color: ROLE_COLORS.gps, mode: 'markers', size: 4, unit: '°' }));
   }
-  data.push(glTrace('fused (LKF)', fused.x, fused.y, { color: ROLE_COLORS.fused, unit: '°' }));
+  if (isSmoothed(d)) {
+    const fw = gapAtWraps(t, col(s, 'forward_heading_deg'));
+    data.push(glTrace(FORWARD_LABEL, fw.x, fw.y, { color: FORWARD_COLOR, dash: 'dash', unit: '°' }));
+  }
+  data.push(glTrace(fusedLabel(d), fused.x, fused.y, { color: ROLE_COLORS.fused, unit: '°' }));
   return { data, layout: baseLayout('heading ψ(t)', TIME_AXIS_TITLE, 'ψ (deg)', theme), name: 'heading', timeAxis: true };
 }
 
 export type SigmaKind = 'position' | 'velocity' | 'heading';
 
 const SIGMA_COLS: Record<SigmaKind, { keys: [string, string][]; unit: string }> = {
-  position: { keys: [['σ north', 'sd_north_m'], ['σ east', 'sd_east_m']], unit: 'm' },
+  position: { keys: [['σ north', 'sd_north_m'], ['σ east', 'sd_east_m'], ['σ north (forward)', 'forward_sd_north_m'], ['σ east (forward)', 'forward_sd_east_m']], unit: 'm' },
   velocity: { keys: [['σ v north', 'sd_v_north_m_s'], ['σ v east', 'sd_v_east_m_s']], unit: 'm/s' },
   heading: { keys: [['σ ψ', 'sd_heading_deg']], unit: 'deg' },
 };
@@ -92,8 +119,11 @@ export function sigmaSpec(d: SolutionData, kind: SigmaKind, theme: ThemeName): P
   const s = d.series;
   const t = relTime(col(s, 't_gps_s'), d.t0_gps_s);
   const { keys, unit } = SIGMA_COLS[kind];
-  const colors = [ROLE_COLORS.fused, ROLE_COLORS.ins];
-  const data = keys.map(([label, key], i) => glTrace(label, t, col(s, key), { color: colors[i] ?? ROLE_COLORS.fused, unit }));
+  const colors = [ROLE_COLORS.fused, ROLE_COLORS.ins, ROLE_COLORS.fused, ROLE_COLORS.ins];
+  const data = keys
+    .map(([label, key], i) => ({ label, key, i }))
+    .filter(({ key, i }) => i < 2 || hasFinite(col(s, key))) // forward sigmas only when smoothed
+    .map(({ label, key, i }) => glTrace(label, t, col(s, key), { color: colors[i] ?? ROLE_COLORS.fused, unit, dash: i >= 2 ? 'dash' : 'solid' }));
   return {
     data,
     layout: baseLayout(`σ ${kind}`, TIME_AXIS_TITLE, `σ (${unit})`, theme),

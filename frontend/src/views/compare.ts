@@ -67,8 +67,11 @@ export async function compareView(root: HTMLElement, query: URLSearchParams, sig
   const mm = metricsMatrix(sols, baselineId);
   root.append(section('Metrics', h('table', { class: 'data', id: 'metrics-table' },
     h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'metric'), sols.map((s) => h('th', { scope: 'col', style: `border-bottom: 3px solid ${colors.get(s.id)}` }, h('a', { href: `#/solutions/${s.id}` }, label(s)))))),
-    h('tbody', {}, mm.map((row) => h('tr', {}, h('th', { scope: 'row' }, `${row.label}${row.unit ? ` (${row.unit})` : ''}`),
-      row.cells.map((c, i) => h('td', {}, fmt(c.value), sols[i]?.id !== baselineId && c.delta !== null ? h('span', { class: c.delta > 0 ? 'delta worse' : c.delta < 0 ? 'delta better' : 'delta' }, ` (${c.delta > 0 ? '+' : ''}${fmt(c.delta)})`) : null))))))));
+    h('tbody', {},
+      h('tr', { 'data-key': 'model' }, h('th', { scope: 'row' }, 'model / estimate'),
+        sols.map((s) => h('td', {}, `${String(s.config.model ?? 'paper_lkf')} / ${String(s.metrics?.estimate ?? (s.config.smoother === true ? 'smoothed' : 'forward'))}`))),
+      mm.map((row) => h('tr', { 'data-key': row.key }, h('th', { scope: 'row' }, `${row.label}${row.unit ? ` (${row.unit})` : ''}`),
+        row.cells.map((c, i) => h('td', {}, fmt(c.value), sols[i]?.id !== baselineId && c.delta !== null ? h('span', { class: !row.lowerIsBetter ? 'delta' : c.delta > 0 ? 'delta worse' : c.delta < 0 ? 'delta better' : 'delta' }, ` (${c.delta > 0 ? '+' : ''}${fmt(c.delta)})`) : null))))))));
 
   // configuration differences
   const rows = configDiff(sols.map((s) => s.config));

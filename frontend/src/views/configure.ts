@@ -81,7 +81,8 @@ class ConfigCard {
       const cur = augI[k] ?? v;
       const unit = unitOf(k);
       const label = `${k}${unit ? ` (${unit})` : ''}`;
-      const help = `default ${valueText(v)}${AUGMENTED_HELP[k] ? ' — ' + AUGMENTED_HELP[k] : ''}`;
+      const text = this.defaults.descriptions[`augmented.${k}`] ?? AUGMENTED_HELP[k]; // the server's text first
+      const help = `default ${valueText(v)}${text ? ' — ' + text : ''}`;
       if (typeof v === 'boolean') return field(`augmented.${k}`, label, h('input', { type: 'checkbox', checked: cur === true }), help);
       if (typeof v === 'string') {
         const opts = AUG_ENUMS[k] ?? [v];

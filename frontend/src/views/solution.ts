@@ -5,7 +5,9 @@
  */
 import Plotly from 'plotly.js-gl2d-dist-min';
 import { api } from '../api/client';
-import type { Solution } from '../api/types';
+import type { Json, Metrics, Solution } from '../api/types';
+import { forwardVsSmoothed, metricAt, outageRows, readDiagnostics, sigmaHonestyRows } from '../lib/diagnostics';
+import { biasSpec, forwardMinusSmoothedSpec, nisSpec, whitenessSpec } from '../plots/diagnostics';
 import {
   componentSpec, errorSpec, headingErrorSpec, headingSpec, INNOV_COMPONENTS, innovationSpec,
   positionAt, sigmaSpec, trajectorySpec, type SolutionData,
@@ -28,7 +30,7 @@ export async function loadSolutionData(sol: Solution, t0: number, r: Range, with
     withGps ? api.solutionSeries(sol.id, 'gps', q).catch(() => null) : Promise.resolve(null),
     api.solutionSeries(sol.id, 'innovations', q).catch(() => null),
   ]);
-  return { series, gps, innovations, t0_gps_s: t0 };
+  return { series, gps, innovations, t0_gps_s: t0, model: typeof sol.config.model === 'string' ? sol.config.model : undefined };
 }
 
 export function metricsRows(sol: Solution): [string, string][] {
@@ -41,8 +43,75 @@ export function metricsRows(sol: Solution): [string, string][] {
     ['INS alone horizontal RMS', n('ins_horizontal_rms_m', 'm')],
     ['updates', String(m.n_updates ?? '–')],
     ['reference', String(m.reference ?? '–')],
-    ['outages', Array.isArray(m.outages) ? (m.outages.length ? JSON.stringify(m.outages) : 'none') : '–'],
+    ['model', String(m.model ?? sol.config.model ?? 'paper_lkf')],
+    ['estimate', String(m.estimate ?? 'forward')],
+    ['outages', Array.isArray(m.outages) ? (m.outages.length ? `${m.outages.length} (table below)` : 'none') : '–'],
+    ...alignmentRows(m),
   ];
+}
+
+function alignmentRows(m: Metrics): [string, string][] {
+  const out: [string, string][] = [];
+  const a = metricAt(m, 'alignment');
+  if (a && typeof a === 'object' && !Array.isArray(a)) {
+    const o = a as Record<string, Json>;
+    out.push(['alignment', [typeof o.source === 'string' ? o.source : null,
+      typeof o.heading_deg === 'number' ? `ψ₀ ${fmt(o.heading_deg, 2)} deg` : null,
+      typeof o.sd_heading_deg === 'number' ? `σψ₀ ${fmt(o.sd_heading_deg, 3)} deg` : null].filter(Boolean).join(', ')]);
+  }
+  const pm = metricAt(m, 'pseudo_measurements');
+  if (pm && typeof pm === 'object' && !Array.isArray(pm))
+    out.push(['pseudo-measurements', Object.entries(pm).map(([k, v]) => `${k} ${String(v)}`).join(', ')]);
+  const b = metricAt(m, 'bias_estimate_end');
+  if (b && typeof b === 'object' && !Array.isArray(b)) {
+    const o = b as Record<string, Json>;
+    out.push(['bias estimate at the end', [['b_ax_m_s2', 'm/s²'], ['b_ay_m_s2', 'm/s²'], ['b_gz_deg_s', 'deg/s']]
+      .filter(([k]) => typeof o[k as string] === 'number').map(([k, u]) => `${(k as string).split('_')[1]} ${fmt(o[k as string] as number, 5)} ${u}`).join(', ')]);
+  }
+  return out;
+}
+
+const pct = (v: number | null | undefined, d = 1) => (typeof v === 'number' && Number.isFinite(v) ? `${fmt(100 * v, d)} %` : '–');
+
+/** NIS summary, sigma honesty and forward-vs-smoothed tables of the diagnostics panel. */
+export function diagnosticsTables(sol: Solution): HTMLElement[] {
+  const out: HTMLElement[] = [];
+  const diag = readDiagnostics(sol.metrics);
+  if (diag?.nis) {
+    const n = diag.nis;
+    out.push(h('table', { class: 'kv', id: 'nis-summary' }, h('caption', {}, 'Normalised innovation squared'),
+      h('tbody', {},
+        h('tr', {}, h('th', { scope: 'row' }, 'updates'), h('td', {}, String(n.n))),
+        h('tr', {}, h('th', { scope: 'row' }, 'mean NIS / mean dof'), h('td', { 'data-value': n.mean_nis_over_dof ?? '' }, `${fmt(n.mean_nis_over_dof)} (1 expected)`)),
+        h('tr', {}, h('th', { scope: 'row' }, 'outside χ² 95 %'), h('td', { 'data-value': n.fraction_outside_95 ?? '' }, `${pct(n.fraction_outside_95)} (${pct(n.expected_fraction_outside, 0)} expected)`)))));
+  }
+  if (diag?.sigma) {
+    const rows = sigmaHonestyRows(diag.sigma);
+    out.push(h('table', { class: 'data', id: 'sigma-honesty' },
+      h('caption', {}, `Sigma honesty: position error inside k σ of the filter (${diag.sigma.n} samples, north and east)`),
+      h('thead', {}, h('tr', {}, ['', 'observed', 'expected (Gaussian)', ''].map((c) => h('th', { scope: 'col' }, c)))),
+      h('tbody', {}, rows.map((r) => h('tr', { 'data-k': r.k },
+        h('th', { scope: 'row' }, `within ${r.k} σ`), h('td', { 'data-value': r.observed ?? '' }, pct(r.observed)), h('td', {}, pct(r.expected)),
+        h('td', { class: r.verdict === 'ok' ? 'ok' : 'muted' }, r.verdict === 'optimistic' ? 'σ too small' : r.verdict === 'pessimistic' ? 'σ too large' : r.verdict ?? '')))),
+      diag.sigma.nees_position_mean !== null ? h('tfoot', {}, h('tr', {}, h('th', { scope: 'row' }, 'mean NEES (2 expected)'), h('td', { colspan: 3 }, fmt(diag.sigma.nees_position_mean)))) : null));
+  }
+  const fs = forwardVsSmoothed(sol.metrics);
+  if (fs.length)
+    out.push(h('table', { class: 'data', id: 'forward-vs-smoothed' }, h('caption', {}, 'Forward filter vs smoothed (RTS), error vs reference'),
+      h('thead', {}, h('tr', {}, ['', 'forward', 'smoothed'].map((c) => h('th', { scope: 'col' }, c)))),
+      h('tbody', {}, fs.map((r) => h('tr', {}, h('th', { scope: 'row' }, `${r.label} (${r.unit})`), h('td', {}, fmt(r.forward)), h('td', {}, fmt(r.smoothed)))))));
+  return out;
+}
+
+/** Outages (configured GPS masks and the aiding's own gaps) with their errors. */
+export function outageTable(sol: Solution, t0: number): HTMLElement | null {
+  const rows = outageRows(sol.metrics);
+  if (!rows.length) return null;
+  return h('table', { class: 'data', id: 'outage-table' },
+    h('thead', {}, h('tr', {}, ['kind', 'start t − t₀ (s)', 'duration (s)', 'max error (m)', 'end error (m)', 'INS alone end error (m)'].map((c) => h('th', { scope: 'col' }, c)))),
+    h('tbody', {}, rows.map((r) => h('tr', { 'data-kind': r.kind },
+      h('td', {}, r.kind === 'gps_gap' ? 'GPS gap' : r.kind), h('td', {}, fmt(r.start_t_gps_s !== null ? r.start_t_gps_s - t0 : null, 1)),
+      h('td', {}, fmt(r.duration_s, 1)), h('td', {}, fmt(r.max_error_m)), h('td', {}, fmt(r.end_error_m)), h('td', {}, fmt(r.ins_end_error_m))))));
 }
 
 export async function solutionView(root: HTMLElement, id: string, signal: AbortSignal): Promise<void> {
@@ -71,6 +140,19 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
       h('a', { href: `api/v1/solutions/${sol.id}/series.parquet` }, 'full table (Parquet)')),
     h('details', {}, h('summary', {}, 'Configuration'), h('pre', {}, JSON.stringify(sol.config, null, 2)))));
 
+  const diagTables = diagnosticsTables(sol);
+  const diag = readDiagnostics(sol.metrics);
+  const wSpec = diag ? whitenessSpec(diag.whiteness, currentTheme()) : null;
+  const diagPlots = h('div', { class: 'diag-plots' });
+  const whitePanel = wSpec ? new PlotPanel(wSpec) : null;
+  const diagHost = h('div', { class: 'diag-grid' }, h('div', {}, diagTables), h('div', {}, whitePanel?.el ?? null));
+  if (diagTables.length || whitePanel || nisSpec(overview, currentTheme()))
+    root.append(h('section', { class: 'card', id: 'diagnostics', 'aria-labelledby': 'sec-diagnostics' },
+      h('h2', { id: 'sec-diagnostics' }, 'Filter diagnostics'), diagHost, diagPlots));
+  if (whitePanel) await whitePanel.render();
+  const outTable = outageTable(sol, t0);
+  if (outTable) root.append(section('Outages', outTable));
+
   const theme = currentTheme;
   const trajHost = h('div', { class: 'sticky-traj' });
   const timeHost = h('div', { class: 'time-plots' });
@@ -95,8 +177,13 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     (d) => sigmaSpec(d, 'heading', theme()),
     (d) => errorSpec(d, theme(), r ? undefined : { rms: sol.metrics?.horizontal_rms_m ?? undefined, p95: sol.metrics?.horizontal_p95_m ?? undefined, max: sol.metrics?.horizontal_max_m ?? undefined }),
     (d) => headingErrorSpec(d, theme()),
+    (d) => forwardMinusSmoothedSpec(d, theme()),
+    (d) => biasSpec(d, 'acc', theme()),
+    (d) => biasSpec(d, 'gyro', theme()),
     ...INNOV_COMPONENTS.map((c) => (d: SolutionData) => innovationSpec(d, c.key, theme())),
   ];
+  // time plots hosted in the diagnostics panel (linked to the time axis like the others)
+  const diagBuilders: ((d: SolutionData) => PlotSpec | null)[] = [(d) => nisSpec(d, theme())];
   let r: Range = null;
   const panels: { p: PlotPanel; build: (d: SolutionData) => PlotSpec | null }[] = [];
   let seq = 0;
@@ -113,11 +200,11 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
       }
     } catch { /* keep what is drawn */ }
   }, onHover);
-  for (const build of builders) {
+  for (const [build, host] of [...builders.map((b) => [b, timeHost] as const), ...diagBuilders.map((b) => [b, diagPlots] as const)]) {
     const spec = build(overview);
     if (!spec) continue;
     const p = new PlotPanel(spec);
-    timeHost.append(p.el);
+    host.append(p.el);
     await p.render();
     link.add(p);
     panels.push({ p, build });
@@ -127,6 +214,7 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   onThemeChange(() => {
     if (signal.aborted) return;
     void traj.render(trajectorySpec(overview, theme()));
+    if (whitePanel && diag) { const ws = whitenessSpec(diag.whiteness, theme()); if (ws) void whitePanel.render(ws); }
     for (const { p, build } of panels) { const s = build(current); if (s) void p.render(link.applyRange(s)); }
   });
 }

@@ -7,8 +7,10 @@ import { ApiError } from '../api/client';
 import { uploadRecording } from '../api/upload';
 import type { ErrorDetail } from '../api/types';
 import { buildRunJson, RUN_FORM_DEFAULTS, type RunForm } from '../lib/runjson';
+import { buildImulogJson, looksLikeImuLog } from '../lib/imulog';
 import { clear, errorBox, h, progressBar } from '../ui/dom';
 import { errorOf } from './common';
+import { imulogFieldset } from './imulogform';
 
 const IGNORED = /^(\.|thumbs\.db$|desktop\.ini$)/i;
 
@@ -54,6 +56,24 @@ export function uploadView(root: HTMLElement): void {
       h('div', { class: 'field' }, h('label', { for: 'run-encoding' }, 'DAQ encoding'),
         h('select', { id: 'run-encoding' }, ['text', 'float32', 'float64'].map((e) => h('option', { value: e }, e))))),
     h('p', { class: 'muted' }, 'File roles are taken from the names: *.pos = GPS (…1/…2 = antenna, cp/pr = carrier phase/pseudorange), calibration*.json, daq*.'));
+  const imulog = imulogFieldset();
+  // without run.json / imulog.json: describe the files either as a DAQ run or as an IMU log
+  const kindSel = h('select', { id: 'meta-kind' },
+    h('option', { value: 'run' }, 'a DAQ run (builds run.json)'),
+    h('option', { value: 'imulog' }, 'a timestamped IMU log + RTKLIB .pos (builds imulog.json)'));
+  const kindRow = h('div', { class: 'field', id: 'meta-kind-row', hidden: true },
+    h('label', { for: 'meta-kind' }, 'The files are'), kindSel);
+  let kindTouched = false;
+  const syncKind = () => {
+    const names = files.map((f) => f.name);
+    const hasMeta = names.includes('run.json') || names.includes('imulog.json');
+    kindRow.hidden = files.length === 0 || hasMeta;
+    if (!kindTouched) kindSel.value = looksLikeImuLog(names) ? 'imulog' : 'run';
+    runForm.hidden = kindRow.hidden || kindSel.value !== 'run';
+    imulog.el.hidden = kindRow.hidden || kindSel.value !== 'imulog';
+    imulog.setFiles(names);
+  };
+  kindSel.addEventListener('change', () => { kindTouched = true; syncKind(); });
   const nameIn = h('input', { id: 'rec-name', type: 'text', placeholder: 'default: the run folder name' });
   const tagsIn = h('input', { id: 'rec-tags', type: 'text', placeholder: 'comma separated' });
   const submit = h('button', { type: 'submit', id: 'upload-submit', disabled: true }, 'Upload');
@@ -67,8 +87,7 @@ export function uploadView(root: HTMLElement): void {
         h('tbody', {}, files.map((f, i) => h('tr', { 'data-file': f.name },
           h('td', {}, f.name), h('td', {}, `${(f.size / 1024).toFixed(1)} KiB`),
           h('td', {}, rows[i]?.bar ?? null, rows[i]?.msg ?? null))))));
-    const hasRun = files.some((f) => f.name === 'run.json');
-    runForm.hidden = files.length === 0 || hasRun;
+    syncKind();
     submit.disabled = files.length === 0;
   };
   const addFiles = (fl: FileList | File[]) => {
@@ -84,7 +103,7 @@ export function uploadView(root: HTMLElement): void {
   dirInput.addEventListener('change', () => dirInput.files && addFiles(dirInput.files));
 
   const drop = h('div', { class: 'dropzone', id: 'dropzone' },
-    h('p', {}, 'Drop the files of a field run here (run.json, the DAQ file, calibration.json, the .pos files), or'),
+    h('p', {}, 'Drop the files of a field run here (run.json, the DAQ file, calibration.json, the .pos files; or an IMU log: imulog.json or the IMU .csv, its .tag and the RTKLIB .pos), or'),
     h('div', { class: 'row' },
       h('button', { type: 'button', onclick: () => fileInput.click() }, 'Choose files…'),
       h('button', { type: 'button', onclick: () => dirInput.click() }, 'Choose a folder…'),
@@ -113,7 +132,7 @@ export function uploadView(root: HTMLElement): void {
   };
 
   const form = h('form', { id: 'upload-form', novalidate: true },
-    drop, list, runForm,
+    drop, list, kindRow, runForm, imulog.el,
     h('div', { class: 'grid3' },
       h('div', { class: 'field' }, h('label', { for: 'rec-name' }, 'Name'), nameIn),
       h('div', { class: 'field' }, h('label', { for: 'rec-tags' }, 'Tags'), tagsIn)),
@@ -124,7 +143,16 @@ export function uploadView(root: HTMLElement): void {
     clear(overall);
     renderList();
     let runJson: string | undefined;
-    if (!files.some((f) => f.name === 'run.json')) {
+    let sendFiles = files;
+    const names = files.map((f) => f.name);
+    if (!names.includes('run.json') && !names.includes('imulog.json') && kindSel.value === 'imulog') {
+      const { doc, problems } = buildImulogJson(imulog.read(), names);
+      if (problems.length) {
+        general.append(errorBox('The IMU log description is incomplete:', problems.map((p) => ({ file: null, line: null, epoch: null, field: null, message: p }))));
+        return;
+      }
+      sendFiles = [...files, new File([JSON.stringify(doc, null, 2)], 'imulog.json', { type: 'application/json' })];
+    } else if (!names.includes('run.json') && !names.includes('imulog.json')) {
       const { doc, problems } = buildRunJson(files.map((f) => f.name), readRunForm(runForm));
       if (problems.length) {
         general.append(errorBox('The run description is incomplete:', problems.map((p) => ({ file: null, line: null, epoch: null, field: null, message: p }))));
@@ -133,7 +161,7 @@ export function uploadView(root: HTMLElement): void {
       runJson = JSON.stringify(doc);
     }
     submit.disabled = true;
-    const up = uploadRecording({ files, runJson, name: nameIn.value.trim() || undefined, tags: tagsIn.value.trim() || undefined }, (per, all) => {
+    const up = uploadRecording({ files: sendFiles, runJson, name: nameIn.value.trim() || undefined, tags: tagsIn.value.trim() || undefined }, (per, all) => {
       per.forEach((p, i) => { const r = rows[i]; if (r) { const nb = progressBar(p, files[i]?.name ?? ''); r.bar.replaceWith(nb); r.bar = nb; } });
       clear(overall);
       overall.append(progressBar(all, 'upload'));
