@@ -213,7 +213,11 @@ class LocalWorkerPool:
                         state.new_attempt(s, job)
 
     def stop(self, timeout_s: float = 10.0) -> None:
+        # the supervisor first: a restart it starts while the server shuts down would spawn a
+        # worker whose parent is gone before it has read its arguments (an orphan on a pipe)
         self._sup_stop.set()
+        if self._sup is not None:
+            self._sup.join(timeout_s)
         self.stop_event.set()
         deadline = time.monotonic() + timeout_s
         for p in self.procs:
