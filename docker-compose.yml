@@ -9,7 +9,11 @@ x-app-env: &app-env
   DATA_DIR: /data
   DEMO: "0"
   OPENBLAS_NUM_THREADS: "1"
+  AUTH_MODE: accounts
   SECRET_KEY: ${SECRET_KEY:?set SECRET_KEY in the environment or an .env file}
+  ADMIN_EMAIL: ${ADMIN_EMAIL:-}
+  ADMIN_PASSWORD: ${ADMIN_PASSWORD:-}
+  COOKIE_SECURE: ${COOKIE_SECURE:-0}
 
 services:
   postgres:
