@@ -1,12 +1,15 @@
 import './style.css';
-import { api } from './api/client';
+import { api, authState, onUnauthorized } from './api/client';
 import { parseHash } from './router';
 import { clear, h } from './ui/dom';
 import { initTheme } from './ui/theme';
+import { renderUserBox, signInView, tokensView } from './views/auth';
 import { compareView } from './views/compare';
 import { listView } from './views/list';
 import { recordingView } from './views/recording';
+import { sharedView } from './views/shared';
 import { solutionView } from './views/solution';
+import { sweepView } from './views/sweep';
 import { uploadView } from './views/upload';
 
 const main = document.getElementById('main') as HTMLElement;
@@ -20,6 +23,7 @@ async function route(): Promise<void> {
   const view = h('div', { class: 'view' });
   main.append(view);
   const r = parseHash(location.hash);
+  if (r.name !== 'shared') authState.shareToken = null;
   document.querySelectorAll('header nav a').forEach((a) => {
     const target = a.getAttribute('href') ?? '';
     a.toggleAttribute('aria-current', (r.name === 'list' && target === '#/') || (r.name === 'upload' && target === '#/upload'));
@@ -31,6 +35,10 @@ async function route(): Promise<void> {
       case 'recording': await recordingView(view, r.id as string, ctl.signal); break;
       case 'solution': await solutionView(view, r.id as string, ctl.signal); break;
       case 'compare': await compareView(view, r.query, ctl.signal); break;
+      case 'signin': signInView(view, r.query, () => void refreshUser()); break;
+      case 'tokens': await tokensView(view); break;
+      case 'shared': await sharedView(view, r.id as string, r.sub, ctl.signal); break;
+      case 'sweep': await sweepView(view, r.id as string, ctl.signal); break;
       default: view.append(h('h1', {}, 'Not found'), h('p', {}, h('a', { href: '#/' }, 'Back to the recordings')));
     }
   } finally {
@@ -38,12 +46,31 @@ async function route(): Promise<void> {
   }
 }
 
+let accounts = false;
+
+async function refreshUser(): Promise<void> {
+  const box = document.getElementById('user-box');
+  if (box && accounts) await renderUserBox(box);
+}
+
+// a 401 means: no session or it expired -> the sign-in page, back to where we were afterwards
+onUnauthorized(() => {
+  const cur = location.hash || '#/';
+  if (parseHash(cur).name === 'signin') return;
+  const box = document.getElementById('user-box');
+  if (box) box.textContent = '';
+  location.hash = `#/signin?next=${encodeURIComponent(cur)}`;
+});
+
 async function banner(): Promise<void> {
   const el = document.getElementById('banner');
   if (!el) return;
   try {
     const info = await api.info();
-    if (/single.?user|local/i.test(info.mode)) {
+    if (info.mode === 'accounts') {
+      accounts = true;
+      if (parseHash(location.hash).name !== 'shared') await refreshUser();
+    } else if (/single.?user|local/i.test(info.mode)) {
       el.className = 'banner';
       el.textContent = `Local single-user mode: no sign-in, everyone with access to this address sees all recordings. (${info.name} ${info.code_version ?? info.version})`;
     }

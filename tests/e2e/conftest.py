@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import os
+import secrets
 import shutil
 import socket
 import subprocess
@@ -53,10 +56,10 @@ def frontend_dist() -> Path:
     return DIST
 
 
-@pytest.fixture(scope="session")
-def server(tmp_path_factory: pytest.TempPathFactory, frontend_dist: Path) -> Iterator[str]:
-    """Start the backend on a free port with a fresh database; stop it by its pid."""
-    data = tmp_path_factory.mktemp("e2e-data")
+@contextlib.contextmanager
+def _backend(data: Path, frontend_dist: Path,
+             extra_env: dict[str, str] | None = None) -> Iterator[str]:
+    """Start the backend on a free port with a fresh database in ``data``; stop it by its pid."""
     env = {
         **os.environ,
         "DATA_DIR": str(data),
@@ -65,6 +68,7 @@ def server(tmp_path_factory: pytest.TempPathFactory, frontend_dist: Path) -> Ite
         "JOB_BACKEND": "local",
         "FRONTEND_DIST": str(frontend_dist),
         "OPENBLAS_NUM_THREADS": "1",
+        **(extra_env or {}),
     }
     bindir = Path(sys.executable).parent
     subprocess.run([str(bindir / "alembic"), "upgrade", "head"], cwd=REPO, env=env, check=True,
@@ -101,6 +105,31 @@ def server(tmp_path_factory: pytest.TempPathFactory, frontend_dist: Path) -> Ite
             proc.kill()
             proc.wait(timeout=5)
         log.close()
+
+
+@pytest.fixture(scope="session")
+def server(tmp_path_factory: pytest.TempPathFactory, frontend_dist: Path) -> Iterator[str]:
+    """The backend in local single-user mode (the default)."""
+    with _backend(tmp_path_factory.mktemp("e2e-data"), frontend_dist) as base:
+        yield base
+
+
+@dataclasses.dataclass(frozen=True)
+class AccountsServer:
+    base: str
+    email: str
+    password: str
+
+
+@pytest.fixture(scope="session")
+def accounts_server(tmp_path_factory: pytest.TempPathFactory,
+                    frontend_dist: Path) -> Iterator[AccountsServer]:
+    """A second backend with AUTH_MODE=accounts, a random SECRET_KEY and a first admin."""
+    email, password = "admin@example.org", "e2e-" + secrets.token_hex(8)
+    env = {"AUTH_MODE": "accounts", "SECRET_KEY": secrets.token_hex(32),
+           "ADMIN_EMAIL": email, "ADMIN_PASSWORD": password, "WORKERS": "1"}
+    with _backend(tmp_path_factory.mktemp("e2e-accounts"), frontend_dist, env) as base:
+        yield AccountsServer(base, email, password)
 
 
 @pytest.fixture(scope="session")

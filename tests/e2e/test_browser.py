@@ -290,3 +290,65 @@ def test_imu_log_form_builds_imulog_json(page, real_drive_dir: Path) -> None:  #
     assert page.locator("#rec-status .error-box").count() == 0, status.inner_text()
     assert "imulog.json" in page.locator("body").inner_text()  # listed among the files
     assert not page.errors  # type: ignore[attr-defined]
+
+
+def test_sweep_and_autotune(page, server: str, recording_url: str) -> None:  # type: ignore[no-untyped-def]
+    """A 2 x 2 grid from the recording page: parallel coordinates, sortable rows, a full
+    solution of one row; then a short autotune run with the values found and the likelihood."""
+    import httpx
+
+    page.goto(recording_url)
+    page.wait_for_selector("#sweep-form .sweep-row", timeout=60_000)
+    rows = page.locator("#sweep-form .sweep-row")
+    assert rows.count() == 2
+    rows.nth(0).locator(".sweep-key").select_option("noise.q_position_m")
+    rows.nth(0).locator(".sweep-values").fill("0.5, 50")
+    rows.nth(1).locator(".sweep-key").select_option("update.every_s")
+    rows.nth(1).locator(".sweep-values").fill("1 4")
+    page.fill("#sweep-name", "e2e grid")
+    assert page.locator("#sweep-count").inner_text() == "4 configurations"
+    page.click("#sweep-start")
+    page.wait_for_url(re.compile(r".*#/sweeps/[0-9a-f]+$"), timeout=30_000)
+    sweep_id = page.url.rsplit("/", 1)[1]
+    page.wait_for_selector("#sweep-table", timeout=180_000)
+    assert page.locator("#sweep-table tbody tr").count() == 4
+    page.wait_for_function(
+        "() => document.querySelector('[data-plot=\"sweep_parcoords\"]')?.data?.length === 1")
+    labels = page.evaluate("""() => document.querySelector('[data-plot="sweep_parcoords"]')
+        .data[0].dimensions.map((d) => d.label)""")
+    assert labels[:2] == ["noise.q_position_m (log)", "update.every_s"]
+    assert "horizontal_rms_m" in labels and "heading_rms_deg" in labels
+
+    res = httpx.get(f"{server}/api/v1/sweeps/{sweep_id}").json()["result"]
+    got = sorted((r["values"]["noise.q_position_m"], r["values"]["update.every_s"])
+                 for r in res["rows"])
+    assert got == [(0.5, 1), (0.5, 4), (50, 1), (50, 4)]
+    # default order: horizontal RMS ascending; clicking the header reverses it
+    rms_sorted = sorted(r["metrics"]["horizontal_rms_m"] for r in res["rows"])
+    first = [int(x) for x in page.locator("#sweep-table tbody tr").evaluate_all(
+        "(trs) => trs.map((t) => t.dataset.index)")]
+    by_index = {r["index"]: r["metrics"]["horizontal_rms_m"] for r in res["rows"]}
+    assert [by_index[i] for i in first] == rms_sorted
+    page.click("#sweep-table th button[data-col='metrics.horizontal_rms_m']")
+    rev = [int(x) for x in page.locator("#sweep-table tbody tr").evaluate_all(
+        "(trs) => trs.map((t) => t.dataset.index)")]
+    assert [by_index[i] for i in rev] == rms_sorted[::-1]
+
+    # a full solution of the best row
+    page.locator(f"#sweep-table tbody tr[data-index='{first[0]}'] input[type=checkbox]").check()
+    page.click("#sweep-make-solutions")
+    page.wait_for_selector("#sweep-solutions a[href^='#/solutions/']", timeout=30_000)
+    sol_name = page.locator("#sweep-solutions a[href^='#/solutions/']").first.inner_text()
+    assert sol_name.startswith(f"e2e grid #{first[0]}:")
+
+    # autotune with a handful of evaluations
+    page.goto(recording_url)
+    page.wait_for_selector("#autotune-start", timeout=60_000)
+    assert page.locator("#sweep-list tbody tr").count() >= 1
+    page.fill("#autotune-max", "6")
+    page.click("#autotune-start")
+    page.wait_for_url(re.compile(r".*#/sweeps/[0-9a-f]+$"), timeout=30_000)
+    page.wait_for_selector("#autotune-result", timeout=180_000)
+    assert page.locator("#autotune-values tbody tr").count() == 4  # paper_lkf default params
+    assert "log-likelihood before → after" in page.locator("#autotune-result").inner_text()
+    assert not page.errors  # type: ignore[attr-defined]

@@ -1,8 +1,9 @@
 /** Typed client of the REST API under /api/v1 (same origin). */
 import type { Columns } from '../plots/types';
 import type {
-  ApiErrorBody, Comparison, ConfigDefaults, Info, Job, JsonObject, Page, Recording,
-  SeriesQuery, SeriesResponse, Solution,
+  ApiErrorBody, ApiToken, ApiTokenCreated, AutotuneRequest, Comparison, ConfigDefaults, Info, Job,
+  JsonObject, LoginResult, Me, Page, Recording, SeriesQuery, SeriesResponse, SharedObject, Solution,
+  Sweep, SweepDoc,
 } from './types';
 
 export const API = 'api/v1';
@@ -36,15 +37,67 @@ function url(path: string, query?: Record<string, string | number | undefined | 
   return `${API}${path}${s ? '?' + s : ''}`;
 }
 
+/** Credentials of this page: the CSRF token of the session (accounts mode) and a share-link token. */
+export const authState: { csrf: string | null; shareToken: string | null } = { csrf: null, shareToken: null };
+
+/** Called on a 401 (accounts mode: no or expired session); main.ts shows the sign-in page. */
+let unauthorizedHandler: ((path: string) => void) | null = null;
+export function onUnauthorized(fn: (path: string) => void): void { unauthorizedHandler = fn; }
+
+/** The value of cookie `name` in a document.cookie string, or null. */
+export function cookieValue(cookie: string, name: string): string | null {
+  for (const part of cookie.split(';')) {
+    const i = part.indexOf('=');
+    if (i < 0) continue;
+    if (part.slice(0, i).trim() === name) {
+      const v = part.slice(i + 1).trim();
+      try { return decodeURIComponent(v); } catch { return v; }
+    }
+  }
+  return null;
+}
+
+const UNSAFE = new Set(['POST', 'PUT', 'PATCH', 'DELETE']);
+
+/**
+ * Headers that carry the page's credentials: X-Share-Token on every request of a shared link,
+ * X-CSRF-Token on unsafe methods (from the login answer, else from the fr_csrf cookie).
+ */
+export function authHeaders(method: string, state: { csrf: string | null; shareToken: string | null }, cookie = ''): Record<string, string> {
+  const out: Record<string, string> = {};
+  if (state.shareToken) out['X-Share-Token'] = state.shareToken;
+  if (UNSAFE.has(method.toUpperCase())) {
+    const csrf = state.csrf ?? cookieValue(cookie, 'fr_csrf');
+    if (csrf) out['X-CSRF-Token'] = csrf;
+  }
+  return out;
+}
+
+function docCookie(): string {
+  return typeof document === 'undefined' ? '' : document.cookie;
+}
+
+/** Headers for XMLHttpRequest / fetch calls made outside `request` (uploads). */
+export function credentialHeaders(method: string): Record<string, string> {
+  return authHeaders(method, authState, docCookie());
+}
+
+export function handleUnauthorized(status: number, path: string): void {
+  if (status === 401 && !path.startsWith('/auth/login') && !authState.shareToken) unauthorizedHandler?.(path);
+}
+
 async function request<T>(method: string, path: string, body?: unknown, query?: Record<string, string | number | undefined | null>): Promise<T> {
-  const init: RequestInit = { method, headers: { Accept: 'application/json' } };
+  const init: RequestInit = { method, headers: { Accept: 'application/json', ...credentialHeaders(method) }, credentials: 'same-origin' };
   if (body !== undefined) {
     init.body = JSON.stringify(body);
     init.headers = { ...init.headers, 'Content-Type': 'application/json' };
   }
   const r = await fetch(url(path, query), init);
   const text = await r.text();
-  if (!r.ok) throw new ApiError(r.status, parseErrorBody(r.status, text));
+  if (!r.ok) {
+    handleUnauthorized(r.status, path);
+    throw new ApiError(r.status, parseErrorBody(r.status, text));
+  }
   return (text ? JSON.parse(text) : undefined) as T;
 }
 
@@ -97,6 +150,32 @@ export const api = {
 
   createComparison: (solution_ids: string[], baseline_id?: string) =>
     request<Comparison>('POST', '/comparisons', { solution_ids, baseline_id }),
+  comparison: (id: string) => request<Comparison>('GET', `/comparisons/${id}`),
+
+  // --- accounts mode (docs/api.md "Authentication")
+  login: async (email: string, password: string) => {
+    const r = await request<LoginResult>('POST', '/auth/login', { email, password });
+    authState.csrf = r.csrf_token;
+    return r;
+  },
+  logout: async () => {
+    try { await request<void>('POST', '/auth/logout'); } finally { authState.csrf = null; }
+  },
+  me: () => request<Me>('GET', '/auth/me'),
+  tokens: () => request<{ items: ApiToken[] }>('GET', '/auth/tokens'),
+  createToken: (name: string, read_only: boolean) => request<ApiTokenCreated>('POST', '/auth/tokens', { name, read_only }),
+  revokeToken: (id: string) => request<void>('DELETE', `/auth/tokens/${id}`),
+  shared: (token: string) => request<SharedObject>('GET', `/shared/${encodeURIComponent(token)}`),
+
+  // --- sweeps and autotuning
+  createSweep: (recordingId: string, name: string, sweep: SweepDoc) =>
+    request<Sweep>('POST', `/recordings/${recordingId}/sweeps`, { name, sweep }),
+  autotune: (recordingId: string, body: AutotuneRequest) => request<Sweep>('POST', `/recordings/${recordingId}/autotune`, body),
+  sweeps: (q: { recording_id?: string; kind?: string; limit?: number; offset?: number } = {}) =>
+    request<Page<Sweep>>('GET', '/sweeps', undefined, { ...q }),
+  sweep: (id: string) => request<Sweep>('GET', `/sweeps/${id}`),
+  deleteSweep: (id: string) => request<void>('DELETE', `/sweeps/${id}`),
+  sweepSolutions: (id: string, rows: number[]) => request<{ items: Solution[] }>('POST', `/sweeps/${id}/solutions`, { rows }),
 };
 
 export const FINISHED: ReadonlySet<string> = new Set(['succeeded', 'failed', 'cancelled']);

@@ -18,7 +18,7 @@ export type JobStatus = 'queued' | 'running' | 'succeeded' | 'failed' | 'cancell
 
 export interface Job {
   id: string;
-  kind: 'process' | 'solve';
+  kind: 'process' | 'solve' | 'sweep' | 'autotune';
   target_id: string;
   recording_id: string | null;
   solution_id: string | null;
@@ -140,4 +140,126 @@ export interface SeriesQuery {
   t1?: number;
   max_points?: number;
   fields?: string[];
+}
+
+// --- accounts mode
+export interface User {
+  id: string;
+  email: string;
+  is_admin: boolean;
+  created_at: string;
+}
+
+export interface LoginResult {
+  user: User;
+  csrf_token: string;
+  expires_in_s: number;
+}
+
+export interface Me {
+  mode: string;
+  user: User | null;
+  via: 'session' | 'token' | 'local' | 'link';
+  read_only: boolean;
+  link: Json;
+}
+
+export interface ApiToken {
+  id: string;
+  name: string;
+  read_only: boolean;
+  created_at: string;
+  last_used_at: string | null;
+  revoked_at: string | null;
+}
+
+export interface ApiTokenCreated extends ApiToken {
+  token: string;
+}
+
+export interface SharedObject {
+  object_type: 'recording' | 'solution' | 'comparison';
+  recording?: Recording;
+  solution?: Solution;
+  comparison?: Comparison;
+}
+
+// --- sweeps (fusion/tuning.py SweepResult / TuneResult .to_dict())
+export type Distribution = { log_uniform: [number, number] } | { uniform: [number, number] } | { int_uniform: [number, number] } | { choice: Json[] };
+
+export interface SweepDoc {
+  base?: JsonObject;
+  grid?: Record<string, Json[]>;
+  random?: Record<string, Distribution>;
+  n?: number;
+  seed?: number;
+}
+
+export interface AutotuneRequest {
+  name?: string;
+  base?: JsonObject;
+  params?: string[];
+  bounds?: Record<string, [number, number]>;
+  method?: 'Nelder-Mead' | 'L-BFGS-B';
+  max_evaluations?: number;
+}
+
+export interface SweepRow {
+  index: number;
+  values: Record<string, Json>;
+  config: JsonObject;
+  metrics: Record<string, number | null> | null;
+  elapsed_s: number;
+  error: string | null;
+}
+
+export interface SweepResultDoc {
+  kind: 'grid' | 'random';
+  params: string[];
+  metrics: string[];
+  metric_goal: Record<string, string | number>;
+  reference: string;
+  base: JsonObject;
+  n_runs: number;
+  n_failed: number;
+  elapsed_s: number;
+  prepare_s: number;
+  configs_per_s: number;
+  rows: SweepRow[];
+}
+
+export interface TuneResultDoc {
+  config: JsonObject;
+  params: string[];
+  values_before: Record<string, number>;
+  values: Record<string, number>;
+  bounds: Record<string, [number, number]>;
+  log_likelihood_before: number | null;
+  log_likelihood_after: number | null;
+  likelihood: string;
+  trace: { values: Record<string, number>; log_likelihood: number | null }[];
+  metrics_before: Record<string, number | null>;
+  metrics_after: Record<string, number | null>;
+  n_evaluations: number;
+  elapsed_s: number;
+  method: string;
+  message: string;
+  at_bound: string[];
+  notes: string[];
+}
+
+export interface Sweep {
+  id: string;
+  recording_id: string;
+  kind: 'sweep' | 'autotune';
+  name: string;
+  spec: JsonObject;
+  n_runs: number | null;
+  status: JobStatus;
+  summary: JsonObject | null;
+  result: SweepResultDoc | TuneResultDoc | null;
+  code_version: string;
+  created_at: string;
+  owner_id: string | null;
+  job: Job | null;
 }

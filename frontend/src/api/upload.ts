@@ -1,6 +1,6 @@
 /** Upload a field run as one multipart request with XMLHttpRequest (for upload progress). */
 import { perFileProgress } from '../lib/upload_progress';
-import { API, ApiError, parseErrorBody } from './client';
+import { API, ApiError, credentialHeaders, handleUnauthorized, parseErrorBody } from './client';
 import type { Recording } from './types';
 
 export interface UploadRequest {
@@ -31,13 +31,17 @@ export function uploadRecording(req: UploadRequest, onProgress: (perFile: number
       if (xhr.status >= 200 && xhr.status < 300) {
         onProgress(sizes.map(() => 1), 1);
         resolve({ status: xhr.status, recording: JSON.parse(xhr.responseText) as Recording });
-      } else reject(new ApiError(xhr.status, parseErrorBody(xhr.status, xhr.responseText)));
+      } else {
+        handleUnauthorized(xhr.status, '/recordings');
+        reject(new ApiError(xhr.status, parseErrorBody(xhr.status, xhr.responseText)));
+      }
     };
     xhr.onerror = () => reject(new ApiError(0, { code: 'network', message: 'network error during upload', details: [] }));
     xhr.onabort = () => reject(new ApiError(0, { code: 'aborted', message: 'upload cancelled', details: [] }));
   });
   xhr.open('POST', `${API}/recordings`);
   xhr.setRequestHeader('Accept', 'application/json');
+  for (const [k, v] of Object.entries(credentialHeaders('POST'))) xhr.setRequestHeader(k, v);
   xhr.send(form);
   return { promise, abort: () => xhr.abort() };
 }

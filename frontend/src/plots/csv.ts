@@ -20,6 +20,15 @@ function csvCell(v: unknown): string {
  * axis titles (and their units) as headers. Helper traces (cursor, band lower edges) are left out.
  */
 export function specToCsv(spec: PlotSpec): string {
+  // parallel coordinates: one column per axis, one row per line
+  const pc = spec.data.find((t) => (t as { type?: string }).type === 'parcoords') as { dimensions?: { label: string; values: ArrayLike<unknown> }[] } | undefined;
+  if (pc?.dimensions?.length) {
+    const dims = pc.dimensions;
+    const out = [dims.map((d) => csvCell(d.label.replace(/ \(log\)$/, ' (log10)'))).join(',')];
+    const n = Math.min(...dims.map((d) => d.values.length));
+    for (let i = 0; i < n; i++) out.push(dims.map((d) => csvCell(d.values[i])).join(','));
+    return out.join('\n') + '\n';
+  }
   const xt = axisTitle(spec.layout.xaxis?.title, 'x');
   const yt = axisTitle(spec.layout.yaxis?.title, 'y');
   const lines = [['trace', xt, yt].map(csvCell).join(',')];

@@ -16,6 +16,7 @@ import { currentTheme, onThemeChange } from '../ui/theme';
 import { kvTable, section, showError, statusBadge } from './common';
 import { configureForm } from './configure';
 import { watchJob } from './jobwatch';
+import { sweepForm, sweepList } from './sweep';
 
 const MAX_POINTS = 3000;
 
@@ -34,7 +35,14 @@ function scalarRows(o: JsonObject, prefix = ''): [string, string][] {
   return rows;
 }
 
-export function solutionsTable(sols: Solution[], onChange: () => void): HTMLElement {
+/** Options of a recording page opened through a share link: nothing that writes, links stay in the link. */
+export interface ViewOptions {
+  readOnly?: boolean;
+  solutionHref?: (id: string) => string;
+}
+
+export function solutionsTable(sols: Solution[], onChange: () => void, opts: ViewOptions = {}): HTMLElement {
+  const solHref = opts.solutionHref ?? ((sid: string) => `#/solutions/${sid}`);
   const selected = new Set<string>();
   const compare = h('a', { class: 'button disabled', id: 'compare-selected', 'aria-disabled': 'true', href: '#' }, 'Compare selected');
   const upd = () => {
@@ -54,33 +62,33 @@ export function solutionsTable(sols: Solution[], onChange: () => void): HTMLElem
         cb.addEventListener('change', () => { if (cb.checked) selected.add(s.id); else selected.delete(s.id); upd(); });
         return h('tr', { 'data-id': s.id, 'data-status': s.status },
           h('td', {}, cb),
-          h('td', {}, h('a', { href: `#/solutions/${s.id}` }, s.name || s.id.slice(0, 8))),
+          h('td', {}, h('a', { href: solHref(s.id) }, s.name || s.id.slice(0, 8))),
           h('td', {}, statusBadge(s.status), s.job && !['succeeded', 'failed', 'cancelled'].includes(s.status) ? ` ${Math.round((s.job.progress ?? 0) * 100)} %` : '', s.error ? h('div', { class: 'error-line' }, s.error.message) : null),
           h('td', {}, m(s, 'horizontal_rms_m')), h('td', {}, m(s, 'horizontal_p95_m')), h('td', {}, m(s, 'horizontal_max_m')),
           h('td', {}, m(s, 'heading_rms_deg')), h('td', {}, m(s, 'ins_horizontal_rms_m')), h('td', {}, String(s.metrics?.n_updates ?? '–')),
           h('td', {}, String(s.metrics?.reference ?? '–')), h('td', {}, fmtDate(s.created_at)),
-          h('td', {}, h('button', { type: 'button', class: 'danger small', 'aria-label': `delete solution ${s.name}`, onclick: async () => { await api.deleteSolution(s.id); onChange(); } }, 'Delete')));
+          h('td', {}, opts.readOnly ? null : h('button', { type: 'button', class: 'danger small', 'aria-label': `delete solution ${s.name}`, onclick: async () => { await api.deleteSolution(s.id); onChange(); } }, 'Delete')));
       }))),
-    h('div', { class: 'row' }, compare));
+    opts.readOnly ? null : h('div', { class: 'row' }, compare));
 }
 
-export async function recordingView(root: HTMLElement, id: string, signal: AbortSignal): Promise<void> {
+export async function recordingView(root: HTMLElement, id: string, signal: AbortSignal, opts: ViewOptions = {}, preloaded?: Recording): Promise<void> {
   let rec: Recording;
-  try { rec = await api.recording(id); } catch (e) { showError(root, e); return; }
+  try { rec = preloaded ?? await api.recording(id); } catch (e) { showError(root, e); return; }
   const head = h('div', {});
   const status = h('div', { id: 'rec-status' });
   root.append(head, status);
   head.append(h('h1', {}, rec.name, ' ', statusBadge(rec.status)),
     h('p', { class: 'muted' }, `created ${fmtDate(rec.created_at)} · duration ${fmtDuration(rec.duration_s)} · tags: ${rec.tags.join(', ') || '–'} · files: `,
-      ...rec.files.map((f) => h('a', { class: 'tag', href: `api/v1/recordings/${rec.id}/files/${encodeURIComponent(f.name)}` }, `${f.name} (${f.role})`))));
+      ...(opts.readOnly ? [h('span', {}, rec.files.map((f) => f.name).join(', '))] : rec.files.map((f) => h('a', { class: 'tag', href: `api/v1/recordings/${rec.id}/files/${encodeURIComponent(f.name)}` }, `${f.name} (${f.role})`)))));
   if (rec.status === 'pending' || rec.status === 'processing') {
-    if (rec.job) watchJob(rec.job.id, status, signal, () => { if (!signal.aborted) { clear(root); void recordingView(root, id, signal); } });
+    if (rec.job) watchJob(rec.job.id, status, signal, () => { if (!signal.aborted) { clear(root); void recordingView(root, id, signal, opts); } });
     else status.append(h('p', {}, 'Waiting for processing…'));
     return;
   }
   if (rec.status === 'failed') {
     status.append(h('h2', {}, 'Processing failed'), errorBox(rec.error?.message ?? 'unknown error', rec.error?.details ?? []));
-    if (rec.job) status.append(h('button', { type: 'button', onclick: async () => { await api.retryJob(rec.job!.id); clear(root); void recordingView(root, id, signal); } }, 'Retry processing'));
+    if (rec.job && !opts.readOnly) status.append(h('button', { type: 'button', onclick: async () => { await api.retryJob(rec.job!.id); clear(root); void recordingView(root, id, signal); } }, 'Retry processing'));
     return;
   }
   const report = obj(rec.report);
@@ -96,18 +104,24 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
     try {
       const page = await api.solutions({ recording_id: id, limit: 200 });
       clear(solHost);
-      solHost.append(page.items.length ? solutionsTable(page.items, () => void loadSolutions()) : h('p', {}, 'No solutions yet: configure one below.'));
+      solHost.append(page.items.length ? solutionsTable(page.items, () => void loadSolutions(), opts) : h('p', {}, opts.readOnly ? 'No solutions.' : 'No solutions yet: configure one below.'));
       if (page.items.some((s) => s.status === 'queued' || s.status === 'running') && !signal.aborted)
         setTimeout(() => { if (!signal.aborted) void loadSolutions(); }, 1000);
     } catch (e) { clear(solHost); showError(solHost, e); }
   };
   const cfgHost = h('div', {});
-  root.append(section('Solutions', solHost), section('Configure new solutions', cfgHost));
+  const sweepHost = h('div', { id: 'sweeps' });
+  root.append(section('Solutions', solHost));
+  if (!opts.readOnly) root.append(section('Configure new solutions', cfgHost), section('Sweeps and autotuning', sweepHost));
   void loadSolutions();
-  api.configDefaults().then((d) => {
-    const kinds = (obj(report.recording).gps_solutions as string[] | undefined) ?? Object.keys(gps);
-    cfgHost.append(configureForm(id, d, kinds, () => void loadSolutions()));
-  }).catch((e) => showError(cfgHost, e));
+  if (!opts.readOnly) {
+    api.configDefaults().then((d) => {
+      const kinds = (obj(report.recording).gps_solutions as string[] | undefined) ?? Object.keys(gps);
+      cfgHost.append(configureForm(id, d, kinds, () => void loadSolutions()));
+      sweepHost.append(sweepForm(id, d));
+    }).catch((e) => showError(cfgHost, e));
+    void sweepList(id).then((el) => sweepHost.prepend(el)).catch((e) => showError(sweepHost, e));
+  }
 
   // --- report sections with linked time plots
   const panels: { panel: PlotSpecPanel; series: string; fields?: string[] }[] = [];

@@ -4,7 +4,7 @@
  * the position on the trajectory; zooming re-fetches the window at full detail.
  */
 import Plotly from 'plotly.js-gl2d-dist-min';
-import { api } from '../api/client';
+import { api, authState, credentialHeaders } from '../api/client';
 import type { Json, Metrics, Solution } from '../api/types';
 import { forwardVsSmoothed, metricAt, outageRows, readDiagnostics, sigmaHonestyRows } from '../lib/diagnostics';
 import { biasSpec, forwardMinusSmoothedSpec, nisSpec, whitenessSpec } from '../plots/diagnostics';
@@ -114,30 +114,35 @@ export function outageTable(sol: Solution, t0: number): HTMLElement | null {
       h('td', {}, fmt(r.duration_s, 1)), h('td', {}, fmt(r.max_error_m)), h('td', {}, fmt(r.end_error_m)), h('td', {}, fmt(r.ins_end_error_m))))));
 }
 
-export async function solutionView(root: HTMLElement, id: string, signal: AbortSignal): Promise<void> {
+export async function solutionView(root: HTMLElement, id: string, signal: AbortSignal, opts: { readOnly?: boolean; recordingHref?: (id: string) => string } = {}): Promise<void> {
   let sol: Solution;
   try { sol = await api.solution(id); } catch (e) { showError(root, e); return; }
   const rec = await api.recording(sol.recording_id).catch(() => null);
   root.append(h('h1', {}, sol.name || sol.id.slice(0, 8), ' ', statusBadge(sol.status)),
-    h('p', { class: 'muted' }, 'recording ', rec ? h('a', { href: `#/recordings/${rec.id}` }, rec.name) : sol.recording_id,
+    h('p', { class: 'muted' }, 'recording ', rec ? h('a', { href: (opts.recordingHref ?? ((rid: string) => `#/recordings/${rid}`))(rec.id) }, rec.name) : sol.recording_id,
       ` · created ${fmtDate(sol.created_at)} · code ${sol.code_version}`));
   if (sol.status !== 'succeeded') {
     const st = h('div', { id: 'sol-status' });
     root.append(st);
     if (sol.error) st.append(errorBox(sol.error.message, sol.error.details));
     if (sol.job && (sol.status === 'queued' || sol.status === 'running'))
-      watchJob(sol.job.id, st, signal, () => { if (!signal.aborted) { clear(root); void solutionView(root, id, signal); } });
+      watchJob(sol.job.id, st, signal, () => { if (!signal.aborted) { clear(root); void solutionView(root, id, signal, opts); } });
     return;
   }
   const t0 = rec?.start_t_gps_s ?? 0;
+  // a plain link carries the session cookie; a share link needs its header -> fetch + blob
+  const dl = (url: string, text: string, file: string) => h('a', {
+    href: url,
+    onclick: authState.shareToken ? (e: Event) => { e.preventDefault(); void downloadWithHeaders(url, file); } : undefined,
+  }, text);
   const overview = await loadSolutionData(sol, t0, null);
   if (signal.aborted) return;
 
   root.append(section('Metrics', kvTable(metricsRows(sol)),
     h('p', {}, 'Download: ',
-      h('a', { href: api.trajectoryCsvUrl(sol.id, 'fused') }, 'fused trajectory (CSV)'), ' · ',
-      h('a', { href: api.trajectoryCsvUrl(sol.id, 'ins') }, 'INS trajectory (CSV)'), ' · ',
-      h('a', { href: `api/v1/solutions/${sol.id}/series.parquet` }, 'full table (Parquet)')),
+      dl(api.trajectoryCsvUrl(sol.id, 'fused'), 'fused trajectory (CSV)', `${sol.id}_fused.csv`), ' · ',
+      dl(api.trajectoryCsvUrl(sol.id, 'ins'), 'INS trajectory (CSV)', `${sol.id}_ins.csv`), ' · ',
+      dl(`api/v1/solutions/${sol.id}/series.parquet`, 'full table (Parquet)', `${sol.id}.parquet`)),
     h('details', {}, h('summary', {}, 'Configuration'), h('pre', {}, JSON.stringify(sol.config, null, 2)))));
 
   const diagTables = diagnosticsTables(sol);
@@ -217,4 +222,15 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     if (whitePanel && diag) { const ws = whitenessSpec(diag.whiteness, theme()); if (ws) void whitePanel.render(ws); }
     for (const { p, build } of panels) { const s = build(current); if (s) void p.render(link.applyRange(s)); }
   });
+}
+
+async function downloadWithHeaders(url: string, filename: string): Promise<void> {
+  const r = await fetch(url, { headers: credentialHeaders('GET') });
+  if (!r.ok) return;
+  const blobUrl = URL.createObjectURL(await r.blob());
+  const a = h('a', { href: blobUrl, download: filename });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(blobUrl), 1000);
 }

@@ -1,0 +1,130 @@
+"""Accounts mode in Chromium: sign-in page on 401, CSRF header on writes (from the login answer
+and, after a reload, from the fr_csrf cookie), API tokens page, sign-out, a shared link opened
+without signing in."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.e2e.conftest import AccountsServer
+
+pytestmark = pytest.mark.browser
+
+RUN_FILES = ["run.json", "daq.txt", "calibration.json", "rover1_cp.pos", "rover2_cp.pos",
+             "rover1_pr.pos", "rover2_pr.pos"]
+
+
+@pytest.fixture()
+def apage(browser, accounts_server: AccountsServer):  # type: ignore[no-untyped-def]
+    ctx = browser.new_context(viewport={"width": 1400, "height": 900},
+                              base_url=accounts_server.base)
+    pg = ctx.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.errors = errors  # type: ignore[attr-defined]
+    try:
+        yield pg
+    finally:
+        ctx.close()
+
+
+def _sign_in(page, acc: AccountsServer) -> None:  # type: ignore[no-untyped-def]
+    page.fill("#signin-email", acc.email)
+    page.fill("#signin-password", acc.password)
+    page.click("#signin-submit")
+
+
+def test_sign_in_tokens_sign_out(apage, accounts_server: AccountsServer) -> None:  # type: ignore[no-untyped-def]
+    page, acc = apage, accounts_server
+    page.goto("/#/")
+    # the list answers 401 -> the sign-in page, with the way back
+    page.wait_for_selector("#signin-form", timeout=15_000)
+    assert "next=" in page.url
+    assert "single-user" not in page.locator("#banner").inner_text().lower()
+
+    page.fill("#signin-email", acc.email)
+    page.fill("#signin-password", "wrong-password-123")
+    page.click("#signin-submit")
+    page.wait_for_selector("#signin-error [role=alert]")
+    assert "wrong e-mail or password" in page.locator("#signin-error").inner_text().lower()
+
+    _sign_in(page, acc)
+    page.wait_for_selector("#rec-table p", timeout=15_000)
+    assert "no recordings yet" in page.locator("#rec-table").inner_text().lower()
+    page.wait_for_selector("#user-email")
+    assert page.locator("#user-email").inner_text() == acc.email
+
+    # API tokens: create (POST with X-CSRF-Token from the login answer), secret shown once
+    page.click("#user-box a[href='#/auth/tokens']")
+    page.wait_for_selector("#token-form")
+    page.fill("#token-name", "e2e script")
+    page.check("#token-readonly")
+    page.click("#token-create")
+    page.wait_for_selector("#token-value")
+    secret = page.locator("#token-value").inner_text().strip()
+    page.wait_for_selector("#tokens-table tbody tr")
+    row = page.locator("#tokens-table tbody tr").first
+    assert "e2e script" in row.inner_text() and "read-only" in row.inner_text()
+    assert secret not in page.locator("#tokens-table").inner_text()
+    bearer = {"Authorization": f"Bearer {secret}"}
+    assert httpx.get(f"{acc.base}/api/v1/recordings", headers=bearer).status_code == 200
+    # read-only: a write is refused
+    r = httpx.post(f"{acc.base}/api/v1/auth/tokens", headers=bearer, json={"name": "x"})
+    assert r.status_code == 403
+
+    # after a reload the CSRF token comes from the fr_csrf cookie: revoking (DELETE) works
+    page.reload()
+    page.wait_for_selector("#tokens-table tbody tr button")
+    assert page.locator("#token-value").count() == 0  # shown once only
+    page.click("#tokens-table tbody tr button")
+    page.wait_for_function(
+        "() => !document.querySelector('#tokens-table tbody tr button')", timeout=10_000)
+    assert httpx.get(f"{acc.base}/api/v1/recordings", headers=bearer).status_code == 401
+
+    jar = {c["name"]: c["value"] for c in page.context.cookies()}
+    assert httpx.get(f"{acc.base}/api/v1/auth/me", cookies=jar).status_code == 200
+    page.click("#signout")
+    page.wait_for_selector("#signin-form")
+    assert page.locator("#user-email").count() == 0
+    page.goto("/#/upload")
+    page.goto("/#/")
+    page.wait_for_selector("#signin-form", timeout=15_000)
+    # the session ended server-side: its cookie no longer works
+    assert httpx.get(f"{acc.base}/api/v1/auth/me", cookies=jar).status_code == 401
+    assert not page.errors  # type: ignore[attr-defined]
+
+
+def test_shared_link_opens_read_only(apage, accounts_server: AccountsServer,  # type: ignore[no-untyped-def]
+                                     sample_dir: Path) -> None:
+    acc = accounts_server
+    with httpx.Client(base_url=f"{acc.base}/api/v1", timeout=120) as c:
+        login = c.post("/auth/login", json={"email": acc.email, "password": acc.password})
+        assert login.status_code == 200
+        csrf = {"X-CSRF-Token": login.json()["csrf_token"]}
+        files = [("files", (f, (sample_dir / f).read_bytes())) for f in RUN_FILES]
+        up = c.post("/recordings", files=files, data={"name": "shared-e2e"}, headers=csrf)
+        assert up.status_code == 201, up.text
+        rec_id = up.json()["id"]
+        link = c.post(f"/recordings/{rec_id}/links", headers=csrf)
+        assert link.status_code == 201, link.text
+        token = link.json()["token"]
+
+    page = apage  # a fresh context: not signed in
+    page.goto(f"/#/shared/{token}")
+    page.wait_for_selector("#shared-banner", timeout=15_000)
+    page.wait_for_selector("h1:has-text('shared-e2e')")
+    assert page.locator("#signin-form").count() == 0
+    # nothing that writes: no configure form, no sweep form
+    assert page.locator("#sweep-form").count() == 0
+    assert page.locator(".cfg-name").count() == 0
+    # the page keeps reading with the link (processing finishes, the report loads)
+    page.wait_for_selector("#solutions", timeout=120_000)
+    assert re.search(r"no solutions", page.locator("#solutions").inner_text(), re.I)
+    # a revoked / wrong link says so
+    page.goto("/#/shared/not-a-real-token")
+    page.wait_for_selector(".error-box", timeout=15_000)
+    assert page.locator("#signin-form").count() == 0
