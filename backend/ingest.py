@@ -6,6 +6,7 @@ by a failed transaction are removed again and no rows are committed.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import errno
 import hashlib
@@ -387,6 +388,7 @@ def _check_pool() -> Any:
             from concurrent.futures import ProcessPoolExecutor
 
             _pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+            atexit.register(_pool.shutdown, wait=True, cancel_futures=True)
         return _pool
 
 

@@ -19,6 +19,7 @@ from backend.api import (
     recordings,
     service,
     solutions,
+    sweeps,
 )
 from backend.config import Settings, get_settings
 from backend.db import Database, check_at_head
@@ -56,7 +57,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
     # every route authenticates (auth.authenticate); anonymous only on @auth.public routes
     api = APIRouter(prefix=API, dependencies=[Depends(auth.authenticate)])
     for r in (service.router, auth_accounts.router, auth_sharing.router, recordings.router,
-              solutions.router, jobs.router, comparisons.router):
+              solutions.router, jobs.router, comparisons.router, sweeps.router):
         api.include_router(r)
     app.include_router(api)
 

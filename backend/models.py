@@ -84,6 +84,8 @@ FINISHED = (JobStatus.succeeded, JobStatus.failed, JobStatus.cancelled)
 class JobKind(enum.StrEnum):
     process = "process"
     solve = "solve"
+    sweep = "sweep"
+    autotune = "autotune"
 
 
 class Recording(Base):
@@ -141,6 +143,29 @@ class Solution(Base):
     status: Mapped[str] = mapped_column(String(16), default=JobStatus.queued, index=True)
     metrics: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     error: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, index=True)
+    owner_id: Mapped[str | None] = mapped_column(String(32), nullable=True, index=True)
+
+
+class Sweep(Base):
+    """A sweep of configurations (kind 'sweep') or an autotune run (kind 'autotune') over one
+    recording. Its status is its latest job's (jobs.target_id = sweeps.id)."""
+
+    __tablename__ = "sweeps"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    recording_id: Mapped[str] = mapped_column(
+        ForeignKey("recordings.id", ondelete="CASCADE"), index=True
+    )
+    kind: Mapped[str] = mapped_column(String(16))  # JobKind.sweep | JobKind.autotune
+    name: Mapped[str] = mapped_column(String(200))
+    # the sweep document (fusion.tuning_space) or the autotune request, as validated
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    n_runs: Mapped[int | None] = mapped_column(Integer, nullable=True)  # configurations (sweep)
+    # SweepResult.to_dict() / TuneResult.to_dict(); None until the job succeeded
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, deferred=True)
+    summary: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    code_version: Mapped[str] = mapped_column(String(64))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, index=True)
     owner_id: Mapped[str | None] = mapped_column(String(32), nullable=True, index=True)
 

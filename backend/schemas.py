@@ -61,7 +61,7 @@ class JobPublic(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
     id: str
-    kind: Literal["process", "solve"]
+    kind: Literal["process", "solve", "sweep", "autotune"]
     target_id: str
     recording_id: str
     solution_id: str | None
@@ -190,3 +190,51 @@ class ComparisonPublic(BaseModel):
     solutions: list[ComparisonSolution]
     config_differences: dict[str, dict[str, Any]]
     metrics: MetricsTable
+
+
+# --- sweeps and autotuning (backend/api/sweeps.py; fusion.tuning) --------------------------------
+
+class SweepCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str | None = Field(default=None, max_length=200)
+    sweep: dict[str, Any] = Field(description="sweep document: {base, grid | random, n, seed} "
+                                  "(fusion.tuning_space)")
+
+
+class AutotuneCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    name: str | None = Field(default=None, max_length=200)
+    base: dict[str, Any] | None = Field(default=None, description="configuration document")
+    params: list[str] | None = Field(default=None, min_length=1, max_length=12,
+                                     description="dotted keys to tune; default per model")
+    bounds: dict[str, tuple[float, float]] | None = Field(
+        default=None, description="{key: [lo, hi]} of tuned keys")
+    method: Literal["Nelder-Mead", "L-BFGS-B"] = "Nelder-Mead"
+    max_evaluations: int = Field(default=120, ge=2, le=2000)
+
+
+class SweepSolutionsCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    rows: list[int] | None = Field(
+        default=None, min_length=1, max_length=50,
+        description="sweep: row indexes; autotune: 0 = base, 1 = tuned (default [1])")
+
+
+class SweepPublic(BaseModel):
+    id: str
+    recording_id: str
+    kind: Literal["sweep", "autotune"]
+    name: str
+    spec: dict[str, Any]
+    n_runs: int | None
+    status: JobStatusLit
+    summary: dict[str, Any] | None
+    result: dict[str, Any] | None = Field(
+        default=None, description="SweepResult / TuneResult when succeeded (GET by id only)")
+    code_version: str
+    created_at: datetime
+    owner_id: str | None
+    job: JobPublic | None

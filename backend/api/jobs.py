@@ -29,7 +29,7 @@ def list_jobs(
     p: Viewer, db: DbDep, limit: Limit = 50, offset: Offset = 0,
     status: Annotated[str | None,
                       Query(pattern="^(queued|running|succeeded|failed|cancelled)$")] = None,
-    kind: Annotated[str | None, Query(pattern="^(process|solve)$")] = None,
+    kind: Annotated[str | None, Query(pattern="^(process|solve|sweep|autotune)$")] = None,
     recording_id: str | None = None,
 ) -> Page[JobPublic]:
     return store.list_(db, limit, offset, status, kind, recording_id, auth.job_clause(p))

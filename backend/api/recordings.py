@@ -75,7 +75,7 @@ async def upload(request: Request, p: CurrentUser, db: DbDep,
 @router.get("", response_model=Page[RecordingPublic], responses=err(422))
 def list_recordings(
     p: Viewer, db: DbDep, limit: Limit = 50, offset: Offset = 0,
-    sort: Annotated[str, Query(pattern="^-?(created_at|name|duration)$",
+    sort: Annotated[str, Query(json_schema_extra={"pattern": "^-?(created_at|name|duration)$"},
                                description="created_at|-created_at|name|-name|duration|"
                                            "-duration")] = "-created_at",
     q: Annotated[str | None, Query(description="name contains (case-insensitive)")] = None,

@@ -79,7 +79,7 @@ def create_solutions(rec_id: str, body: SolutionBatchCreate, p: CurrentUser, db:
 @router.get("/solutions", response_model=Page[SolutionPublic], responses=err(422))
 def list_solutions(
     p: Viewer, db: DbDep, limit: Limit = 50, offset: Offset = 0,
-    sort: Annotated[str, Query(pattern=r"^-?(created_at|name|metrics\.\w+)$",
+    sort: Annotated[str, Query(json_schema_extra={"pattern": r"^-?(created_at|name|metrics\.\w+)$"},
                                description="created_at|name|metrics.<key>, '-' = descending")]
     = "-created_at",
     recording_id: str | None = None,

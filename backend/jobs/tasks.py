@@ -27,7 +27,7 @@ from backend.config import Settings
 from backend.db import Database
 from backend.errors import fusion_error_body
 from backend.jobs import state
-from backend.models import Job, JobKind, JobStatus, Recording, RecordingFile, Solution
+from backend.models import Job, JobKind, JobStatus, Recording, RecordingFile, Solution, Sweep
 from backend.results import json_safe, write_tables
 
 log = logging.getLogger(__name__)
@@ -230,7 +230,83 @@ def _solve(db: Database, settings: Settings, job: Job, progress: Progress) -> No
         s.execute(update(Solution).where(Solution.id == job.solution_id).values(metrics=metrics))
 
 
-TASKS = {JobKind.process: _process, JobKind.solve: _solve}
+def _tuning_inputs(db: Database, settings: Settings, job: Job,
+                   progress: Progress) -> tuple[Any, Any]:
+    """The cached preprocessed recording (recomputed when absent) and its truth (or None)."""
+    from fusion.pipeline import load_truth
+
+    run_dir = materialise(db, settings, job.recording_id, job.id)
+    try:
+        pre = _read_cache(settings, job.recording_id)
+        if pre is None:  # processed by an older core, or the cache was removed
+            pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.2))
+        truth = load_truth(run_dir / TRUTH_FILE) if (run_dir / TRUTH_FILE).exists() else None
+    finally:
+        shutil.rmtree(run_dir, ignore_errors=True)
+    return pre, truth
+
+
+def _sweep_summary(res: Any) -> dict[str, Any]:
+    """The figures a sweep list shows: counts and the best row by RMS and by likelihood."""
+    best: dict[str, Any] = {}
+    for metric in ("horizontal_rms_m", "log_likelihood"):
+        try:
+            row = res.best(metric)
+        except ValueError:  # no row has a value of this metric
+            continue
+        best[metric] = {"index": row.index, "value": row.metrics[metric], "values": row.values}
+    return json_safe({"n_runs": len(res.rows), "n_failed": sum(r.metrics is None
+                                                               for r in res.rows),
+                      "reference": res.reference, "params": list(res.params),
+                      "elapsed_s": res.elapsed_s, "best": best})
+
+
+def _tune_summary(res: Any) -> dict[str, Any]:
+    return json_safe({
+        "params": list(res.params), "values_before": res.values_before, "values": res.values,
+        "log_likelihood_before": res.log_likelihood_before,
+        "log_likelihood_after": res.log_likelihood_after, "n_evaluations": res.n_evaluations,
+        "at_bound": list(res.at_bound), "elapsed_s": res.elapsed_s,
+        "horizontal_rms_m_before": res.metrics_before.get("horizontal_rms_m"),
+        "horizontal_rms_m_after": res.metrics_after.get("horizontal_rms_m")})
+
+
+def _sweep(db: Database, settings: Settings, job: Job, progress: Progress) -> None:
+    """A sweep (fusion.tuning.sweep) or an autotune run (fusion.tuning.autotune) of the Sweep
+    row ``job.target_id``; the result JSON and a summary are written with the job's finish."""
+    from fusion.pipeline import parse_config
+    from fusion.tuning import autotune, parse_sweep, sweep
+
+    with db.session() as s:
+        row = s.get(Sweep, job.target_id)
+        if row is None:
+            raise state.JobLostError(job.id)
+        spec = dict(row.spec)
+    pre, truth = _tuning_inputs(db, settings, job, progress)
+    work = progress.scaled(0.2, 0.98)
+    if job.kind == JobKind.sweep:
+        res: Any = sweep(pre, None, parse_sweep(spec), truth=truth, progress=work)
+        summary = _sweep_summary(res)
+    else:
+        bounds = spec.get("bounds")
+        res = autotune(pre, parse_config(spec.get("base") or {}), params=spec.get("params"),
+                       truth=truth,
+                       bounds={k: (float(v[0]), float(v[1])) for k, v in bounds.items()}
+                       if bounds else None,
+                       method=spec.get("method", "Nelder-Mead"),
+                       max_evaluations=int(spec.get("max_evaluations", 120)), progress=work)
+        summary = _tune_summary(res)
+    progress("write", 0.99)
+    result = res.to_dict()
+    with db.session() as s:
+        if not state.finish(s, job.id, JobStatus.succeeded, worker_id=progress.worker_id):
+            raise state.JobLostError(job.id)
+        s.execute(update(Sweep).where(Sweep.id == job.target_id).values(
+            result=result, summary=summary))
+
+
+TASKS = {JobKind.process: _process, JobKind.solve: _solve, JobKind.sweep: _sweep,
+         JobKind.autotune: _sweep}
 
 
 def run_claimed(db: Database, settings: Settings, job_id: str, worker_id: str) -> str:

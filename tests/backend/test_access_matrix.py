@@ -83,6 +83,12 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/jobs/{job_id}/events"): "object",
     ("POST", "/comparisons"): "refs",
     ("GET", "/comparisons/{comp_id}"): "object",
+    ("POST", "/recordings/{rec_id}/sweeps"): "object",
+    ("POST", "/recordings/{rec_id}/autotune"): "object",
+    ("GET", "/sweeps"): "list",
+    ("GET", "/sweeps/{sweep_id}"): "object",
+    ("DELETE", "/sweeps/{sweep_id}"): "object",
+    ("POST", "/sweeps/{sweep_id}/solutions"): "object",
 }
 UNSAFE = {"POST", "PATCH", "PUT", "DELETE"}
 
@@ -151,6 +157,9 @@ def world(settings: Settings, db: Database, sim_dir: Path) -> Iterator[World]:
                          headers=w.a), 202)
         ids["sol"], ids["job"] = sol["id"], sol["job"]["id"]
         assert execute(db, s, sol["job"]["id"]) == "succeeded"
+        sw = _ok(c.post(f"{API}/recordings/{rec['id']}/sweeps",
+                        json={"sweep": {"grid": {"update.every_s": [2, 4]}}}, headers=w.a), 202)
+        ids["sweep"], ids["sweep_job"] = sw["id"], sw["job"]["id"]
         ids["comp"] = _ok(c.post(f"{API}/comparisons", json={"solution_ids": [sol["id"]]},
                                  headers=w.a), 201)["id"]
         ids["team"] = _ok(c.post(f"{API}/teams", json={"name": "A's team"}, headers=w.a),
@@ -173,7 +182,8 @@ def world(settings: Settings, db: Database, sim_dir: Path) -> Iterator[World]:
 def _url(path: str, ids: dict[str, str]) -> str:
     kind = path.split("/")[1]
     values = {"rec_id": ids["rec"], "sol_id": ids["sol"], "job_id": ids["job"],
-              "comp_id": ids["comp"], "team_id": ids["team"], "token_id": ids["token"],
+              "comp_id": ids["comp"], "sweep_id": ids["sweep"], "team_id": ids["team"],
+              "token_id": ids["token"],
               "user_id": ids["user"], "name": "run.json", "series": "imu",
               "obj_id": ids.get({"recordings": "rec", "solutions": "sol",
                                  "comparisons": "comp"}.get(kind, ""), ""),
@@ -191,6 +201,9 @@ def _body(method: str, path: str, w: World) -> dict[str, Any]:
         "/recordings/{rec_id}": {"name": "renamed by B"},
         "/recordings/{rec_id}/solutions": {},
         "/recordings/{rec_id}/solutions:batch": {"configs": [{}]},
+        "/recordings/{rec_id}/sweeps": {"sweep": {"grid": {"update.every_s": [1]}}},
+        "/recordings/{rec_id}/autotune": {"max_evaluations": 5},
+        "/sweeps/{sweep_id}/solutions": {"rows": [0]},
         "/teams/{team_id}/members": {"email": w.b_email},
         "/comparisons": {"solution_ids": [w.ids["sol"]]},
         "/auth/tokens": {"name": "b"},
@@ -217,6 +230,7 @@ def _snapshot(w: World) -> str:
             c.get(f"{API}/comparisons/{ids['comp']}", headers=a).json(),
             c.get(f"{API}/teams/{ids['team']}", headers=a).json(),
             c.get(f"{API}/jobs/{ids['job']}", headers=a).json(),
+            c.get(f"{API}/sweeps/{ids['sweep']}", headers=a).json(),
             [c.get(f"{API}/{k}/{ids[v]}/shares", headers=a).json()
              for k, v in (("recordings", "rec"), ("solutions", "sol"), ("comparisons", "comp"))],
             [{k: t[k] for k in ("id", "revoked_at")}
@@ -254,7 +268,7 @@ def test_user_b_cannot_touch_user_a(world: World) -> None:
                           params={"recording_id": ids["rec"]} if path != "/teams" else None)
             assert r.status_code == 200, text
             text = r.text
-            if path in ("/solutions", "/jobs"):  # filtered by A's recording: nothing
+            if path in ("/solutions", "/jobs", "/sweeps"):  # filtered by A's recording: nothing
                 assert r.json()["total"] == 0 and r.json()["items"] == [], text
         elif rule == "self":
             assert r.status_code in (200, 201, 204), f"B: {method} {path}: {text}"
@@ -271,7 +285,7 @@ def test_user_b_cannot_touch_user_a(world: World) -> None:
         leaked = [s for s in a_secrets if s in text and s not in sent]
         assert not leaked, f"B: {method} {path} shows A's {leaked}"
         checked[rule] = checked.get(rule, 0) + 1
-    assert checked["object"] >= 30 and checked["list"] == 5
+    assert checked["object"] >= 30 and checked["list"] == 6
     assert _snapshot(w) == before, "B's requests changed A's objects"
 
 

@@ -159,7 +159,8 @@ def test_job_timeout_fails_the_job_and_removes_outputs(
         sol = c2.post(f"/api/v1/recordings/{rec['id']}/solutions",
                       json={"config": {"smoother": True}}).json()
     with db.session() as s:
-        assert s.get(Job, sol["job"]["id"]).timeout_s == pytest.approx(0.05)
+        job_row = s.get(Job, sol["job"]["id"])
+        assert job_row is not None and job_row.timeout_s == pytest.approx(0.05)
     t0 = time.monotonic()
     assert tasks.execute(db, settings, sol["job"]["id"]) == JobStatus.failed
     assert time.monotonic() - t0 < 30
@@ -348,7 +349,8 @@ def test_server_killed_and_restarted_recovers_jobs(
         _wait(lambda: not _group_alive(srv.proc.pid), 20,  # type: ignore[union-attr]
               "the killed processes to be gone", every_s=0.2)
         with db.session() as s:
-            assert s.get(Job, sols[0]["job"]["id"]).status == JobStatus.running  # left running
+            row = s.get(Job, sols[0]["job"]["id"])
+            assert row is not None and row.status == JobStatus.running  # left running
         c = srv.start()
         # the interrupted job is failed (stale heartbeat) and retried, the queued ones run
         for sol in sols:
@@ -356,7 +358,8 @@ def test_server_killed_and_restarted_recovers_jobs(
                   in FINAL, 240, f"solution {sol['name']}", every_s=0.5)
             assert c.get(f"/api/v1/solutions/{sol['id']}").json()["status"] == "succeeded"
         first = _jobs_of(db, sols[0]["id"])
-        assert first[0].status == JobStatus.failed and first[0].error["code"] == "worker_lost"
+        assert first[0].status == JobStatus.failed and first[0].error is not None
+        assert first[0].error["code"] == "worker_lost"
         assert first[-1].status == JobStatus.succeeded and first[-1].attempt == 2
         for sol in sols[1:]:
             assert [j.status for j in _jobs_of(db, sol["id"])] == [JobStatus.succeeded]

@@ -228,6 +228,13 @@ def test_processing_error_recorded_on_job(client: TestClient, db: Database,
                 out.append(ln)
             content = ("\n".join(out) + "\n").encode()
         files.append((field, (name, content)))
+    # the upload refuses it at once (422, tests/backend/test_bad_inputs.py); with that check off
+    # (UPLOAD_PREPROCESS_CHECK=false) the processing job finds it
+    assert client.post("/api/v1/recordings", files=files).status_code == 422
+    from backend.main import create_app
+
+    settings = settings.model_copy(update={"UPLOAD_PREPROCESS_CHECK": False})
+    client = TestClient(create_app(settings, db))
     rec = client.post("/api/v1/recordings", files=files).json()
     assert execute(db, settings, rec["job"]["id"]) == "failed"
     r = client.get(f"/api/v1/recordings/{rec['id']}").json()
