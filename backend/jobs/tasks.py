@@ -183,10 +183,10 @@ def _process(db: Database, settings: Settings, job: Job, progress: Progress) -> 
     finally:
         shutil.rmtree(run_dir, ignore_errors=True)
     progress("write", 0.92)
-    _write_cache(settings, job.recording_id, pre)
     series = {name: cols for name, cols in pre.series.items() if cols}
     out = settings.processed_dir / job.recording_id
-    write_tables(out, series)
+    write_tables(out, series)  # replaces the folder: the cache goes in after it
+    _write_cache(settings, job.recording_id, pre)
     report = json_safe(pre.report)
     rec_info = report.get("recording", {}) if isinstance(report, dict) else {}
     with db.session() as s:

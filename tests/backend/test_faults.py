@@ -153,6 +153,9 @@ def test_job_timeout_fails_the_job_and_removes_outputs(
     """JOB_TIMEOUT_S is the time limit of each job (checked at every progress report)."""
     rec = client.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
     assert tasks.execute(db, settings, rec["job"]["id"]) == JobStatus.succeeded
+    # the preprocessed recording is kept for the solve jobs (it used to be deleted at once by
+    # write_tables replacing the folder it had just been written to)
+    assert (settings.processed_dir / rec["id"] / tasks.PREPROCESSED_CACHE).is_file()
     short = settings.model_copy(update={"JOB_TIMEOUT_S": 0.05})
     with TestClient(__import__("backend.main", fromlist=["create_app"]).create_app(short, db)
                     ) as c2:
