@@ -156,20 +156,21 @@ def test_job_timeout_fails_the_job_and_removes_outputs(
     # the preprocessed recording is kept for the solve jobs (it used to be deleted at once by
     # write_tables replacing the folder it had just been written to)
     assert (settings.processed_dir / rec["id"] / tasks.PREPROCESSED_CACHE).is_file()
-    short = settings.model_copy(update={"JOB_TIMEOUT_S": 0.05})
+    # far below the time of any solve (the cached preprocessing makes a solve take ~50 ms)
+    short = settings.model_copy(update={"JOB_TIMEOUT_S": 0.001})
     with TestClient(__import__("backend.main", fromlist=["create_app"]).create_app(short, db)
                     ) as c2:
         sol = c2.post(f"/api/v1/recordings/{rec['id']}/solutions",
                       json={"config": {"smoother": True}}).json()
     with db.session() as s:
         job_row = s.get(Job, sol["job"]["id"])
-        assert job_row is not None and job_row.timeout_s == pytest.approx(0.05)
+        assert job_row is not None and job_row.timeout_s == pytest.approx(0.001)
     t0 = time.monotonic()
     assert tasks.execute(db, settings, sol["job"]["id"]) == JobStatus.failed
     assert time.monotonic() - t0 < 30
     job = _job(client, sol["job"]["id"])
     assert job["status"] == "failed" and job["error"]["code"] == "timeout"
-    assert "0.05 s" in job["error"]["message"]
+    assert "0.001 s" in job["error"]["message"]
     s = client.get(f"/api/v1/solutions/{sol['id']}").json()
     assert s["status"] == "failed" and s["metrics"] is None
     assert not (settings.results_dir / sol["id"]).exists()
