@@ -25,6 +25,7 @@ from typing import Any
 
 from fusion.errors import ConfigError
 from fusion.models.settings import AugmentedSettings
+from fusion.validation import config_number as _num
 
 OBSERVATIONS = ("position", "velocity", "heading")
 MODELS = ("paper_lkf", "augmented")
@@ -117,18 +118,6 @@ class FilterConfig:
 
 
 TOP_KEYS = set(FilterConfig.__dataclass_fields__)
-
-
-def _num(key: str, v: Any, lo: float, hi: float, *, lo_open: bool = True) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(key, f"must be a number, got {v!r}")
-    x = float(v)
-    if not math.isfinite(x):
-        raise ConfigError(key, f"must be finite, got {v!r}")
-    if (x <= lo if lo_open else x < lo) or x > hi:
-        bracket = "(" if lo_open else "["
-        raise ConfigError(key, f"must be in {bracket}{lo:g}, {hi:g}], got {x:g}")
-    return x
 
 
 def _parse_update(doc: Any) -> UpdateSchedule:

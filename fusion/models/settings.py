@@ -13,11 +13,11 @@ sample and checked on simulated recordings of other seeds (tests/fusion/test_aug
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from fusion.errors import ConfigError
+from fusion.validation import config_number as _num
 
 __all__ = ["BIAS_MODELS", "FORMULATIONS", "AugmentedSettings"]
 
@@ -109,14 +109,3 @@ class AugmentedSettings:
             else:
                 kw[key] = _num(key, v, 0.0, 1e6, lo_open=not key.startswith("pos_noise"))
         return cls(**kw)
-
-
-def _num(key: str, v: Any, lo: float, hi: float, *, lo_open: bool = True) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(key, f"must be a number, got {v!r}")
-    x = float(v)
-    if not math.isfinite(x):
-        raise ConfigError(key, f"must be finite, got {v!r}")
-    if (x <= lo if lo_open else x < lo) or x > hi:
-        raise ConfigError(key, f"must be in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {x:g}")
-    return x
