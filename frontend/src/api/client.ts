@@ -1,9 +1,13 @@
-/** Typed client of the REST API under /api/v1 (same origin). */
+/**
+ * Typed client of the REST API under /api/v1 (same origin). Response types come from ./types,
+ * which derives them from the generated OpenAPI schemas (./schema.d.ts, `npm run gen:api`);
+ * request bodies are checked against the generated request schemas with `satisfies`.
+ */
 import type { Columns } from '../plots/types';
 import type {
   ApiErrorBody, ApiToken, ApiTokenCreated, AutotuneRequest, Comparison, ConfigDefaults, Info, Job,
-  JsonObject, LoginResult, Me, Page, Recording, SeriesQuery, SeriesResponse, SharedObject, Solution,
-  Sweep, SweepDoc,
+  JsonObject, LoginResult, Me, Page, Recording, Schemas, SeriesColumns, SeriesQuery, SeriesResponse,
+  SharedObject, Solution, Sweep, SweepDoc,
 } from './types';
 
 export const API = 'api/v1';
@@ -127,19 +131,19 @@ export const api = {
 
   recordings: (q: RecordingListQuery = {}) => request<Page<Recording>>('GET', '/recordings', undefined, { ...q }),
   recording: (id: string) => request<Recording>('GET', `/recordings/${id}`),
-  patchRecording: (id: string, body: { name?: string; tags?: string[] }) => request<Recording>('PATCH', `/recordings/${id}`, body),
+  patchRecording: (id: string, body: Schemas['RecordingUpdate']) => request<Recording>('PATCH', `/recordings/${id}`, body),
   deleteRecording: (id: string) => request<void>('DELETE', `/recordings/${id}`),
   recordingSeries: async (id: string, series: string, q?: SeriesQuery) =>
     seriesToColumns(await request<SeriesResponse>('GET', `/recordings/${id}/series/${series}`, undefined, seriesQuery(q))),
   recordingSeriesColumns: (id: string, series: string) =>
-    request<{ columns: string[]; n_rows: number }>('GET', `/recordings/${id}/series/${series}/columns`),
+    request<SeriesColumns>('GET', `/recordings/${id}/series/${series}/columns`),
 
   solutions: (q: { recording_id?: string; status?: string; sort?: string; limit?: number; offset?: number } = {}) =>
     request<Page<Solution>>('GET', '/solutions', undefined, { ...q }),
   solution: (id: string) => request<Solution>('GET', `/solutions/${id}`),
   deleteSolution: (id: string) => request<void>('DELETE', `/solutions/${id}`),
   createSolutions: (recordingId: string, configs: { name?: string; config?: JsonObject }[]) =>
-    request<{ items: Solution[] }>('POST', `/recordings/${recordingId}/solutions:batch`, { configs }),
+    request<{ items: Solution[] }>('POST', `/recordings/${recordingId}/solutions:batch`, { configs } satisfies Schemas['SolutionBatchCreate']),
   solutionSeries: async (id: string, table: 'series' | 'gps' | 'innovations', q?: SeriesQuery) =>
     seriesToColumns(await request<SeriesResponse>('GET', `/solutions/${id}/${table}`, undefined, seriesQuery(q))),
   trajectoryCsvUrl: (id: string, which: 'fused' | 'ins') => url(`/solutions/${id}/trajectory.csv`, { which }),
@@ -149,12 +153,12 @@ export const api = {
   retryJob: (id: string) => request<Job>('POST', `/jobs/${id}/retry`),
 
   createComparison: (solution_ids: string[], baseline_id?: string) =>
-    request<Comparison>('POST', '/comparisons', { solution_ids, baseline_id }),
+    request<Comparison>('POST', '/comparisons', { solution_ids, baseline_id } satisfies Schemas['ComparisonCreate']),
   comparison: (id: string) => request<Comparison>('GET', `/comparisons/${id}`),
 
   // --- accounts mode (docs/api.md "Authentication")
   login: async (email: string, password: string) => {
-    const r = await request<LoginResult>('POST', '/auth/login', { email, password });
+    const r = await request<LoginResult>('POST', '/auth/login', { email, password } satisfies Schemas['LoginBody']);
     authState.csrf = r.csrf_token;
     return r;
   },
@@ -163,7 +167,7 @@ export const api = {
   },
   me: () => request<Me>('GET', '/auth/me'),
   tokens: () => request<{ items: ApiToken[] }>('GET', '/auth/tokens'),
-  createToken: (name: string, read_only: boolean) => request<ApiTokenCreated>('POST', '/auth/tokens', { name, read_only }),
+  createToken: (name: string, read_only: boolean) => request<ApiTokenCreated>('POST', '/auth/tokens', { name, read_only } satisfies Schemas['TokenCreate']),
   revokeToken: (id: string) => request<void>('DELETE', `/auth/tokens/${id}`),
   shared: (token: string) => request<SharedObject>('GET', `/shared/${encodeURIComponent(token)}`),
 
@@ -175,7 +179,7 @@ export const api = {
     request<Page<Sweep>>('GET', '/sweeps', undefined, { ...q }),
   sweep: (id: string) => request<Sweep>('GET', `/sweeps/${id}`),
   deleteSweep: (id: string) => request<void>('DELETE', `/sweeps/${id}`),
-  sweepSolutions: (id: string, rows: number[]) => request<{ items: Solution[] }>('POST', `/sweeps/${id}/solutions`, { rows }),
+  sweepSolutions: (id: string, rows: number[]) => request<{ items: Solution[] }>('POST', `/sweeps/${id}/solutions`, { rows } satisfies Schemas['SweepSolutionsCreate']),
 };
 
 export const FINISHED: ReadonlySet<string> = new Set(['succeeded', 'failed', 'cancelled']);
