@@ -8,7 +8,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench demo clean
+.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench bench-service demo clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -59,6 +59,12 @@ unit: install-dev
 bench: install-dev
 	$(PY) scripts/bench_kalman.py
 	$(PY) scripts/bench_chain.py
+	$(PY) scripts/bench_sweep.py
+
+## the service: upload-to-results, decimated series, memory during a 100 MB upload; and load
+bench-service: install-dev frontend
+	$(PY) scripts/bench_service.py
+	$(PY) scripts/load_test.py
 
 demo: install
 	$(PY) -m fusion.simulate data/demo-run --seed 7
