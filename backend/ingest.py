@@ -12,6 +12,7 @@ import errno
 import hashlib
 import json
 import logging
+import os
 import shutil
 import threading
 import uuid
@@ -387,7 +388,10 @@ def _check_pool() -> Any:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
 
-            _pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+            from backend.procwatch import exit_with_parent
+
+            _pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"),
+                                        initializer=exit_with_parent, initargs=(os.getpid(),))
             atexit.register(_pool.shutdown, wait=True, cancel_futures=True)
         return _pool
 

@@ -100,6 +100,10 @@ def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = Non
 
 
 def _worker_main(settings_doc: dict[str, Any], stop: Any, parent_pid: int | None = None) -> None:
+    if parent_pid is not None:
+        from backend.procwatch import exit_with_parent
+
+        exit_with_parent(parent_pid)
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
     os.environ["OMP_NUM_THREADS"] = "1"
     logging.basicConfig(level=logging.INFO)
