@@ -31,9 +31,6 @@ from fusion.gps import (
     GpsTrack,
     single_antenna_track,
     two_antenna_track,
-    velocity_backward_difference,
-    velocity_central_difference,
-    velocity_spline,
 )
 from fusion.io import (
     Calibration,
@@ -48,12 +45,12 @@ from fusion.io import (
 from fusion.io.run import check_relative_name
 from fusion.io.truth import Truth, read_truth_csv
 from fusion.kalman import LkfResult, run_lkf
+from fusion.measurements import build_measurements, outage_windows
 from fusion.metrics import error_metrics, nis_diagnostics, sigma_honesty, whiteness, wrap_pi
 from fusion.models import run_augmented
-from fusion.schedule import select_update_epochs
 from fusion.smoother import rts_smooth
 from fusion.strapdown import integrate
-from fusion.timebase import t_gps_s_to_week_sow, week_sow_to_t_gps_s
+from fusion.timebase import t_gps_s_to_week_sow
 from fusion.timesync import ClockSync, synchronise
 
 if TYPE_CHECKING:
@@ -339,29 +336,6 @@ def _initial_state(pre: Preprocessed, tr: GpsTrack) -> Alignment:
                      "first GPS epoch with a heading after the rest phase")
 
 
-def _gps_velocity(tr: GpsTrack, method: str) -> FloatArray:
-    p = tr.p_ned_m[:, :2]
-    if method == "backward":
-        return velocity_backward_difference(tr.t_gps_s, p)
-    if method == "spline":
-        return velocity_spline(tr.t_gps_s, p)
-    if tr.v_ned_m_s is not None:
-        return tr.v_ned_m_s[:, :2]
-    return velocity_central_difference(tr.t_gps_s, p)
-
-
-def _outage_windows(pre: Preprocessed, cfg: FilterConfig) -> list[tuple[float, float]]:
-    week0, _ = t_gps_s_to_week_sow(pre.t_gps_s[0])
-    out = []
-    for a, b in cfg.outages_gps_sow:
-        ta = float(week_sow_to_t_gps_s(week0, a))
-        tb = float(week_sow_to_t_gps_s(week0, b))
-        if tb < pre.t_gps_s[0]:  # the run crossed into the next week
-            ta, tb = ta + 604800.0, tb + 604800.0
-        out.append((ta, tb))
-    return out
-
-
 def _reference(pre: Preprocessed, truth: Truth | None) -> tuple[str, FloatArray, FloatArray]:
     """Reference at every IMU sample: (kind, (n,4) north/east/v_n/v_e, (n,) psi)."""
     t = pre.t_gps_s
@@ -499,33 +473,10 @@ def solve(
         f_b, omega = _interval_means(f_b, omega)
 
     # --- measurements: the schedule, outages, and the exact GPS time of each fix
-    outages = _outage_windows(pre, cfg)
-    usable = np.isfinite(tr.p_ned_m[:, 0]) & (tr.t_gps_s > t[i0]) & (tr.t_gps_s <= t[-1])
-    for a, b in outages:
-        usable &= ~((tr.t_gps_s >= a) & (tr.t_gps_s <= b))
-    sel = select_update_epochs(tr.t_gps_s, usable, cfg.update)
-    k_ep = np.flatnonzero(sel)
-    idx = np.searchsorted(t, tr.t_gps_s[k_ep], side="left").astype(np.int64)
-    shift = t[idx] - tr.t_gps_s[k_ep]
+    outages = outage_windows(float(t[0]), cfg)
+    meas = build_measurements(t, tr, cfg, i0, outages)
+    k_ep, idx, shift, z, R = meas.k_ep, meas.idx, meas.shift, meas.z, meas.R(cfg)
     nz = cfg.noise
-    z = np.full((k_ep.size, 5), np.nan)
-    R = np.full((k_ep.size, 5), np.nan)
-    sd_pos = np.maximum(tr.sd_n_m, tr.sd_e_m)[k_ep] if cfg.use_reported_sd else 0.0
-    if "position" in cfg.observations:
-        z[:, 0:2] = tr.p_ned_m[k_ep, :2]
-        R[:, 0:2] = (np.maximum(nz.r_position_m, np.nan_to_num(sd_pos)) ** 2)[..., None] \
-            if cfg.use_reported_sd else nz.r_position_m**2
-    if "velocity" in cfg.observations:
-        v = _gps_velocity(tr, cfg.velocity_method)
-        z[:, 2:4] = v[k_ep]
-        R[:, 2:4] = nz.r_velocity_m_s**2
-    if "heading" in cfg.observations:
-        z[:, 4] = tr.psi_rad[k_ep]
-        sd_psi = np.nan_to_num(tr.sd_psi_rad[k_ep], nan=0.0) if cfg.use_reported_sd else 0.0
-        R[:, 4] = np.maximum(nz.r_heading_rad, sd_psi) ** 2
-    R = np.where(np.isfinite(z), R, 1.0)
-    keep = np.any(np.isfinite(z), axis=1)
-    idx, shift, z, R, k_ep = idx[keep], shift[keep], z[keep], R[keep], k_ep[keep]
 
     P0 = np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
                               nz.p0_velocity_m_s, nz.p0_heading_rad]),

@@ -11,14 +11,12 @@ configuration by the parts it depends on:
 * per (gps_solution, schedule, observations, outages, velocity_method, use_reported_sd): the
   measurement epochs, z and the reported sds; R and P0/Qc are rebuilt from ``cfg.noise`` per run.
 
-It mirrors the measurement code of ``fusion.pipeline.solve`` line by line (the tests check that
-its metrics equal ``solve``'s for several configurations); if ``solve`` changes, change this too
-(better: ``solve`` could call a shared ``prepare_measurements``, see the tuning report).
+The measurements come from the same builder as ``solve`` (``fusion.measurements``); the tests
+check that its metrics equal ``solve``'s for several configurations.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -28,19 +26,17 @@ from fusion.config import FilterConfig
 from fusion.errors import ProcessingError
 from fusion.io.truth import Truth
 from fusion.kalman import run_lkf
+from fusion.measurements import Measurements, build_measurements, outage_windows
 from fusion.metrics import _stats, error_metrics, nis_diagnostics, sigma_honesty, wrap_pi
 from fusion.pipeline import (
     Alignment,
     FilterOutput,
     Preprocessed,
-    _gps_velocity,
     _initial_state,
     _interval_means,
-    _outage_windows,
     _reference,
     _run_filter,
 )
-from fusion.schedule import select_update_epochs
 from fusion.strapdown import integrate
 
 FloatArray = npt.NDArray[np.float64]
@@ -54,38 +50,6 @@ METRICS = (
     "velocity_rms_m_s", "outage_max_error_m", "nis_mean_over_dof", "nis_fraction_outside_95",
     "within_2_sigma", "log_likelihood", "n_updates",
 )
-
-
-@dataclass(frozen=True)
-class Measurements:
-    """The GPS updates of one schedule/observation set (rows without any observation dropped)."""
-
-    k_ep: npt.NDArray[np.int64]  # epoch index in the track
-    idx: npt.NDArray[np.int64]  # IMU sample of each update
-    shift: FloatArray  # t[idx] - t_fix (s)
-    z: FloatArray  # (m, 5), NaN where unobserved
-    sd_pos: FloatArray | None  # reported horizontal sd (max of north/east) when use_reported_sd
-    sd_psi: FloatArray | None  # reported heading sd (NaN -> 0) when use_reported_sd
-    outages: list[tuple[float, float]]  # configured windows as t_gps_s
-
-    def R(self, cfg: FilterConfig) -> FloatArray:
-        """R_k diagonal (m, 5) as ``solve`` builds it: max(configured, reported sd)^2."""
-        nz = cfg.noise
-        m = self.idx.size
-        R = np.full((m, 5), np.nan)
-        if "position" in cfg.observations:
-            R[:, 0:2] = (np.maximum(nz.r_position_m, np.nan_to_num(self.sd_pos)) ** 2)[..., None] \
-                if self.sd_pos is not None else nz.r_position_m**2
-        if "velocity" in cfg.observations:
-            R[:, 2:4] = nz.r_velocity_m_s**2
-        if "heading" in cfg.observations:
-            sd_psi = self.sd_psi if self.sd_psi is not None else 0.0
-            R[:, 4] = np.maximum(nz.r_heading_rad, sd_psi) ** 2
-        return np.where(np.isfinite(self.z), R, 1.0)
-
-    @property
-    def dof(self) -> FloatArray:
-        return np.sum(np.isfinite(self.z), axis=1).astype(np.float64)
 
 
 def innovation_log_likelihood(innov: FloatArray, S_diag: FloatArray, nis: FloatArray,
@@ -174,30 +138,8 @@ class PreparedRecording:
             return self._meas[key]
         self.measurement_builds += 1
         tr = self.track(cfg.gps_solution)
-        t = self.t
         i0 = self.alignment(cfg.gps_solution).start_idx
-        outages = _outage_windows(self.pre, cfg)
-        usable = np.isfinite(tr.p_ned_m[:, 0]) & (tr.t_gps_s > t[i0]) & (tr.t_gps_s <= t[-1])
-        for a, b in outages:
-            usable &= ~((tr.t_gps_s >= a) & (tr.t_gps_s <= b))
-        sel = select_update_epochs(tr.t_gps_s, usable, cfg.update)
-        k_ep = np.flatnonzero(sel)
-        idx = np.searchsorted(t, tr.t_gps_s[k_ep], side="left").astype(np.int64)
-        shift = t[idx] - tr.t_gps_s[k_ep]
-        z = np.full((k_ep.size, 5), np.nan)
-        if "position" in cfg.observations:
-            z[:, 0:2] = tr.p_ned_m[k_ep, :2]
-        if "velocity" in cfg.observations:
-            z[:, 2:4] = _gps_velocity(tr, cfg.velocity_method)[k_ep]
-        if "heading" in cfg.observations:
-            z[:, 4] = tr.psi_rad[k_ep]
-        keep = np.any(np.isfinite(z), axis=1)
-        sd_pos = sd_psi = None
-        if cfg.use_reported_sd:
-            sd_pos = np.maximum(tr.sd_n_m, tr.sd_e_m)[k_ep][keep]
-            sd_psi = np.nan_to_num(tr.sd_psi_rad[k_ep], nan=0.0)[keep]
-        meas = Measurements(k_ep=k_ep[keep], idx=idx[keep], shift=shift[keep], z=z[keep],
-                            sd_pos=sd_pos, sd_psi=sd_psi, outages=outages)
+        meas = build_measurements(self.t, tr, cfg, i0, outage_windows(float(self.t[0]), cfg))
         self._meas[key] = meas
         return meas
 

@@ -18,14 +18,12 @@ from numpy.typing import NDArray
 from fusion.config import FilterConfig
 from fusion.io.truth import Truth
 from fusion.kalman import run_lkf
+from fusion.measurements import build_measurements, outage_windows
 from fusion.pipeline import (
     Preprocessed,
-    _gps_velocity,
     _initial_state,
-    _outage_windows,
     _reference,
 )
-from fusion.schedule import select_update_epochs
 
 __all__ = ["FilterInputs", "filter_inputs", "lkf_qc", "run_paper_lkf", "score"]
 
@@ -63,41 +61,18 @@ def filter_inputs(pre: Preprocessed, cfg: FilterConfig,
     dt = np.empty(n)
     dt[:-1] = np.diff(t)
     dt[-1] = dt[-2]
-    outages = _outage_windows(pre, cfg) + list(extra_outages_t_gps_s or [])
+    outages = outage_windows(float(t[0]), cfg) + list(extra_outages_t_gps_s or [])
     i0 = align.start_idx
-    usable = np.isfinite(tr.p_ned_m[:, 0]) & (tr.t_gps_s > t[i0]) & (tr.t_gps_s <= t[-1])
-    for a, b in outages:
-        usable &= ~((tr.t_gps_s >= a) & (tr.t_gps_s <= b))
-    k_ep = np.flatnonzero(select_update_epochs(tr.t_gps_s, usable, cfg.update))
-    idx = np.searchsorted(t, tr.t_gps_s[k_ep], side="left").astype(np.int64)
-    shift = t[idx] - tr.t_gps_s[k_ep]
+    meas = build_measurements(t, tr, cfg, i0, outages)
     nz = cfg.noise
-    z = np.full((k_ep.size, 5), np.nan)
-    R = np.full((k_ep.size, 5), np.nan)
-    if "position" in cfg.observations:
-        z[:, 0:2] = tr.p_ned_m[k_ep, :2]
-        if cfg.use_reported_sd:
-            sd = np.nan_to_num(np.maximum(tr.sd_n_m, tr.sd_e_m)[k_ep])
-            R[:, 0:2] = (np.maximum(nz.r_position_m, sd) ** 2)[:, None]
-        else:
-            R[:, 0:2] = nz.r_position_m**2
-    if "velocity" in cfg.observations:
-        z[:, 2:4] = _gps_velocity(tr, cfg.velocity_method)[k_ep]
-        R[:, 2:4] = nz.r_velocity_m_s**2
-    if "heading" in cfg.observations:
-        z[:, 4] = tr.psi_rad[k_ep]
-        sd_psi = np.nan_to_num(tr.sd_psi_rad[k_ep]) if cfg.use_reported_sd else 0.0
-        R[:, 4] = np.maximum(nz.r_heading_rad, sd_psi) ** 2
-    R = np.where(np.isfinite(z), R, 1.0)
-    keep = np.any(np.isfinite(z), axis=1)
     P0 = np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
                               nz.p0_velocity_m_s, nz.p0_heading_rad]),
                     np.nan_to_num(align.sd) if cfg.use_reported_sd else 0.0) ** 2
     return FilterInputs(
         nav0=align.nav0, start=i0, f_b_m_s2=np.ascontiguousarray(pre.imu.f_b_m_s2[:, :2]),
         omega_z_rad_s=np.ascontiguousarray(pre.imu.omega_z_nav_rad_s), dt_s=dt,
-        P0_nav_diag=P0, meas_idx=idx[keep], meas_shift_s=shift[keep], meas_z=z[keep],
-        meas_R_diag=R[keep], t_gps_s=t, outages_t_gps_s=outages)
+        P0_nav_diag=P0, meas_idx=meas.idx, meas_shift_s=meas.shift, meas_z=meas.z,
+        meas_R_diag=meas.R(cfg), t_gps_s=t, outages_t_gps_s=outages)
 
 
 def lkf_qc(cfg: FilterConfig) -> NDArray[np.float64]:
