@@ -50,6 +50,12 @@ from fusion.gps import GpsTrack, single_antenna_track
 from fusion.io import ImuLog, PosSolution, RunMeta, TimeTag, read_imu_csv, read_pos, read_timetag
 from fusion.io.imu_csv import COLUMN_KEYS
 from fusion.pipeline import Preprocessed, Solution, track_series
+from fusion.slopes import (
+    PITCH_COMPENSATIONS,
+    compensate_attitude,
+    compensate_grade,
+    gps_grade_rad,
+)
 from fusion.timebase import t_gps_s_to_gpst_calendar, t_gps_s_to_week_sow
 from fusion.timeoffset import (
     TimeOffsetEstimate,
@@ -66,7 +72,9 @@ __all__ = [
     "DRIVE_0708_MOUNTING_RPY_DEG",
     "ImuLogSpec",
     "TickSync",
+    "PITCH_COMPENSATIONS",
     "calibrate_imu_log",
+    "compensate_attitude",
     "compensate_grade",
     "gps_grade_rad",
     "load_imu_log_recording",
@@ -420,67 +428,6 @@ def lever_arm_to_imu(
     return dataclasses.replace(tr, p_ned_m=p), info
 
 
-# --------------------------------------------------------------------------- slopes
-
-
-PITCH_COMPENSATIONS = ("none", "gps_grade")
-
-
-def gps_grade_rad(t_gps_s: FloatArray, tr: GpsTrack, every_s: float = 4.0,
-                  min_speed_m_s: float = 1.0) -> FloatArray:
-    """Road grade (rad, positive uphill) at the IMU times from the GPS heights.
-
-    Only the epochs ``every_s`` apart are used (every ``every_s / step``-th valid epoch, so a
-    4 s grade carries no more GPS information than 4 s updates): the grade between epochs
-    k-1 and k+1 is ``atan2(-(d_{k+1} - d_{k-1}), |p_{k+1} - p_{k-1}|_horizontal)``, taken where
-    the horizontal speed over that span is above ``min_speed_m_s`` and interpolated linearly to
-    the IMU times (held at the ends). Central, so not causal: it looks ``every_s`` ahead.
-    """
-    ok = np.flatnonzero(np.isfinite(tr.p_ned_m[:, 0]) & np.isfinite(tr.p_ned_m[:, 2]))
-    t = np.asarray(t_gps_s, np.float64)
-    if ok.size < 3:
-        return np.zeros(t.size)
-    step = float(np.median(np.diff(tr.t_gps_s[ok])))
-    k = ok[:: max(1, int(round(every_s / step)))]
-    if k.size < 3:
-        return np.zeros(t.size)
-    p = tr.p_ned_m[k]
-    d = p[2:] - p[:-2]
-    dist = np.hypot(d[:, 0], d[:, 1])
-    span = tr.t_gps_s[k][2:] - tr.t_gps_s[k][:-2]
-    moving = dist / span > min_speed_m_s
-    if not np.any(moving):
-        return np.zeros(t.size)
-    grade = np.arctan2(-d[moving, 2], dist[moving])
-    return np.interp(t, tr.t_gps_s[k][1:-1][moving], grade)
-
-
-def compensate_grade(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
-                     every_s: float = 4.0) -> tuple[CalibratedImu, dict[str, Any]]:
-    """Remove the gravity the road grade puts on the x accelerometer: ``f_x -= g sin(grade)``.
-
-    The 2-D mechanisation (eq. 3) takes f_x as the horizontal acceleration; on a grade theta
-    the forward accelerometer also senses g sin(theta) (0.17 m/s^2 per degree). The grade
-    comes from the GPS heights (``gps_grade_rad``); the car's own pitch on its suspension
-    (braking, 0.5-1 deg) and the cross slope on f_y are not removed. The rest-phase levelling
-    stays as it was (the parking spot's tilt is in the bias removed at rest).
-    """
-    grade = gps_grade_rad(t_gps_s, tr, every_s)
-    f = imu.f_b_m_s2.copy()
-    f[:, 0] -= G_M_S2 * np.sin(grade)
-    rep = dict(imu.report)
-    info: dict[str, Any] = {
-        "method": "gps_grade", "grade_every_s": float(every_s),
-        "grade_rms_deg": float(np.degrees(np.sqrt(np.mean(grade**2)))),
-        "grade_max_deg": float(np.degrees(np.max(np.abs(grade)))),
-        "removed_rms_m_s2": float(G_M_S2 * np.sqrt(np.mean(np.sin(grade) ** 2))),
-        "note": "f_x -= g sin(grade), grade from the GPS heights of epochs every grade_every_s "
-                "(central differences: looks grade_every_s ahead)",
-    }
-    rep["pitch_compensation"] = info
-    return dataclasses.replace(imu, f_b_m_s2=f, f_b_g=f / G_M_S2, report=rep), info
-
-
 # --------------------------------------------------------------------------- upload spec
 
 
@@ -488,7 +435,7 @@ _SPEC_KEYS = {
     "columns", "acc_unit", "gyro_unit", "delimiter", "has_header", "mounting_rpy_deg",
     "time_source", "time_offset_s", "logger_delay_s", "residual_offset", "offset_course_from",
     "tag_line_ends", "base_llh", "lever_arm_imu_m", "lever_arm_antenna_m", "gps_velocity",
-    "pitch_compensation", "grade_every_s",
+    "pitch_compensation", "grade_every_s", "attitude_tau_s",
 }
 
 
@@ -505,7 +452,9 @@ class ImuLogSpec:
     residual_offset "estimate" (from the yaw rate) | a number of seconds (added) | 0
     offset_course_from "positions" | "velocity": the GPS course the estimate is taken against
     pitch_compensation "none" | "gps_grade" (f_x -= g sin(grade), grade from the GPS heights
-                   of epochs grade_every_s apart)
+                   of epochs grade_every_s apart) | "attitude" (roll and pitch from the three
+                   gyros held to that grade with time constant attitude_tau_s; the specific
+                   force is levelled: fusion.slopes)
     """
 
     columns: dict[str, int]
@@ -524,8 +473,9 @@ class ImuLogSpec:
     lever_arm_imu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     lever_arm_antenna_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gps_velocity: str = "solution"
-    pitch_compensation: str = "none"
+    pitch_compensation: str = "attitude"
     grade_every_s: float = 4.0
+    attitude_tau_s: float = 10.0
 
     @staticmethod
     def _num(key: str, v: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -634,6 +584,8 @@ class ImuLogSpec:
                                                    PITCH_COMPENSATIONS)
         if "grade_every_s" in doc:
             kw["grade_every_s"] = cls._num("grade_every_s", doc["grade_every_s"], 0.01, 60.0)
+        if "attitude_tau_s" in doc:
+            kw["attitude_tau_s"] = cls._num("attitude_tau_s", doc["attitude_tau_s"], 0.5, 600.0)
         return cls(**kw)
 
     def to_dict(self) -> dict[str, Any]:
@@ -660,7 +612,8 @@ def load_imu_log_spec(spec: ImuLogSpec, imu_csv: Path | str, pos: Path | str,
         offset_course_from=spec.offset_course_from, tag_line_ends=spec.tag_line_ends,
         base_llh=spec.base_llh, lever_arm_imu_m=spec.lever_arm_imu_m,
         lever_arm_antenna_m=spec.lever_arm_antenna_m, gps_velocity=spec.gps_velocity,
-        pitch_compensation=spec.pitch_compensation, grade_every_s=spec.grade_every_s, **kw)
+        pitch_compensation=spec.pitch_compensation, grade_every_s=spec.grade_every_s,
+        attitude_tau_s=spec.attitude_tau_s, **kw)
 
 
 # --------------------------------------------------------------------------- loader
@@ -708,8 +661,9 @@ def load_imu_log_recording(
     lever_arm_imu_m: Sequence[float] = (0.0, 0.0, 0.0),
     lever_arm_antenna_m: Sequence[float] = (0.0, 0.0, 0.0),
     gps_velocity: str = "solution",
-    pitch_compensation: str = "none",
+    pitch_compensation: str = "attitude",
     grade_every_s: float = 4.0,
+    attitude_tau_s: float = 10.0,
     delimiter: str | None = None,
     has_header: bool = False,
     display_names: Mapping[str, str] | None = None,
@@ -726,7 +680,8 @@ def load_imu_log_recording(
     solution's velocity columns (their course lags the positions on drive_0708); with lever
     arms given the positions are moved from the antenna to the IMU.
     Slopes: ``pitch_compensation='gps_grade'`` removes g sin(grade) from f_x
-    (``compensate_grade``).
+    (``compensate_grade``); ``'attitude'`` levels the specific force with roll and pitch from
+    the gyros, held to that grade (``compensate_attitude``, time constant ``attitude_tau_s``).
     ``preloaded``: {"imu": ImuLog, "imu_bytes": bytes, "pos": PosSolution, "tag": TimeTag}
     already read (``fusion.imulog_bundle``); the paths then only name the files.
     """
@@ -836,8 +791,11 @@ def load_imu_log_recording(
         sol, v_n_m_s=None, v_e_m_s=None, v_u_m_s=None)
     tr = single_antenna_track(sol_for_track, base)
     tr, lever = lever_arm_to_imu(tr, lever_arm_imu_m, lever_arm_antenna_m)
+    attitude = None
     if pitch_compensation == "gps_grade":
         imu, _ = compensate_grade(imu, t_gps_s, tr, grade_every_s)
+    elif pitch_compensation == "attitude":
+        imu, _, attitude = compensate_attitude(imu, t_gps_s, tr, grade_every_s, attitude_tau_s)
     tracks = {"carrier_phase": tr}
     gps_rep = {"carrier_phase": tr.to_dict()}
     gps_rep["carrier_phase"].update({
@@ -898,6 +856,9 @@ def load_imu_log_recording(
         imu_series[f"f_{ax}_m_s2"] = imu.f_b_m_s2[:, i]
         imu_series[f"omega_{ax}_deg_s"] = imu.omega_b_deg_s[:, i]
     imu_series["temperature_degC"] = imu.temperature_degC
+    if attitude is not None:
+        imu_series["roll_deg"] = np.degrees(attitude.roll_rad)
+        imu_series["pitch_deg"] = np.degrees(attitude.pitch_rad)
     series: dict[str, dict[str, FloatArray]] = {"imu": imu_series,
                                                 "gps_carrier_phase": track_series(tr)}
     return Preprocessed(run=run, sync=sync,

@@ -48,7 +48,7 @@ MODELS: dict[str, dict[str, Any]] = {
 }
 
 
-def load_drive(drive: Path, *, pitch_compensation: str = "gps_grade",
+def load_drive(drive: Path, *, pitch_compensation: str = "attitude",
                residual_offset_s: float | None = None,
                logger_delay_s: float = 0.125) -> Preprocessed:
     kw = dict(LOADER_DRIVE_0708, logger_delay_s=logger_delay_s)
@@ -78,9 +78,11 @@ def main(argv: list[str]) -> int:
     if not (drive / "imu_1934.csv").is_file():
         print(f"drive_0708 not found in {drive}", file=sys.stderr)
         return 2
+    main_variant = "attitude levelled, offset estimated"
     variants = {
-        "grade compensated, offset estimated": load_drive(drive),
-        "no grade compensation": load_drive(drive, pitch_compensation="none"),
+        main_variant: load_drive(drive),
+        "grade only (gps_grade)": load_drive(drive, pitch_compensation="gps_grade"),
+        "no slope compensation": load_drive(drive, pitch_compensation="none"),
         "residual offset ignored (0)": load_drive(drive, residual_offset_s=0.0),
         "no time offset at all (no delay, no residual)": load_drive(
             drive, residual_offset_s=0.0, logger_delay_s=0.0),
@@ -91,7 +93,7 @@ def main(argv: list[str]) -> int:
     for vname, pre in variants.items():
         for model in MODELS:
             for case in CASES:
-                if vname != "grade compensated, offset estimated" and not case.startswith("a"):
+                if vname != main_variant and not case.startswith("a"):
                     continue
                 r = score_case(pre, model, case)
                 rows.append({"variant": vname, "model": model, "case": case, **r})

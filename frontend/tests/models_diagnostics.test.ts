@@ -18,7 +18,10 @@ import { buildConfig, merge, PRESETS, unitOf, valueText, type ConfigFormValues }
 import {
   chi2Bounds95, forwardVsSmoothed, fractionOutside, metricAt, outageRows, readDiagnostics, sigmaHonestyRows,
 } from '../src/lib/diagnostics';
-import { buildImulogJson, guessImulogFiles, IMULOG_FORM_DEFAULTS, looksLikeImuLog, parseResidualOffset, type ImulogForm } from '../src/lib/imulog';
+import {
+  asPitchCompensation, buildImulogJson, guessImulogFiles, IMULOG_FORM_DEFAULTS, looksLikeImuLog, parseResidualOffset,
+  PITCH_COMPENSATIONS, type ImulogForm,
+} from '../src/lib/imulog';
 import { metricsMatrix } from '../src/lib/metrics_table';
 import { specToCsv } from '../src/plots/csv';
 import { biasSpec, forwardMinusSmoothedSpec, nisSpec, whitenessSpec } from '../src/plots/diagnostics';
@@ -238,11 +241,21 @@ describe('imulog.json', () => {
     const f: ImulogForm = {
       ...IMULOG_FORM_DEFAULTS, imu_file: 'imu_1934.csv', pos_file: 'gnss_1934_sf.pos', tag_file: 'imu_1934.csv.tag',
       mounting_rpy_deg: [[180, 0, 180], [0, -6.79, 5.35]], logger_delay_s: 0.125, residual_offset: parseResidualOffset('estimate'),
-      lever_arm_imu_m: [0, 0, -0.65], lever_arm_antenna_m: [0, -0.05, -0.65], pitch_compensation: 'gps_grade',
+      lever_arm_imu_m: [0, 0, -0.65], lever_arm_antenna_m: [0, -0.05, -0.65],
     };
+    expect(f.pitch_compensation).toBe('attitude'); // the recommended default
     const { doc, problems } = buildImulogJson(f, NAMES);
     expect(problems).toEqual([]);
     expect(doc).toEqual(example);
+  });
+
+  it('slope compensation: the form offers the three loader modes, unknown values fall back', () => {
+    expect(PITCH_COMPENSATIONS.map(([k]) => k)).toEqual(['attitude', 'gps_grade', 'none']);
+    expect(asPitchCompensation('gps_grade')).toBe('gps_grade');
+    expect(asPitchCompensation('none')).toBe('none');
+    expect(asPitchCompensation('imu')).toBe('attitude');
+    const f: ImulogForm = { ...IMULOG_FORM_DEFAULTS, imu_file: 'imu_1934.csv', pos_file: 'gnss_1934_sf.pos', tag_file: 'imu_1934.csv.tag', pitch_compensation: 'none' };
+    expect(buildImulogJson(f, NAMES).doc.pitch_compensation).toBe('none');
   });
 
   it('offset time base, bad columns and rotations name their key', () => {

@@ -281,7 +281,7 @@ def test_imu_log_form_builds_imulog_json(page, real_drive_dir: Path) -> None:  #
     page.fill("#imulog-lever-imu-2", "-0.65")
     page.fill("#imulog-lever-ant-1", "-0.05")
     page.fill("#imulog-lever-ant-2", "-0.65")
-    page.select_option("#imulog-pitch", "gps_grade")
+    page.select_option("#imulog-pitch", "attitude")
     page.fill("#rec-name", "drive 0708 (e2e)")
     page.click("#upload-submit")
     page.wait_for_url(re.compile(r".*#/recordings/[0-9a-f]+$"), timeout=120_000)

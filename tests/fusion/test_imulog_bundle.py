@@ -27,7 +27,7 @@ DRIVE_DOC: dict[str, Any] = {
     "residual_offset": "estimate",
     "lever_arm_imu_m": [0, 0, -0.65],
     "lever_arm_antenna_m": [0, -0.05, -0.65],
-    "pitch_compensation": "gps_grade",
+    "pitch_compensation": "attitude",
 }
 
 
@@ -53,7 +53,7 @@ def test_drive_bundle_matches_the_loader(real_drive_dir: Path, tmp_path: Path) -
         columns=DRIVE_DOC["columns"], mounting_rpy_deg=DRIVE_0708_MOUNTING_RPY_DEG,
         tag=real_drive_dir / "imu_1934.csv.tag", logger_delay_s=0.125,
         lever_arm_imu_m=(0, 0, -0.65), lever_arm_antenna_m=(0, -0.05, -0.65),
-        pitch_compensation="gps_grade")
+        pitch_compensation="attitude")
     np.testing.assert_array_equal(pre.t_gps_s, direct.t_gps_s)
     np.testing.assert_array_equal(pre.imu.f_b_m_s2, direct.imu.f_b_m_s2)
 

@@ -1,10 +1,11 @@
 """Bars of the real-data issue on drive_0708 (skipped when /work/shared is absent).
 
 Scored at every 4 Hz Q=1 RTK epoch not used for an update while driving (speed > 1 m/s),
-``fusion.imulog.score_withheld``. Measured (scripts/eval_real_drive.py, docs/real-data.md):
-augmented, positions every 4 s: smoothed 0.045 m RMS, forward 0.67 m RMS; with the residual
-IMU time offset ignored: smoothed 0.144 m; without the grade compensation: forward 1.13 m.
-The asserted bars carry a margin of about 10 % over the measured figures.
+``fusion.imulog.score_withheld``. Measured (scripts/eval_real_drive.py, docs/real-data.md),
+augmented filter, positions every 4 s, specific force levelled by the gyro attitude (the
+default ``pitch_compensation='attitude'``): smoothed 0.029 m RMS, forward 0.31 m RMS; with the
+residual IMU time offset ignored: smoothed 0.139 m; with the GPS grade only: forward 0.67 m;
+with no slope compensation: forward 1.13 m. The paper's LKF: forward 1.55 m.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ def _load(d: Path, **kw: Any) -> Preprocessed:
 
 @pytest.fixture(scope="module")
 def drive(real_drive_dir: Path) -> Preprocessed:
-    return _load(real_drive_dir, pitch_compensation="gps_grade")
+    return _load(real_drive_dir)  # the default: pitch_compensation="attitude"
 
 
 def _score_4s(pre: Preprocessed, model: str = "augmented") -> dict[str, float]:
@@ -51,28 +52,35 @@ def _score_4s(pre: Preprocessed, model: str = "augmented") -> dict[str, float]:
     return {"forward": fwd["rms_m"], "smoothed": sm["rms_m"]}
 
 
-def test_grade_compensation_reports_the_hill(drive: Preprocessed) -> None:
+def test_attitude_reports_the_hill_and_the_ramp(drive: Preprocessed) -> None:
     pc = drive.report["calibration"]["pitch_compensation"]
-    # the RTK heights: about 2 deg RMS of grade, up to about 5 deg
+    assert pc["method"] == "attitude"
+    # the RTK heights: about 2 deg RMS of grade; the gyro pitch sees the garage ramp (9 deg)
     assert 1.0 < pc["grade_rms_deg"] < 3.0
-    assert 3.0 < pc["grade_max_deg"] < 8.0
+    assert 6.0 < pc["pitch_max_deg"] < 15.0
+    assert pc["pitch_minus_grade_rms_deg"] < 1.5  # body pitch follows the road
+    imu = drive.series["imu"]
+    assert {"roll_deg", "pitch_deg"} <= set(imu)
 
 
-def test_augmented_4s_smoothed_bar(drive: Preprocessed) -> None:
+def test_augmented_4s_bars(drive: Preprocessed) -> None:
     r = _score_4s(drive)
-    assert r["smoothed"] <= 0.05  # the issue's bar (measured 0.045 m)
-    assert r["forward"] <= 0.75  # bar 0.5 m not reached (measured 0.67 m): see docs
+    assert r["smoothed"] <= 0.05  # the issue's bar (measured 0.029 m)
+    assert r["forward"] <= 0.5  # the issue's bar (measured 0.31 m)
     lkf = _score_4s(drive, "paper_lkf")
-    assert r["forward"] < 0.3 * lkf["forward"]  # the paper's LKF: 3.0 m forward
+    assert r["forward"] < 0.3 * lkf["forward"]  # the paper's LKF: 1.55 m forward
 
 
 def test_time_offset_matters(real_drive_dir: Path, drive: Preprocessed) -> None:
-    ignored = _load(real_drive_dir, pitch_compensation="gps_grade", residual_offset_s=0.0)
+    ignored = _load(real_drive_dir, residual_offset_s=0.0)
     r_est = _score_4s(drive)
     r_ign = _score_4s(ignored)
-    assert r_ign["smoothed"] > 2.5 * r_est["smoothed"]  # measured 0.144 vs 0.045 m
+    assert r_ign["smoothed"] > 3.0 * r_est["smoothed"]  # measured 0.139 vs 0.029 m
 
 
-def test_grade_compensation_matters_forward(real_drive_dir: Path, drive: Preprocessed) -> None:
-    plain = _load(real_drive_dir)
-    assert _score_4s(drive)["forward"] < 0.7 * _score_4s(plain)["forward"]  # 0.67 vs 1.13 m
+def test_slope_compensation_matters_forward(real_drive_dir: Path, drive: Preprocessed) -> None:
+    grade = _score_4s(_load(real_drive_dir, pitch_compensation="gps_grade"))["forward"]
+    plain = _score_4s(_load(real_drive_dir, pitch_compensation="none"))["forward"]
+    levelled = _score_4s(drive)["forward"]
+    assert grade < 0.7 * plain  # measured 0.67 vs 1.13 m
+    assert levelled < 0.6 * grade  # measured 0.31 vs 0.67 m

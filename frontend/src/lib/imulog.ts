@@ -26,7 +26,22 @@ export interface ImulogForm {
   residual_offset: 'estimate' | number;
   lever_arm_imu_m: Triple;
   lever_arm_antenna_m: Triple;
-  pitch_compensation: 'none' | 'gps_grade';
+  /** How gravity on slopes is kept out of the horizontal specific force (fusion.slopes). */
+  pitch_compensation: PitchCompensation;
+}
+
+export type PitchCompensation = 'attitude' | 'gps_grade' | 'none';
+
+/** The choices of the upload form, the recommended one first. */
+export const PITCH_COMPENSATIONS: readonly (readonly [PitchCompensation, string])[] = [
+  ['attitude', 'roll and pitch from the gyros, held to the road grade'],
+  ['gps_grade', 'road grade from the RTK heights only'],
+  ['none', 'none (level driving)'],
+];
+
+export function asPitchCompensation(v: string): PitchCompensation {
+  const hit = PITCH_COMPENSATIONS.find(([k]) => k === v);
+  return hit ? hit[0] : 'attitude';
 }
 
 export const IMULOG_FORM_DEFAULTS: ImulogForm = {
@@ -43,7 +58,7 @@ export const IMULOG_FORM_DEFAULTS: ImulogForm = {
   residual_offset: 'estimate',
   lever_arm_imu_m: [0, 0, 0],
   lever_arm_antenna_m: [0, 0, 0],
-  pitch_compensation: 'none',
+  pitch_compensation: 'attitude',
 };
 
 const lower = (s: string) => s.toLowerCase();

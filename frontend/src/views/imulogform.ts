@@ -1,6 +1,7 @@
 /** The "IMU log" form of the upload page: describes a timestamped IMU CSV + RTKLIB .pos (imulog.json). */
 import {
-  guessImulogFiles, IMULOG_COLUMNS, IMULOG_FORM_DEFAULTS, parseResidualOffset,
+  asPitchCompensation, guessImulogFiles, IMULOG_COLUMNS, IMULOG_FORM_DEFAULTS, parseResidualOffset,
+  PITCH_COMPENSATIONS,
   type ImulogForm, type Triple,
 } from '../lib/imulog';
 import { clear, h } from '../ui/dom';
@@ -35,7 +36,7 @@ export function imulogFieldset(): ImulogFieldset {
     h('input', { id: `imulog-col-${k}`, type: 'number', step: '1', min: '0', value: String(d.columns[k]) })));
   const accSel = h('select', { id: 'imulog-acc-unit' }, [['g', 'g'], ['m_s2', 'm/s²']].map(([v, l]) => h('option', { value: v, selected: v === d.acc_unit }, l)));
   const gyroSel = h('select', { id: 'imulog-gyro-unit' }, [['deg_s', 'deg/s'], ['rad_s', 'rad/s']].map(([v, l]) => h('option', { value: v, selected: v === d.gyro_unit }, l)));
-  const pitchSel = h('select', { id: 'imulog-pitch' }, [['none', 'none'], ['gps_grade', 'road grade from the RTK heights']].map(([v, l]) => h('option', { value: v, selected: v === d.pitch_compensation }, l)));
+  const pitchSel = h('select', { id: 'imulog-pitch' }, PITCH_COMPENSATIONS.map(([v, l]) => h('option', { value: v, selected: v === d.pitch_compensation }, l)));
   const rotHost = h('div', { id: 'imulog-rotations' });
   let rotSeq = 0;
   const addRot = (v: Triple) => {
@@ -107,7 +108,7 @@ export function imulogFieldset(): ImulogFieldset {
     residual_offset: parseResidualOffset(residIn.value),
     lever_arm_imu_m: tri('imulog-lever-imu'),
     lever_arm_antenna_m: tri('imulog-lever-ant'),
-    pitch_compensation: pitchSel.value === 'gps_grade' ? 'gps_grade' : 'none',
+    pitch_compensation: asPitchCompensation(pitchSel.value),
   });
   return { el, setFiles, read };
 }

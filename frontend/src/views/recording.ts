@@ -214,5 +214,9 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
     await addPlot(imuHost, 'imu', volts, (c) => channelsSpec(c, volts, 'raw sensor outputs', 'u (V)', 'V', 'imu_volts', t0, theme()));
     await addPlot(imuHost, 'imu', acc2, (c) => channelsSpec(c, acc2, 'specific force (calibrated)', 'f (m/s²)', 'm/s²', 'imu_specific_force', t0, theme()));
     await addPlot(imuHost, 'imu', rates, (c) => channelsSpec(c, rates, 'angular rate (calibrated)', 'ω (deg/s)', 'deg/s', 'imu_rates', t0, theme()));
+    const attitude = cols.filter((c) => c === 'roll_deg' || c === 'pitch_deg');
+    if (attitude.length) {
+      await addPlot(imuHost, 'imu', attitude, (c) => channelsSpec(c, attitude, 'roll and pitch (gyros, held to the road grade): the specific force is levelled with them', 'angle (deg)', 'deg', 'imu_attitude', t0, theme()));
+    }
   } catch (e) { showError(imuHost, e); }
 }

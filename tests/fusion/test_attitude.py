@@ -1,0 +1,150 @@
+"""fusion.attitude on analytic motions: tilt at rest, a ramp, a sloped spiral, a gyro bias.
+
+The body specific force of a motion with roll phi, pitch theta (z-y-x Euler angles, heading
+frame) and heading-frame acceleration a_h is ``f_b = R_x(phi)^T R_y(theta)^T (a_h - g)``; the
+body rates follow from the Euler rates by the inverse kinematics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fusion.attitude import estimate_roll_pitch, level_specific_force
+
+G = 9.80665
+RATE_HZ = 100.0
+
+
+def _rx(a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1),
+                     np.stack([z, s, c], -1)], -2)
+
+
+def _ry(a: np.ndarray) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1),
+                     np.stack([-s, z, c], -1)], -2)
+
+
+def _motion(t: np.ndarray, phi: np.ndarray, th: np.ndarray, psi_dot: np.ndarray,
+            a_h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(f_b (n,3), omega_b (n,3)) for roll/pitch series, a yaw rate and a_h (n,3)."""
+    dphi = np.gradient(phi, t)
+    dth = np.gradient(th, t)
+    w = np.column_stack([
+        dphi - psi_dot * np.sin(th),
+        dth * np.cos(phi) + psi_dot * np.sin(phi) * np.cos(th),
+        -dth * np.sin(phi) + psi_dot * np.cos(phi) * np.cos(th),
+    ])
+    sf_h = a_h - np.array([0.0, 0.0, G])  # specific force in the heading frame (NED-like)
+    r = np.einsum("nij,njk->nik", _ry(th), _rx(phi))  # body -> heading frame
+    f_b = np.einsum("nji,nj->ni", r, sf_h)
+    return f_b, w
+
+
+def _t(duration_s: float) -> np.ndarray:
+    return np.arange(0.0, duration_s, 1.0 / RATE_HZ)
+
+
+def test_tilt_at_rest_levels_to_zero() -> None:
+    t = _t(10.0)
+    n = t.size
+    phi, th = np.full(n, np.radians(3.0)), np.full(n, np.radians(-5.0))
+    f_b, w = _motion(t, phi, th, np.zeros(n), np.zeros((n, 3)))
+    att = estimate_roll_pitch(f_b, w, t, 0, f_b[0], np.zeros(n), np.zeros(n))
+    assert np.allclose(att.roll_rad, phi, atol=1e-9)
+    assert np.allclose(att.pitch_rad, th, atol=1e-9)
+    assert np.abs(level_specific_force(f_b, att)).max() < 1e-9
+
+
+def test_ramp_entry_is_followed_by_the_gyro() -> None:
+    """A 9-deg ramp entered within 2 s while accelerating: the levelled f_x is the acceleration.
+
+    The grade reference is deliberately slow (the mean over 8 s, as GPS heights 4 s apart give
+    it): the gyro carries the entry, the reference only the slow part.
+    """
+    t = _t(30.0)
+    n = t.size
+    th = np.radians(-9.0) * np.clip((t - 10.0) / 2.0, 0.0, 1.0) ** 2 * (
+        3 - 2 * np.clip((t - 10.0) / 2.0, 0.0, 1.0))
+    a_x = 0.5 * np.sin(2 * np.pi * t / 15.0)
+    a_h = np.column_stack([a_x, np.zeros(n), np.zeros(n)])
+    f_b, w = _motion(t, np.zeros(n), th, np.zeros(n), a_h)
+    kernel = np.ones(800) / 800
+    slow_grade = np.convolve(np.pad(th, 400, mode="edge"), kernel, "same")[400:-400]
+    att = estimate_roll_pitch(f_b, w, t, 0, f_b[0], slow_grade, np.full(n, 5.0), tau_s=10.0)
+    f_h = level_specific_force(f_b, att)
+    err = f_h[:, 0] - a_x
+    naive = (f_b[:, 0] - f_b[0, 0]) - a_x  # rest-levelled f_x, no attitude
+    assert np.abs(naive).max() > 1.4  # g sin(9 deg)
+    assert np.sqrt(np.mean(err**2)) < 0.05
+    assert np.abs(err).max() < 0.15
+    assert np.abs(f_h[:, 1]).max() < 0.02
+
+
+def test_sloped_spiral_needs_the_full_kinematics() -> None:
+    """Turning at 25 deg/s down a 6-deg spiral ramp banked 3 deg: attitude stays put.
+
+    The yaw rate shows up on the body y gyro (psi_dot sin(phi) cos(theta)): integrating the y
+    gyro alone as pitch would drift 1.3 deg/s here.
+    """
+    t = _t(20.0)
+    n = t.size
+    phi, th = np.full(n, np.radians(3.0)), np.full(n, np.radians(-6.0))
+    psi_dot = np.full(n, np.radians(25.0))
+    v = 4.0
+    a_h = np.column_stack([np.zeros(n), v * psi_dot, np.zeros(n)])  # centripetal, to the right
+    f_b, w = _motion(t, phi, th, psi_dot, a_h)
+    # no reference at all (speed unknown): the kinematics alone. The initial tilt comes from
+    # the rest specific force; give the true attitude's to test the propagation itself
+    fr = np.array([G * np.sin(th[0]), -G * np.sin(phi[0]) * np.cos(th[0]),
+                   -G * np.cos(phi[0]) * np.cos(th[0])])
+    att = estimate_roll_pitch(f_b, w, t, 0, fr, np.zeros(n), np.full(n, np.nan))
+    assert np.degrees(np.abs(att.pitch_rad - th).max()) < 0.05
+    assert np.degrees(np.abs(att.roll_rad - phi).max()) < 0.05
+    naive_drift_deg = np.degrees(np.cumsum(w[:, 1]) / RATE_HZ)[-1]
+    assert naive_drift_deg > 20.0
+    f_h = level_specific_force(f_b, att)
+    assert np.abs(f_h - a_h[:, :2]).max() < 0.02
+
+
+@pytest.mark.parametrize("tau_s", [5.0, 10.0, 30.0])
+def test_gyro_bias_is_held_by_the_references(tau_s: float) -> None:
+    """A y gyro bias of 0.05 deg/s: held to about bias * tau by the grade; free, it drifts."""
+    t = _t(200.0)
+    n = t.size
+    th = np.radians(2.0) * np.sin(2 * np.pi * t / 60.0)
+    f_b, w = _motion(t, np.zeros(n), th, np.zeros(n), np.zeros((n, 3)))
+    bias = np.radians(0.05)
+    w_biased = w + np.array([0.0, bias, 0.0])
+    held = estimate_roll_pitch(f_b, w_biased, t, 0, f_b[0], th, np.full(n, 8.0), tau_s=tau_s)
+    free = estimate_roll_pitch(f_b, w_biased, t, 0, f_b[0], th, np.full(n, np.nan))
+    late = t > 4 * tau_s
+    err_held = np.degrees(np.abs(held.pitch_rad - th)[late]).max()
+    assert err_held < 1.2 * 0.05 * tau_s
+    assert np.degrees(abs(free.pitch_rad[-1] - th[-1])) > 8.0  # 0.05 deg/s * 200 s
+
+
+def test_standing_still_uses_the_accelerometer() -> None:
+    """Standing (speed 0) on a new tilt the gyro never saw: pulled to the accelerometer's."""
+    t = _t(60.0)
+    n = t.size
+    phi, th = np.full(n, np.radians(2.0)), np.full(n, np.radians(-4.0))
+    f_b, w = _motion(t, phi, th, np.zeros(n), np.zeros((n, 3)))
+    att = estimate_roll_pitch(f_b, w, t, 0, np.array([0.0, 0.0, -G]), np.zeros(n),
+                              np.zeros(n), tau_s=5.0)
+    assert np.degrees(abs(att.pitch_rad[-1] - th[-1])) < 0.01
+    assert np.degrees(abs(att.roll_rad[-1] - phi[-1])) < 0.01
+
+
+def test_start_index_holds_the_initial_attitude_before_it() -> None:
+    t = _t(5.0)
+    n = t.size
+    f_b, w = _motion(t, np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 3)))
+    att = estimate_roll_pitch(f_b, w, t, 200, f_b[0], np.zeros(n), np.zeros(n))
+    assert att.start_idx == 200
+    assert np.all(np.isfinite(att.roll_rad)) and np.all(att.pitch_rad[:200] == att.pitch_rad[0])
