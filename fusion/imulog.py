@@ -323,10 +323,11 @@ def _line_end_adjustment(log: ImuLog, raw: bytes, tag: TimeTag, mode: str) -> tu
 
 def calibrate_imu_log(
     f_b_m_s2: FloatArray, omega_b_rad_s: FloatArray, t_gps_s: FloatArray, lat_deg: float,
-    *, min_rest_s: float = 30.0,
+    *, min_rest_s: float = 10.0,
 ) -> CalibratedImu:
     """Rest phase, turn-on biases and levelling of a body-frame IMU, like fusion.calibration.
 
+    The rest phase must last ``min_rest_s`` (10 s; a note says when it is under 30 s).
     Gyros: the rest mean holds bias + earth rate on the axis; the earth rate on a level body
     is (Omega cos lat, 0, -Omega sin lat) with the heading taken as north (it is unknown at rest
     with one antenna; the horizontal part is <= 0.004 deg/s). ``omega_z_nav`` = gyro z minus its
@@ -377,6 +378,11 @@ def calibrate_imu_log(
             "no temperature channel: temperature_degC is NaN",
         ],
     }
+    if duration_s < 30.0:
+        report["notes"].append(  # type: ignore[attr-defined]
+            f"short rest phase ({duration_s:.0f} s, at least {min_rest_s:.0f} s needed): the "
+            "turn-on biases are less certain than after the paper's two minutes; the "
+            "augmented model's bias states take up the rest")
     return CalibratedImu(
         f_b_g=f_g, f_b_m_s2=f_g * G_M_S2, omega_b_deg_s=omega,
         omega_z_nav_rad_s=omega_z_nav_rad_s, temperature_degC=np.full(t.size, np.nan),
@@ -427,6 +433,16 @@ def lever_arm_to_imu(
     info["n_epochs_without_heading"] = int(np.count_nonzero(~good))
     return dataclasses.replace(tr, p_ned_m=p), info
 
+
+_SLOPE_NOTES = {
+    "attitude": "here the specific force is levelled with roll and pitch from the gyros, held "
+                "to the GPS grade (fusion.slopes.compensate_attitude); what remains is the "
+                "attitude error (about gyro bias x attitude_tau_s) and the accelerometer biases",
+    "gps_grade": "here only g sin(grade) is removed from f_x, with the grade from the GPS "
+                 "heights: a ramp entered within a few seconds, the suspension pitch and the "
+                 "cross slope remain",
+    "none": "here nothing is compensated (pitch_compensation 'none')",
+}
 
 # --------------------------------------------------------------------------- upload spec
 
@@ -844,7 +860,9 @@ def load_imu_log_recording(
         "gps": gps_rep,
         "notes": [
             "the 2-D model (eq. 3) assumes level driving: on slopes the pitch leaks gravity "
-            "(g sin(pitch), 0.17 m/s^2 per degree) into the x accelerometer and the roll into y",
+            "(g sin(pitch), 0.17 m/s^2 per degree) into the x accelerometer and the roll into y; "
+            + _SLOPE_NOTES[pitch_compensation],
+            "the vertical motion is not modelled: positions and velocities are horizontal",
             "heading from one antenna is the course over ground: unknown at rest, and off by "
             "the side slip in turns",
             "the RTK solution is both the aiding and the reference: score only at withheld "

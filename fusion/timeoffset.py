@@ -124,9 +124,18 @@ class TimeOffsetEstimate:
     source: str
     bootstrap_offsets_s: FloatArray = field(default_factory=lambda: np.zeros(0))
 
+    @property
+    def sigma_quoted_s(self) -> float:
+        """The larger of the two figures: the bootstrap is too small with few turns (three
+        turns give three blocks that carry the peak), the curvature figure with correlated
+        residuals that the AR(1) inflation underrates."""
+        vals = [v for v in (self.sigma_s, self.sigma_curvature_s) if np.isfinite(v)]
+        return float(max(vals)) if vals else float("nan")
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "offset_s": self.offset_s,
+            "sigma_quoted_s": self.sigma_quoted_s,
             "sigma_s": self.sigma_s,
             "sigma_curvature_s": self.sigma_curvature_s,
             "peak_correlation": self.peak_correlation,
