@@ -48,6 +48,7 @@ from fusion.kalman import LkfResult, run_lkf
 from fusion.measurements import build_measurements, outage_windows
 from fusion.metrics import error_metrics, nis_diagnostics, sigma_honesty, whiteness, wrap_pi
 from fusion.models import run_augmented
+from fusion.models.rest_floors import apply_rest_floors, rest_noise_floors
 from fusion.smoother import rts_smooth
 from fusion.strapdown import integrate
 from fusion.timebase import t_gps_s_to_week_sow
@@ -404,6 +405,24 @@ def _interval_means(f_b: FloatArray, omega: FloatArray) -> tuple[FloatArray, Flo
     return f2, w2
 
 
+def effective_config(pre: Preprocessed, cfg: FilterConfig
+                     ) -> tuple[FilterConfig, dict[str, Any]]:
+    """The configuration the filter runs with: the augmented settings raised to the floors
+    from the recording's rest phase (``fusion.models.rest_floors``) unless turned off.
+
+    Returns it and {"floors", "basis", "raised"} ({} when nothing applies).
+    """
+    if cfg.model != "augmented" or not cfg.augmented.noise_floor_from_rest:
+        return cfg, {}
+    pc = pre.imu.report.get("pitch_compensation")
+    tau = (float(pc["tau_s"]) if isinstance(pc, dict) and pc.get("method") == "attitude"
+           else None)
+    fl = rest_noise_floors(pre.imu.f_b_m_s2, np.radians(pre.imu.omega_b_deg_s), pre.t_gps_s,
+                           pre.imu.rest.start_idx, pre.imu.rest.end_idx, tau)
+    st, raised = apply_rest_floors(cfg.augmented, fl["floors"])
+    return dataclasses.replace(cfg, augmented=st), {**fl, "raised": raised}
+
+
 def _run_filter(cfg: FilterConfig, nav0: FloatArray, i0: int, f_b: FloatArray,
                 omega: FloatArray, dt: FloatArray, P0: FloatArray, qc: FloatArray,
                 idx: npt.NDArray[np.int64], shift: FloatArray, z: FloatArray,
@@ -484,7 +503,8 @@ def solve(
     qc = np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s,
                    nz.q_velocity_m_s, nz.q_heading_rad]) ** 2
     progress("filter", 0.2)
-    out = _run_filter(cfg, nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R)
+    run_cfg, floors = effective_config(pre, cfg)
+    out = _run_filter(run_cfg, nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R)
     progress("ins", 0.7)
     ins = integrate(nav0, f_b, omega, dt, start=i0)
 
@@ -575,6 +595,8 @@ def solve(
         "reference": ref_kind,
     }
     metrics.update(out.extra_metrics)
+    if floors:
+        metrics["rest_floors"] = floors
     metrics.update({
         "reference": ref_kind,
         "while_driving": True,

@@ -36,6 +36,7 @@ from fusion.pipeline import (
     _interval_means,
     _reference,
     _run_filter,
+    effective_config,
 )
 from fusion.strapdown import integrate
 
@@ -158,9 +159,13 @@ class PreparedRecording:
         return (al.nav0, al.start_idx, f_b, omega, self.dt, P0, qc, meas.idx, meas.shift,
                 meas.z, meas.R(cfg))
 
+    def effective(self, cfg: FilterConfig) -> FilterConfig:
+        """``pipeline.effective_config``: the augmented settings raised to the rest floors."""
+        return effective_config(self.pre, cfg)[0]
+
     def run(self, cfg: FilterConfig) -> FilterOutput:
         """The filter of ``solve`` (forward pass and, when configured, the smoother)."""
-        return _run_filter(cfg, *self.filter_args(cfg))
+        return _run_filter(self.effective(cfg), *self.filter_args(cfg))
 
     def log_likelihood(self, cfg: FilterConfig, full: bool | None = None) -> tuple[float, int]:
         """Innovation log-likelihood of the forward pass (see ``innovation_log_likelihood``).

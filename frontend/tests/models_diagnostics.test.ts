@@ -16,7 +16,7 @@ import { describe, expect, it } from 'vitest';
 import type { JsonObject, Metrics } from '../src/api/types';
 import { buildConfig, merge, PRESETS, unitOf, valueText, type ConfigFormValues } from '../src/lib/configform';
 import {
-  chi2Bounds95, forwardVsSmoothed, fractionOutside, metricAt, outageRows, readDiagnostics, sigmaHonestyRows,
+  chi2Bounds95, forwardVsSmoothed, fractionOutside, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows,
 } from '../src/lib/diagnostics';
 import {
   asPitchCompensation, buildImulogJson, guessImulogFiles, IMULOG_FORM_DEFAULTS, looksLikeImuLog, parseResidualOffset,
@@ -104,6 +104,13 @@ describe('configuration building', () => {
 });
 
 describe('diagnostics shaping', () => {
+  it('lists the settings raised to the rest-phase floors', () => {
+    const m = { rest_floors: { floors: {}, basis: {}, raised: { acc_noise_m_s2_sqrt_hz: { given: 0.005, used: 0.01606 }, acc_bias_tau_s: { given: 300, used: 30 } } } } as unknown as Metrics;
+    expect(restFloorsText(m)).toBe('acc_noise_m_s2_sqrt_hz 0.00500 → 0.0161, acc_bias_tau_s 300 → 30.0');
+    expect(restFloorsText({ rest_floors: { raised: {} } } as unknown as Metrics)).toBe('none (the settings cover the sensor)');
+    expect(restFloorsText({ model: 'paper_lkf' } as unknown as Metrics)).toBeNull();
+  });
+
   it('reads NIS, whiteness and sigma honesty of a real augmented + RTS solution', () => {
     const d = readDiagnostics(METRICS)!;
     const raw = metricAt(METRICS, 'diagnostics.nis') as JsonObject;

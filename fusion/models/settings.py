@@ -60,6 +60,10 @@ class AugmentedSettings:
     zupt_acc_mean_m_s2: float = 0.05
     zupt_gyro_mean_rad_s: float = 0.005
     zupt_max_speed_m_s: float = 0.3  # and the filter's own speed must be below this
+    # --- floors from the recording's rest phase (fusion.models.rest_floors): the noise and
+    # ZUPT thresholds (and, after gyro-attitude levelling, the acc bias) are raised to what the
+    # rest phase shows, never lowered
+    noise_floor_from_rest: bool = True
     # --- geometry
     lever_arm_b_m: tuple[float, float] = (0.0, 0.0)  # antenna centre minus IMU, body x/y
     # --- smoothing

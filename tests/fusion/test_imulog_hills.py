@@ -15,6 +15,7 @@ rates follow from the Euler rates (z-y-x).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pymap3d
@@ -22,7 +23,6 @@ import pytest
 
 from fusion.config import parse_config
 from fusion.imulog import (
-    DRIVE_0708_AUGMENTED,
     load_imu_log_recording,
     mounting_matrix,
     score_withheld,
@@ -124,9 +124,9 @@ def _load(d: Path, mode: str) -> Preprocessed:
         time_offset_s=T0_GPS_S, pitch_compensation=mode)
 
 
-def _forward_rms(pre: Preprocessed) -> tuple[float, float]:
+def _forward_rms(pre: Preprocessed, aug: dict[str, Any] | None = None) -> tuple[float, float]:
     doc = {"model": "augmented", "update": {"every_s": 4}, "observations": ["position"],
-           "smoother": True, "augmented": dict(DRIVE_0708_AUGMENTED)}
+           "smoother": True, "augmented": dict(aug or {})}
     sol = solve(pre, parse_config(doc))
     fwd = score_withheld(pre, sol, estimate="forward")
     sm = score_withheld(pre, sol, estimate="fused")

@@ -71,6 +71,24 @@ def test_augmented_4s_bars(drive: Preprocessed) -> None:
     assert r["forward"] < 0.3 * lkf["forward"]  # the paper's LKF: 1.55 m forward
 
 
+def test_default_settings_with_rest_floors(drive: Preprocessed) -> None:
+    """The augmented model with its default settings (tuned for the 1998 sample's IMU): the
+    floors from this drive's rest phase raise the noise, ZUPT thresholds and acc bias (measured
+    forward 0.32 m, smoothed 0.029 m; without the floors 0.60 m and 0.066 m)."""
+    doc: dict[str, Any] = {"model": "augmented", "update": {"every_s": 4},
+                           "observations": ["position"], "smoother": True}
+    sol = solve(drive, parse_config(doc))
+    raised = sol.metrics["rest_floors"]["raised"]
+    assert {"acc_noise_m_s2_sqrt_hz", "zupt_acc_std_m_s2", "acc_bias_sigma_m_s2"} <= set(raised)
+    fwd = score_withheld(drive, sol, estimate="forward")["rms_m"]
+    sm = score_withheld(drive, sol)["rms_m"]
+    assert fwd <= 0.5 and sm <= 0.05
+    off = dict(doc, augmented={"noise_floor_from_rest": False})
+    sol_off = solve(drive, parse_config(off))
+    assert "rest_floors" not in sol_off.metrics
+    assert score_withheld(drive, sol_off, estimate="forward")["rms_m"] > 1.5 * fwd
+
+
 def test_time_offset_matters(real_drive_dir: Path, drive: Preprocessed) -> None:
     ignored = _load(real_drive_dir, residual_offset_s=0.0)
     r_est = _score_4s(drive)

@@ -55,6 +55,7 @@ export const AUGMENTED_HELP: Record<string, string> = {
   zupt_acc_mean_m_s2: 'standstill: max |mean| of acc x/y in the window',
   zupt_gyro_mean_rad_s: 'standstill: max |mean| of gyro z in the window',
   zupt_max_speed_m_s: "standstill: the filter's own speed must be below this",
+  noise_floor_from_rest: "raise the noise, ZUPT thresholds (and, after gyro-attitude levelling, the acc bias) to what the recording's rest phase shows; never lowers them (the solution's metrics list what was raised)",
   lever_arm_b_m: 'antenna centre minus IMU in the body frame: x (forward), y (right)',
 };
 

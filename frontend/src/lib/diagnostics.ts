@@ -45,6 +45,22 @@ function num(v: Json | undefined): number | null {
 }
 
 /** Value at a dotted path of a metrics object (e.g. "diagnostics.nis.mean_nis_over_dof"). */
+/**
+ * The augmented settings the solver raised to the floors from the recording's rest phase
+ * (metrics.rest_floors.raised, fusion/models/rest_floors.py), as "key given → used" text;
+ * null when the solution has no such block (paper LKF, or the floors turned off).
+ */
+export function restFloorsText(m: Metrics | null | undefined): string | null {
+  const raised = obj(metricAt(m, 'rest_floors.raised'));
+  if (!raised) return null;
+  const items = Object.entries(raised).map(([k, v]) => {
+    const o = obj(v) ?? {};
+    const num = (x: Json | undefined) => (typeof x === 'number' ? x.toPrecision(3) : '–');
+    return `${k} ${num(o.given)} → ${num(o.used)}`;
+  });
+  return items.length ? items.join(', ') : 'none (the settings cover the sensor)';
+}
+
 export function metricAt(m: Metrics | null | undefined, path: string): Json | undefined {
   let cur: Json | undefined = m as Json | undefined;
   for (const part of path.split('.')) {

@@ -6,7 +6,7 @@
 import Plotly from 'plotly.js-gl2d-dist-min';
 import { api, authState, credentialHeaders } from '../api/client';
 import type { Json, Metrics, Solution } from '../api/types';
-import { forwardVsSmoothed, metricAt, outageRows, readDiagnostics, sigmaHonestyRows } from '../lib/diagnostics';
+import { forwardVsSmoothed, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows } from '../lib/diagnostics';
 import { biasSpec, forwardMinusSmoothedSpec, nisSpec, whitenessSpec } from '../plots/diagnostics';
 import {
   componentSpec, errorSpec, headingErrorSpec, headingSpec, INNOV_COMPONENTS, innovationSpec,
@@ -62,6 +62,8 @@ function alignmentRows(m: Metrics): [string, string][] {
   const pm = metricAt(m, 'pseudo_measurements');
   if (pm && typeof pm === 'object' && !Array.isArray(pm))
     out.push(['pseudo-measurements', Object.entries(pm).map(([k, v]) => `${k} ${String(v)}`).join(', ')]);
+  const floors = restFloorsText(m);
+  if (floors !== null) out.push(['raised to the rest-phase floors', floors]);
   const b = metricAt(m, 'bias_estimate_end');
   if (b && typeof b === 'object' && !Array.isArray(b)) {
     const o = b as Record<string, Json>;
