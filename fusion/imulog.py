@@ -63,6 +63,7 @@ from fusion.timeoffset import (
     course_rate_from_velocity,
     estimate_time_offset,
 )
+from fusion.withheld import withheld_errors
 
 FloatArray = npt.NDArray[np.float64]
 G_M_S2 = 9.80665
@@ -925,41 +926,10 @@ def score_withheld(
     if estimate == "forward" and "forward_north_m" not in sol.series:
         estimate = "fused"  # not smoothed: the fused track is the forward filter
     ref_tr = (reference or pre).tracks[kind]
-    used_t = sol.gps["t_gps_s"][sol.gps["used"] > 0.5]
-    t = ref_tr.t_gps_s
-    was_used = np.isin(t, used_t)
     s = sol.series
-    t_imu = s["t_gps_s"]
-    start = float(sol.metrics.get("filter_start_t_gps_s", t_imu[0]))
-    if ref_tr.v_ned_m_s is not None:
-        speed = np.hypot(ref_tr.v_ned_m_s[:, 0], ref_tr.v_ned_m_s[:, 1])
-    else:
-        speed = np.hypot(*np.gradient(ref_tr.p_ned_m[:, :2], t, axis=0).T)
-    m = (~was_used & np.isfinite(ref_tr.p_ned_m[:, 0]) & (speed > min_speed_m_s)
-         & (t > start) & (t <= t_imu[-1]))
-    if fixed_only:
-        m &= ref_tr.q == 1
-    fn = np.interp(t[m], t_imu, s[f"{estimate}_north_m"])
-    fe = np.interp(t[m], t_imu, s[f"{estimate}_east_m"])
-    inn = np.interp(t[m], t_imu, s["ins_north_m"])
-    ine = np.interp(t[m], t_imu, s["ins_east_m"])
-    err = np.hypot(fn - ref_tr.p_ned_m[m, 0], fe - ref_tr.p_ned_m[m, 1])
-    err_ins = np.hypot(inn - ref_tr.p_ned_m[m, 0], ine - ref_tr.p_ned_m[m, 1])
-    if err.size == 0:
-        return {"n_epochs": 0, "rms_m": None, "p95_m": None, "max_m": None}
-    # time since the last update, for the error growth between updates
-    last = np.searchsorted(np.sort(used_t), t[m], side="right") - 1
-    since = np.where(last >= 0, t[m] - np.sort(used_t)[np.maximum(last, 0)], np.nan)
-    return {
-        "n_epochs": int(err.size),
-        "n_updates": int(used_t.size),
-        "rms_m": float(np.sqrt(np.mean(err**2))),
-        "p95_m": float(np.percentile(err, 95)),
-        "max_m": float(err.max()),
-        "mean_m": float(err.mean()),
-        "ins_alone_rms_m": float(np.sqrt(np.mean(err_ins**2))),
-        "ins_alone_max_m": float(err_ins.max()),
-        "mean_time_since_update_s": float(np.nanmean(since)),
-        "reference": "withheld RTK epochs" + (" (Q=1)" if fixed_only else "")
-                     + f", speed > {min_speed_m_s} m/s",
-    }
+    return withheld_errors(
+        ref_tr, sol.gps["t_gps_s"][sol.gps["used"] > 0.5], s["t_gps_s"],
+        s[f"{estimate}_north_m"], s[f"{estimate}_east_m"],
+        float(sol.metrics.get("filter_start_t_gps_s", s["t_gps_s"][0])),
+        ins_north_m=s["ins_north_m"], ins_east_m=s["ins_east_m"],
+        min_speed_m_s=min_speed_m_s, fixed_only=fixed_only)

@@ -53,6 +53,7 @@ from fusion.smoother import rts_smooth
 from fusion.strapdown import integrate
 from fusion.timebase import t_gps_s_to_week_sow
 from fusion.timesync import ClockSync, synchronise
+from fusion.withheld import withheld_errors
 
 if TYPE_CHECKING:
     from fusion.imulog import TickSync
@@ -405,6 +406,23 @@ def _interval_means(f_b: FloatArray, omega: FloatArray) -> tuple[FloatArray, Flo
     return f2, w2
 
 
+def _withheld(pre: Preprocessed, cfg: FilterConfig, tr: GpsTrack,
+              k_ep: npt.NDArray[np.int64], series: dict[str, FloatArray],
+              start_t_gps_s: float) -> dict[str, Any]:
+    """Errors at the carrier-phase epochs the filter did not use (``fusion.withheld``)."""
+    ref_tr = pre.tracks["carrier_phase"]
+    used = tr.t_gps_s[k_ep] if cfg.gps_solution == "carrier_phase" else np.zeros(0)
+    out: dict[str, Any] = {}
+    for est in ("fused", "forward"):
+        if f"{est}_north_m" not in series:
+            continue
+        out[est] = withheld_errors(ref_tr, used, series["t_gps_s"], series[f"{est}_north_m"],
+                                   series[f"{est}_east_m"], start_t_gps_s,
+                                   ins_north_m=series["ins_north_m"],
+                                   ins_east_m=series["ins_east_m"])
+    return out
+
+
 def effective_config(pre: Preprocessed, cfg: FilterConfig
                      ) -> tuple[FilterConfig, dict[str, Any]]:
     """The configuration the filter runs with: the augmented settings raised to the floors
@@ -597,6 +615,8 @@ def solve(
     metrics.update(out.extra_metrics)
     if floors:
         metrics["rest_floors"] = floors
+    if ref_kind == "carrier_phase":
+        metrics["withheld"] = _withheld(pre, cfg, tr, k_ep, series, float(t[i0]))
     metrics.update({
         "reference": ref_kind,
         "while_driving": True,

@@ -16,7 +16,7 @@ import { describe, expect, it } from 'vitest';
 import type { JsonObject, Metrics } from '../src/api/types';
 import { buildConfig, merge, PRESETS, unitOf, valueText, type ConfigFormValues } from '../src/lib/configform';
 import {
-  chi2Bounds95, forwardVsSmoothed, fractionOutside, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows,
+  chi2Bounds95, forwardVsSmoothed, fractionOutside, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows, withheldRows,
 } from '../src/lib/diagnostics';
 import {
   asPitchCompensation, buildImulogJson, guessImulogFiles, IMULOG_FORM_DEFAULTS, looksLikeImuLog, parseResidualOffset,
@@ -104,6 +104,16 @@ describe('configuration building', () => {
 });
 
 describe('diagnostics shaping', () => {
+  it('shows the withheld-epoch scores, smoothed first', () => {
+    const m = { withheld: { forward: { n_epochs: 1800, rms_m: 0.3163, p95_m: 0.66, max_m: 2.65 }, fused: { n_epochs: 1800, rms_m: 0.0291, p95_m: 0.057, max_m: 0.17 } } } as unknown as Metrics;
+    expect(withheldRows(m)).toEqual([
+      ['withheld epochs, smoothed or filtered: RMS / 95 % / max', '0.029 / 0.057 / 0.170 m (1800 epochs)'],
+      ['withheld epochs, forward filter: RMS / 95 % / max', '0.316 / 0.660 / 2.650 m (1800 epochs)'],
+    ]);
+    expect(withheldRows({ withheld: { fused: { n_epochs: 0, rms_m: null } } } as unknown as Metrics)[0]?.[1]).toBe('no epoch withheld (every fix was used)');
+    expect(withheldRows({} as Metrics)).toEqual([]);
+  });
+
   it('lists the settings raised to the rest-phase floors', () => {
     const m = { rest_floors: { floors: {}, basis: {}, raised: { acc_noise_m_s2_sqrt_hz: { given: 0.005, used: 0.01606 }, acc_bias_tau_s: { given: 300, used: 30 } } } } as unknown as Metrics;
     expect(restFloorsText(m)).toBe('acc_noise_m_s2_sqrt_hz 0.00500 → 0.0161, acc_bias_tau_s 300 → 30.0');

@@ -83,6 +83,9 @@ def test_default_settings_with_rest_floors(drive: Preprocessed) -> None:
     fwd = score_withheld(drive, sol, estimate="forward")["rms_m"]
     sm = score_withheld(drive, sol)["rms_m"]
     assert fwd <= 0.5 and sm <= 0.05
+    # every solution without truth carries the same scores in its metrics (API, dashboard)
+    assert sol.metrics["withheld"]["forward"]["rms_m"] == pytest.approx(fwd)
+    assert sol.metrics["withheld"]["fused"]["rms_m"] == pytest.approx(sm)
     off = dict(doc, augmented={"noise_floor_from_rest": False})
     sol_off = solve(drive, parse_config(off))
     assert "rest_floors" not in sol_off.metrics

@@ -61,6 +61,25 @@ export function restFloorsText(m: Metrics | null | undefined): string | null {
   return items.length ? items.join(', ') : 'none (the settings cover the sensor)';
 }
 
+/**
+ * Errors at the carrier-phase epochs the filter did not use (metrics.withheld, fusion/withheld.py):
+ * the honest score without truth. One row per estimate (smoothed first), or none.
+ */
+export function withheldRows(m: Metrics | null | undefined): [string, string][] {
+  const w = obj(metricAt(m, 'withheld'));
+  if (!w) return [];
+  const out: [string, string][] = [];
+  const f = (x: Json | undefined) => (typeof x === 'number' ? x.toFixed(3) : '–');
+  for (const [key, label] of [['fused', 'smoothed or filtered'], ['forward', 'forward filter']] as const) {
+    const r = obj(w[key]);
+    if (!r) continue;
+    const n = typeof r.n_epochs === 'number' ? r.n_epochs : 0;
+    const text = n > 0 ? `${f(r.rms_m)} / ${f(r.p95_m)} / ${f(r.max_m)} m (${n} epochs)` : 'no epoch withheld (every fix was used)';
+    out.push([`withheld epochs, ${label}: RMS / 95 % / max`, text]);
+  }
+  return out;
+}
+
 export function metricAt(m: Metrics | null | undefined, path: string): Json | undefined {
   let cur: Json | undefined = m as Json | undefined;
   for (const part of path.split('.')) {

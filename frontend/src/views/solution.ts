@@ -6,7 +6,7 @@
 import Plotly from 'plotly.js-gl2d-dist-min';
 import { api, authState, credentialHeaders } from '../api/client';
 import type { Json, Metrics, Solution } from '../api/types';
-import { forwardVsSmoothed, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows } from '../lib/diagnostics';
+import { forwardVsSmoothed, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows, withheldRows } from '../lib/diagnostics';
 import { biasSpec, forwardMinusSmoothedSpec, nisSpec, whitenessSpec } from '../plots/diagnostics';
 import {
   componentSpec, errorSpec, headingErrorSpec, headingSpec, INNOV_COMPONENTS, innovationSpec,
@@ -46,6 +46,7 @@ export function metricsRows(sol: Solution): [string, string][] {
     ['model', String(m.model ?? sol.config.model ?? 'paper_lkf')],
     ['estimate', String(m.estimate ?? 'forward')],
     ['outages', Array.isArray(m.outages) ? (m.outages.length ? `${m.outages.length} (table below)` : 'none') : '–'],
+    ...withheldRows(m),
     ...alignmentRows(m),
   ];
 }

@@ -1,0 +1,74 @@
+"""Errors at the GPS epochs NOT used for updates: the honest score when GPS is the reference.
+
+Without truth the carrier-phase (RTK) solution is both the aiding and the reference. Scored at
+the epochs the filter used, a filter that follows its updates looks perfect; scored at the
+epochs it did not use (thinned to every 4 s, say, out of a 4 Hz solution), the figure is the
+error between updates, which is what a user of a thinned or interrupted GPS gets. Only fixed
+epochs (Q=1) while driving (speed above ``min_speed_m_s``) after the filter start count.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from fusion.gps import GpsTrack
+
+__all__ = ["withheld_errors"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def withheld_errors(
+    ref_tr: GpsTrack, used_t_gps_s: FloatArray, t_imu_s: FloatArray, north_m: FloatArray,
+    east_m: FloatArray, start_t_gps_s: float, *, ins_north_m: FloatArray | None = None,
+    ins_east_m: FloatArray | None = None, min_speed_m_s: float = 1.0, fixed_only: bool = True,
+) -> dict[str, Any]:
+    """Horizontal error of a track (at the IMU times) at the reference epochs not used.
+
+    The track is interpolated linearly to the epoch times (at 100 Hz and 16 m/s the
+    interpolation error is below a millimetre). Returns n_epochs, rms/p95/max/mean in metres,
+    the INS-alone figures when its track is given, and the mean time since the last update.
+    """
+    t = ref_tr.t_gps_s
+    used = np.sort(np.asarray(used_t_gps_s, np.float64))
+    was_used = np.isin(t, used)
+    if ref_tr.v_ned_m_s is not None and np.any(np.isfinite(ref_tr.v_ned_m_s[:, 0])):
+        speed = np.hypot(ref_tr.v_ned_m_s[:, 0], ref_tr.v_ned_m_s[:, 1])
+    elif t.size > 1:
+        speed = np.hypot(*np.gradient(ref_tr.p_ned_m[:, :2], t, axis=0).T)
+    else:
+        speed = np.zeros(t.size)
+    m = (~was_used & np.isfinite(ref_tr.p_ned_m[:, 0]) & (np.nan_to_num(speed) > min_speed_m_s)
+         & (t > start_t_gps_s) & (t <= t_imu_s[-1]))
+    if fixed_only:
+        m &= ref_tr.q == 1
+    reference = ("withheld epochs" + (" (Q=1)" if fixed_only else "")
+                 + f", speed > {min_speed_m_s} m/s")
+    if not np.any(m):
+        return {"n_epochs": 0, "n_updates": int(used.size), "rms_m": None, "p95_m": None,
+                "max_m": None, "reference": reference}
+    tm = t[m]
+    err = np.hypot(np.interp(tm, t_imu_s, north_m) - ref_tr.p_ned_m[m, 0],
+                   np.interp(tm, t_imu_s, east_m) - ref_tr.p_ned_m[m, 1])
+    last = np.searchsorted(used, tm, side="right") - 1
+    since = np.where(last >= 0, tm - used[np.maximum(last, 0)], np.nan)
+    out: dict[str, Any] = {
+        "n_epochs": int(err.size),
+        "n_updates": int(used.size),
+        "rms_m": float(np.sqrt(np.mean(err**2))),
+        "p95_m": float(np.percentile(err, 95)),
+        "max_m": float(err.max()),
+        "mean_m": float(err.mean()),
+        "mean_time_since_update_s": float(np.nanmean(since)) if np.any(np.isfinite(since))
+        else None,
+        "reference": reference,
+    }
+    if ins_north_m is not None and ins_east_m is not None:
+        err_ins = np.hypot(np.interp(tm, t_imu_s, ins_north_m) - ref_tr.p_ned_m[m, 0],
+                           np.interp(tm, t_imu_s, ins_east_m) - ref_tr.p_ned_m[m, 1])
+        out["ins_alone_rms_m"] = float(np.sqrt(np.mean(err_ins**2)))
+        out["ins_alone_max_m"] = float(err_ins.max())
+    return out
