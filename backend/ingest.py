@@ -65,23 +65,31 @@ def refuse_archive(name: str) -> AppError:
 
 def check_fields(fields: dict[str, str], settings: Settings) -> None:
     """Length limits of the form fields name and tags (422 naming the field)."""
-    name = fields.get("name")
+    check_name(fields.get("name"), settings)
+    if "tags" in fields:
+        check_tags(parse_tags(fields["tags"]), settings)
+
+
+def check_name(name: str | None, settings: Settings) -> None:
+    """A recording name within MAX_NAME_CHARS (422 naming the field)."""
     if name is not None and len(name) > settings.MAX_NAME_CHARS:
         raise AppError(422, "validation_error",
                        f"name: {len(name)} characters, at most {settings.MAX_NAME_CHARS} allowed "
                        "(MAX_NAME_CHARS)", [{"field": "name", "message": "too long"}])
-    if "tags" in fields:
-        tags = parse_tags(fields["tags"])
-        if len(tags) > settings.MAX_TAGS:
+
+
+def check_tags(tags: list[str], settings: Settings) -> None:
+    """At most MAX_TAGS tags of at most MAX_TAG_CHARS characters (422 naming the tag)."""
+    if len(tags) > settings.MAX_TAGS:
+        raise AppError(422, "validation_error",
+                       f"tags: {len(tags)} tags, at most {settings.MAX_TAGS} allowed "
+                       "(MAX_TAGS)", [{"field": "tags", "message": "too many tags"}])
+    for i, t in enumerate(tags):
+        if len(t) > settings.MAX_TAG_CHARS:
             raise AppError(422, "validation_error",
-                           f"tags: {len(tags)} tags, at most {settings.MAX_TAGS} allowed "
-                           "(MAX_TAGS)", [{"field": "tags", "message": "too many tags"}])
-        for i, t in enumerate(tags):
-            if len(t) > settings.MAX_TAG_CHARS:
-                raise AppError(422, "validation_error",
-                               f"tags[{i}]: {len(t)} characters, at most "
-                               f"{settings.MAX_TAG_CHARS} allowed (MAX_TAG_CHARS)",
-                               [{"field": f"tags[{i}]", "message": "tag too long"}])
+                           f"tags[{i}]: {len(t)} characters, at most "
+                           f"{settings.MAX_TAG_CHARS} allowed (MAX_TAG_CHARS)",
+                           [{"field": f"tags[{i}]", "message": "tag too long"}])
 
 
 def safe_basename(raw: str) -> str:

@@ -93,8 +93,13 @@ def get_recording(rec_id: str, p: Viewer, db: DbDep) -> RecordingPublic:
 
 @router.patch("/{rec_id}", response_model=RecordingPublic, responses=err(403, 404, 422))
 def patch_recording(rec_id: str, body: RecordingUpdate, p: CurrentUser,
-                    db: DbDep) -> RecordingPublic:
+                    db: DbDep, settings: SettingsDep) -> RecordingPublic:
     auth.require(db, p, "recording", rec_id, "write")
+    ingest.check_name(body.name, settings)
+    if body.tags is not None:  # the upload's limits; tags are trimmed and de-duplicated
+        body = body.model_copy(update={"tags": sorted({t.strip() for t in body.tags
+                                                       if t.strip()})})
+        ingest.check_tags(body.tags or [], settings)
     return store.update_(db, rec_id, body)
 
 

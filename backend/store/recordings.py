@@ -15,6 +15,7 @@ from backend.errors import AppError, not_found
 from backend.models import Job, JobStatus, Recording, RecordingFile, Solution
 from backend.schemas import Page, RecordingPublic, RecordingUpdate
 from backend.store.convert import recording_public
+from backend.store.shares import forget_shares
 
 SORTS: dict[str, tuple[Any, ...]] = {
     "created_at": (Recording.created_at.asc(),),
@@ -102,6 +103,8 @@ def delete(db: Database, settings: Settings, rec_id: str) -> None:
         s.execute(update(Job).where(Job.recording_id == rec_id,
                                                Job.status == JobStatus.running)
                   .values(cancel_requested=True))
+        forget_shares(s, "recording", [rec_id])
+        forget_shares(s, "solution", sol_ids)
         s.delete(r)
         s.flush()
         used = set(s.scalars(select(RecordingFile.sha256)

@@ -14,6 +14,7 @@ from backend.errors import AppError, conflict, not_found
 from backend.models import Job, JobKind, JobStatus, Recording, RecordingStatus, Solution
 from backend.schemas import Page, SolutionPublic
 from backend.store.convert import solution_public
+from backend.store.shares import forget_shares
 
 
 def _get(s: Session, sol_id: str) -> Solution:
@@ -93,6 +94,7 @@ def delete(db: Database, settings: Settings, sol_id: str) -> None:
         s.execute(update(Job).where(Job.solution_id == sol_id,
                                                Job.status == JobStatus.running)
                   .values(cancel_requested=True))
+        forget_shares(s, "solution", [sol_id])
         s.delete(sol)
     shutil.rmtree(settings.results_dir / sol_id, ignore_errors=True)
 

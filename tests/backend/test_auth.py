@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from backend_testutil import folder_files
 from fastapi.testclient import TestClient
-from sqlalchemy import select
+from sqlalchemy import func, select
 from test_access_matrix import ADMIN, API, PW, accounts_settings, bearer, login, new_token
 
 from backend import auth
@@ -21,7 +21,7 @@ from backend.config import Settings
 from backend.db import Database
 from backend.jobs.tasks import execute
 from backend.main import create_app
-from backend.models import ApiToken, AuthSession, ShareLink, User
+from backend.models import ApiToken, AuthSession, Share, ShareLink, User
 
 
 @pytest.fixture
@@ -259,6 +259,31 @@ def test_share_link_read_only_and_revocable(ac: TestClient, db: Database, acc: S
                      headers=a).status_code == 204
     assert ac.get(f"{API}/shared/{tok}").status_code == 404
     assert ac.get(f"{API}/recordings/{rec['id']}", headers=h).status_code == 404
+
+
+def test_shares_and_links_go_with_their_object(ac: TestClient, db: Database, acc: Settings,
+                                               sim_dir: Path) -> None:
+    a = bearer(new_token(ac, "a@example.org", PW))
+    rec = _upload(ac, a, sim_dir)
+    rid = rec["id"]
+    sol = ac.post(f"{API}/recordings/{rid}/solutions", json={}, headers=a).json()
+    team = ac.post(f"{API}/teams", json={"name": "t"}, headers=a).json()
+    for otype, oid in (("recordings", rid), ("solutions", sol["id"])):
+        assert ac.post(f"{API}/{otype}/{oid}/shares", json={"team_id": team["id"]},
+                       headers=a).status_code in (200, 201)
+        assert ac.post(f"{API}/{otype}/{oid}/links", headers=a).status_code in (200, 201)
+    with db.session() as s:
+        assert s.scalar(select(func.count()).select_from(Share)) == 2
+        assert s.scalar(select(func.count()).select_from(ShareLink)) == 2
+    # deleting the solution takes its share and link; deleting the recording the rest
+    assert ac.delete(f"{API}/solutions/{sol['id']}", headers=a).status_code == 204
+    with db.session() as s:
+        assert {x.object_type for x in s.scalars(select(Share))} == {"recording"}
+        assert {x.object_type for x in s.scalars(select(ShareLink))} == {"recording"}
+    assert ac.delete(f"{API}/recordings/{rid}", headers=a).status_code == 204
+    with db.session() as s:
+        assert s.scalar(select(func.count()).select_from(Share)) == 0
+        assert s.scalar(select(func.count()).select_from(ShareLink)) == 0
 
 
 def test_comparison_shows_only_what_its_owner_may_read(ac: TestClient, db: Database,

@@ -124,6 +124,18 @@ def test_limits_come_from_the_environment(monkeypatch: pytest.MonkeyPatch, db: D
                                                             "tags": "fivec,abcde"})
         assert r.status_code == 201, r.text
         assert r.json()["name"] == "ten chars!" and r.json()["tags"] == ["abcde", "fivec"]
+        # PATCH keeps the same limits (tags trimmed and de-duplicated before counting)
+        rid = r.json()["id"]
+        url = f"/api/v1/recordings/{rid}"
+        r = c.patch(url, json={"tags": ["a", "b", "c"]})
+        assert r.status_code == 422 and "at most 2" in r.json()["error"]["message"]
+        r = c.patch(url, json={"tags": ["ok", "sixsix"]})
+        assert r.status_code == 422 and r.json()["error"]["details"][0]["field"] == "tags[1]"
+        r = c.patch(url, json={"name": "eleven chrs"})
+        assert r.status_code == 422 and "at most 10" in r.json()["error"]["message"]
+        r = c.patch(url, json={"tags": [" x ", "x", "yy", " "]})
+        assert r.status_code == 200 and r.json()["tags"] == ["x", "yy"]
+        assert c.get(url).json()["name"] == "ten chars!"
 
 
 def test_nul_in_a_raw_file_name_is_refused(settings: Settings, db: Database) -> None:
