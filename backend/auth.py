@@ -132,11 +132,11 @@ def check_secret_key(settings: Settings) -> None:
             "Generate one with: python -c \"import secrets; print(secrets.token_urlsafe(48))\"")
 
 
-def validate_password(password: str) -> None:
+def validate_password(password: str, field: str = "password") -> None:
     if len(password) < MIN_PASSWORD_LEN:
         raise AppError(422, "validation_error",
-                       f"password: at least {MIN_PASSWORD_LEN} characters",
-                       [{"field": "password",
+                       f"{field}: at least {MIN_PASSWORD_LEN} characters",
+                       [{"field": field,
                          "message": f"at least {MIN_PASSWORD_LEN} characters"}])
 
 

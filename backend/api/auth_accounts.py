@@ -9,6 +9,7 @@ from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
 
 from backend import auth
 from backend.api.deps import DbDep, SettingsDep, err
@@ -58,6 +59,21 @@ class UserCreate(BaseModel):
 
 class UserList(BaseModel):
     items: list[UserPublic]
+
+
+class PasswordChange(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    current_password: str = Field(max_length=1024)
+    new_password: str = Field(max_length=1024)
+
+
+class PasswordReset(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    new_password: str = Field(max_length=1024)
+
+
+class PasswordChanged(BaseModel):
+    sessions_ended: int = Field(description="browser sessions signed out (all but the caller's)")
 
 
 class TokenCreate(BaseModel):
@@ -217,3 +233,56 @@ def revoke_token(token_id: str, p: CurrentUser, db: DbDep) -> Response:
             t.revoked_at = datetime.now(UTC)
     log.info("API token %s revoked by %s", token_id, p.email)
     return Response(status_code=204)
+
+
+def _end_sessions(s: Session, user_id: str, keep_id: str | None) -> int:
+    q = s.query(AuthSession).filter(AuthSession.user_id == user_id)
+    if keep_id is not None:
+        q = q.filter(AuthSession.id != keep_id)
+    return int(q.delete())
+
+
+@router.post("/password", response_model=PasswordChanged, responses=err(401, 403, 409, 422, 429))
+def change_password(body: PasswordChange, p: CurrentUser, db: DbDep, settings: SettingsDep,
+                    request: Request) -> PasswordChanged:
+    """Change your own password (the current one is required). Your other browser sessions
+    end; API tokens stay valid (revoke them separately)."""
+    _accounts_only(settings)
+    assert p.user_id is not None  # read-only credentials never get here (POST)
+    limiter: auth.LoginLimiter = request.app.state.login_limiter
+    key = (p.email or p.user_id).lower()
+    if limiter.blocked(key):
+        raise AppError(429, "too_many_requests",
+                       "too many wrong passwords for this account; try again in 15 minutes")
+    with db.session() as s:
+        u = s.get(User, p.user_id)
+        if u is None or not auth.verify_password(body.current_password, u.password_hash):
+            limiter.failed(key)
+            raise AppError(422, "validation_error", "current_password: wrong password",
+                           [{"field": "current_password", "message": "wrong password"}])
+        auth.validate_password(body.new_password, field="new_password")
+        u.password_hash = auth.hash_password(body.new_password)
+        keep = p.credential_id if p.via == "session" else None
+        ended = _end_sessions(s, u.id, keep)
+    limiter.succeeded(key)
+    log.info("password of %s changed; %d other sessions ended", p.email, ended)
+    return PasswordChanged(sessions_ended=ended)
+
+
+@router.post("/users/{user_id}/password", response_model=PasswordChanged,
+             responses=err(401, 403, 404, 409, 422))
+def reset_password(user_id: str, body: PasswordReset, p: AdminUser, db: DbDep,
+                   settings: SettingsDep) -> PasswordChanged:
+    """An administrator sets a user's password (no e-mail here: tell them out of band). All of
+    that user's browser sessions end."""
+    _accounts_only(settings)
+    auth.validate_password(body.new_password, field="new_password")
+    with db.session() as s:
+        u = s.get(User, user_id)
+        if u is None or u.email == auth.LOCAL_EMAIL:
+            raise not_found("user", user_id)
+        u.password_hash = auth.hash_password(body.new_password)
+        ended = _end_sessions(s, u.id, None)
+        email = u.email
+    log.info("password of %s reset by %s; %d sessions ended", email, p.email, ended)
+    return PasswordChanged(sessions_ended=ended)

@@ -45,6 +45,8 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/auth/me"): "self",
     ("GET", "/auth/users"): "admin",
     ("POST", "/auth/users"): "admin",
+    ("POST", "/auth/users/{user_id}/password"): "admin",
+    ("POST", "/auth/password"): "self",
     ("GET", "/auth/tokens"): "list",
     ("POST", "/auth/tokens"): "self",
     ("DELETE", "/auth/tokens/{token_id}"): "object",
@@ -209,6 +211,8 @@ def _body(method: str, path: str, w: World) -> dict[str, Any]:
         "/auth/tokens": {"name": "b"},
         "/teams": {"name": "another"},
         "/auth/users": {"email": "c@example.org", "password": PW},
+        "/auth/users/{user_id}/password": {"new_password": PW},
+        "/auth/password": {"current_password": PW, "new_password": PW},  # B's own, unchanged
         "/auth/login": {"email": "nobody@example.org", "password": "wrong password"},
     }
     return {"json": bodies[path]} if path in bodies and method in UNSAFE else {}

@@ -196,6 +196,46 @@ def test_tokens_hashed_listed_read_only_revoked(ac: TestClient, db: Database) ->
     assert ac.get(f"{API}/recordings", headers={"Authorization": "Basic abc"}).status_code == 401
 
 
+def test_password_change_and_admin_reset(ac: TestClient) -> None:
+    tok = bearer(new_token(ac, "a@example.org", PW))
+    other = TestClient(ac.app)  # a second browser of A
+    login(other, "a@example.org", PW)
+    assert other.get(f"{API}/auth/me").status_code == 200
+    csrf = login(ac, "a@example.org", PW)
+    h = {"X-CSRF-Token": csrf}
+    r = ac.post(f"{API}/auth/password", json={"current_password": "not it at all",
+                                              "new_password": "a new password 1"}, headers=h)
+    assert r.status_code == 422 and r.json()["error"]["details"][0]["field"] == \
+        "current_password"
+    r = ac.post(f"{API}/auth/password", json={"current_password": PW, "new_password": "short"},
+                headers=h)
+    assert r.status_code == 422 and r.json()["error"]["details"][0]["field"] == "new_password"
+    r = ac.post(f"{API}/auth/password", json={"current_password": PW,
+                                              "new_password": "a new password 1"}, headers=h)
+    assert r.status_code == 200 and r.json()["sessions_ended"] >= 1
+    assert ac.get(f"{API}/auth/me").status_code == 200  # this session stays
+    assert other.get(f"{API}/auth/me").status_code == 401  # the other browser is signed out
+    assert ac.get(f"{API}/auth/me", headers=tok).status_code == 200  # tokens stay
+    ac.cookies.clear()
+    assert ac.post(f"{API}/auth/login", json={"email": "a@example.org", "password": PW}
+                   ).status_code == 401
+    login(ac, "a@example.org", "a new password 1")
+    ac.cookies.clear()
+    # the administrator sets it back; B (not an admin) may not
+    a_id = ac.get(f"{API}/auth/me", headers=tok).json()["user"]["id"]
+    b_tok = bearer(new_token(ac, "b@example.org", PW))
+    assert ac.post(f"{API}/auth/users/{a_id}/password", json={"new_password": PW},
+                   headers=b_tok).status_code == 403
+    admin_csrf = login(ac, *ADMIN)
+    r = ac.post(f"{API}/auth/users/{a_id}/password", json={"new_password": PW},
+                headers={"X-CSRF-Token": admin_csrf})
+    assert r.status_code == 200
+    assert ac.post(f"{API}/auth/users/nope/password", json={"new_password": PW},
+                   headers={"X-CSRF-Token": admin_csrf}).status_code == 404
+    ac.cookies.clear()
+    login(ac, "a@example.org", PW)
+
+
 # --- teams, shares, links ------------------------------------------------------------------------
 
 def test_team_shares_read_then_write_then_revoked(ac: TestClient, sim_dir: Path) -> None:

@@ -98,6 +98,54 @@ def test_sign_in_tokens_sign_out(apage, accounts_server: AccountsServer) -> None
     assert not page.errors  # type: ignore[attr-defined]
 
 
+def test_change_password(apage, accounts_server: AccountsServer) -> None:  # type: ignore[no-untyped-def]
+    page, acc = apage, accounts_server
+    new_pw = "e2e changed password 42"
+    page.goto("/#/auth/tokens")
+    page.wait_for_selector("#signin-form", timeout=15_000)
+    _sign_in(page, acc)
+    page.wait_for_selector("#password-form", timeout=15_000)
+    try:
+        page.fill("#pw-current", acc.password)
+        page.fill("#pw-new", new_pw)
+        page.fill("#pw-again", new_pw + "x")
+        page.click("#pw-submit")
+        page.wait_for_selector("#pw-message [role=alert]")
+        assert "differ" in page.locator("#pw-message").inner_text()
+        page.fill("#pw-current", "not the password")
+        page.fill("#pw-again", new_pw)
+        page.click("#pw-submit")
+        page.wait_for_function(
+            "() => document.querySelector('#pw-message').innerText.includes('wrong password')")
+        page.fill("#pw-current", acc.password)
+        page.fill("#pw-new", new_pw)
+        page.fill("#pw-again", new_pw)
+        page.click("#pw-submit")
+        page.wait_for_selector("#pw-message .ok")
+        assert "password changed" in page.locator("#pw-message").inner_text().lower()
+        assert page.locator("#pw-current").input_value() == ""
+        # the old password no longer signs in, the new one does
+        old = httpx.post(f"{acc.base}/api/v1/auth/login",
+                         json={"email": acc.email, "password": acc.password})
+        assert old.status_code == 401
+        page.click("#signout")
+        page.wait_for_selector("#signin-form")
+        page.fill("#signin-email", acc.email)
+        page.fill("#signin-password", new_pw)
+        page.click("#signin-submit")
+        page.wait_for_selector("#user-email", timeout=15_000)
+    finally:  # the other tests sign in with acc.password
+        with httpx.Client(base_url=f"{acc.base}/api/v1", timeout=30) as c:
+            r = c.post("/auth/login", json={"email": acc.email, "password": new_pw})
+            if r.status_code == 200:
+                c.post("/auth/password", json={"current_password": new_pw,
+                                               "new_password": acc.password},
+                       headers={"X-CSRF-Token": r.json()["csrf_token"]})
+    assert httpx.post(f"{acc.base}/api/v1/auth/login",
+                      json={"email": acc.email, "password": acc.password}).status_code == 200
+    assert not page.errors  # type: ignore[attr-defined]
+
+
 def test_shared_link_opens_read_only(apage, accounts_server: AccountsServer,  # type: ignore[no-untyped-def]
                                      sample_dir: Path) -> None:
     acc = accounts_server

@@ -6,7 +6,7 @@
 import type { Columns } from '../plots/types';
 import type {
   ApiErrorBody, ApiToken, ApiTokenCreated, AutotuneRequest, Comparison, ConfigDefaults, Info, Job,
-  JsonObject, LoginResult, Me, Page, Recording, Schemas, SeriesColumns, SeriesQuery, SeriesResponse,
+  JsonObject, LoginResult, Me, Page, PasswordChanged, Recording, Schemas, SeriesColumns, SeriesQuery, SeriesResponse,
   SharedObject, Solution, Sweep, SweepDoc,
 } from './types';
 
@@ -169,6 +169,8 @@ export const api = {
   tokens: () => request<{ items: ApiToken[] }>('GET', '/auth/tokens'),
   createToken: (name: string, read_only: boolean) => request<ApiTokenCreated>('POST', '/auth/tokens', { name, read_only } satisfies Schemas['TokenCreate']),
   revokeToken: (id: string) => request<void>('DELETE', `/auth/tokens/${id}`),
+  changePassword: (current_password: string, new_password: string) =>
+    request<PasswordChanged>('POST', '/auth/password', { current_password, new_password } satisfies Schemas['PasswordChange']),
   shared: (token: string) => request<SharedObject>('GET', `/shared/${encodeURIComponent(token)}`),
 
   // --- sweeps and autotuning

@@ -120,6 +120,7 @@ export type Me = Narrow<Schemas['Me'], { via: 'session' | 'token' | 'local' | 'l
 export type ApiToken = Schemas['TokenPublic'];
 
 export type ApiTokenCreated = Schemas['TokenCreated'];
+export type PasswordChanged = Schemas['PasswordChanged'];
 
 // object_type: one of three (generated: string); the present object carries the narrowed types.
 export type SharedObject = Narrow<Schemas['SharedObject'], {

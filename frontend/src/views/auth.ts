@@ -79,8 +79,38 @@ export async function tokensView(root: HTMLElement): Promise<void> {
   });
   root.append(h('h1', {}, 'API tokens'),
     section('New token', form, secretHost),
-    section('Your tokens', listHost));
+    section('Your tokens', listHost),
+    section('Password', passwordForm()));
   await load();
+}
+
+/** Change your own password; the other browser sessions end, tokens stay. */
+function passwordForm(): HTMLElement {
+  const cur = h('input', { type: 'password', id: 'pw-current', autocomplete: 'current-password', required: true });
+  const next = h('input', { type: 'password', id: 'pw-new', autocomplete: 'new-password', required: true, minlength: 10 });
+  const again = h('input', { type: 'password', id: 'pw-again', autocomplete: 'new-password', required: true, minlength: 10 });
+  const msg = h('div', { id: 'pw-message', 'aria-live': 'polite' });
+  const form = h('form', { class: 'card', id: 'password-form' },
+    h('div', { class: 'field' }, h('label', { for: 'pw-current' }, 'Current password'), cur),
+    h('div', { class: 'field' }, h('label', { for: 'pw-new' }, 'New password (at least 10 characters)'), next),
+    h('div', { class: 'field' }, h('label', { for: 'pw-again' }, 'New password again'), again),
+    msg, h('div', { class: 'row' }, h('button', { type: 'submit', id: 'pw-submit' }, 'Change password')));
+  form.addEventListener('submit', async (e) => {
+    e.preventDefault();
+    clear(msg);
+    if (next.value !== again.value) {
+      msg.append(h('p', { class: 'error-line', role: 'alert' }, 'The two new passwords differ.'));
+      return;
+    }
+    try {
+      const r = await api.changePassword(cur.value, next.value);
+      cur.value = next.value = again.value = '';
+      msg.append(h('p', { class: 'ok' }, `Password changed; ${r.sessions_ended} other browser session(s) signed out. API tokens stay valid.`));
+    } catch (err) {
+      msg.append(h('p', { class: 'error-line', role: 'alert' }, errorOf(err).message));
+    }
+  });
+  return form;
 }
 
 function tokensTable(items: ApiToken[], reload: () => Promise<void>): HTMLElement {
