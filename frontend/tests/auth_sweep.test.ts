@@ -8,6 +8,7 @@ import {
 import { specToCsv } from '../src/plots/csv';
 import { parcoordsSpec } from '../src/plots/sweep';
 import { nextAfterSignIn, parseHash } from '../src/router';
+import { sharedLinkUrl } from '../src/views/sharing';
 
 describe('credentials', () => {
   it('reads a cookie by exact name and decodes it', () => {
@@ -32,6 +33,13 @@ describe('credentials', () => {
 });
 
 describe('routes', () => {
+  it('builds the shared-link address the router opens', () => {
+    const url = sharedLinkUrl('Ab_-9x', 'https://nav.example/app/#/recordings/1');
+    expect(url).toBe('https://nav.example/app/#/shared/Ab_-9x');
+    const r = parseHash(url.slice(url.indexOf('#')));
+    expect([r.name, r.id]).toEqual(['shared', 'Ab_-9x']);
+  });
+
   it('parses sign-in, tokens, shared links and sweeps', () => {
     expect(parseHash('#/signin?next=%23%2Frecordings%2Fab').name).toBe('signin');
     expect(parseHash('#/auth/tokens').name).toBe('tokens');

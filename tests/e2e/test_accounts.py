@@ -176,3 +176,64 @@ def test_shared_link_opens_read_only(apage, accounts_server: AccountsServer,  # 
     page.goto("/#/shared/not-a-real-token")
     page.wait_for_selector(".error-box", timeout=15_000)
     assert page.locator("#signin-form").count() == 0
+
+
+def test_sharing_from_the_recording_page(apage, browser, accounts_server: AccountsServer,  # type: ignore[no-untyped-def]
+                                         sample_dir: Path) -> None:
+    """The owner creates a team, shares the recording with it, then makes a read-only link
+    that opens without signing in, and revokes it."""
+    import time
+
+    acc = accounts_server
+    with httpx.Client(base_url=f"{acc.base}/api/v1", timeout=120) as c:
+        login = c.post("/auth/login", json={"email": acc.email, "password": acc.password})
+        csrf = {"X-CSRF-Token": login.json()["csrf_token"]}
+        files = [("files", (f, (sample_dir / f).read_bytes())) for f in RUN_FILES]
+        up = c.post("/recordings", files=files, data={"name": "sharing-e2e"}, headers=csrf)
+        assert up.status_code == 201, up.text
+        rec_id = up.json()["id"]
+        deadline = time.monotonic() + 180
+        while c.get(f"/recordings/{rec_id}").json()["status"] in ("pending", "processing"):
+            assert time.monotonic() < deadline, "processing took too long"
+            time.sleep(1)
+    page = apage
+    page.goto(f"/#/recordings/{rec_id}")
+    page.wait_for_selector("#signin-form", timeout=15_000)
+    _sign_in(page, acc)
+    page.wait_for_selector("#sharing #share-form", timeout=60_000)
+    assert "not shared with a team" in page.locator("#share-teams").inner_text().lower()
+    page.fill("#team-name", "survey crew")
+    page.click("#team-create")
+    page.wait_for_function(
+        "() => document.querySelector('#share-team').innerText.includes('survey crew')")
+    page.select_option("#share-permission", "write")
+    page.click("#share-submit")
+    page.wait_for_selector("#share-teams tbody tr")
+    row = page.locator("#share-teams tbody tr").first.inner_text()
+    assert "survey crew" in row and "write" in row
+    page.click("#share-teams tbody tr button")
+    page.wait_for_function("() => !document.querySelector('#share-teams tbody tr')")
+
+    page.click("#share-link-create")
+    page.wait_for_selector("#share-link-url")
+    url = page.locator("#share-link-url").inner_text().strip()
+    assert "#/shared/" in url
+    token = url.split("#/shared/")[1]
+    page.wait_for_selector("#share-links tbody tr")
+    assert token not in page.locator("#share-links").inner_text()  # the secret is shown once
+
+    viewer = browser.new_context(viewport={"width": 1200, "height": 800})
+    try:
+        v = viewer.new_page()
+        v.goto(url)
+        v.wait_for_selector("h1:has-text('sharing-e2e')", timeout=30_000)
+        assert v.locator("#signin-form").count() == 0
+        assert v.locator("#sharing").count() == 0  # a link viewer cannot share
+        page.click("#share-links tbody tr button")
+        page.wait_for_function("() => !document.querySelector('#share-links tbody tr')")
+        v.goto(f"{acc.base}/#/")
+        v.goto(url)
+        v.wait_for_selector(".error-box", timeout=15_000)
+    finally:
+        viewer.close()
+    assert not page.errors  # type: ignore[attr-defined]

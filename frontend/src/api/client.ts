@@ -7,7 +7,7 @@ import type { Columns } from '../plots/types';
 import type {
   ApiErrorBody, ApiToken, ApiTokenCreated, AutotuneRequest, Comparison, ConfigDefaults, Info, Job,
   JsonObject, LoginResult, Me, Page, PasswordChanged, Recording, Schemas, SeriesColumns, SeriesQuery, SeriesResponse,
-  SharedObject, Solution, Sweep, SweepDoc,
+  ShareKind, ShareLinkCreated, ShareList, SharedObject, Solution, Sweep, SweepDoc, Team, TeamShare,
 } from './types';
 
 export const API = 'api/v1';
@@ -172,6 +172,16 @@ export const api = {
   changePassword: (current_password: string, new_password: string) =>
     request<PasswordChanged>('POST', '/auth/password', { current_password, new_password } satisfies Schemas['PasswordChange']),
   shared: (token: string) => request<SharedObject>('GET', `/shared/${encodeURIComponent(token)}`),
+  teams: () => request<{ items: Team[] }>('GET', '/teams'),
+  createTeam: (name: string) => request<Team>('POST', '/teams', { name } satisfies Schemas['TeamCreate']),
+  addTeamMember: (teamId: string, email: string) =>
+    request<Team>('POST', `/teams/${teamId}/members`, { email } satisfies Schemas['MemberAdd']),
+  shares: (kind: ShareKind, id: string) => request<ShareList>('GET', `/${kind}/${id}/shares`),
+  shareWithTeam: (kind: ShareKind, id: string, team_id: string, permission: 'read' | 'write') =>
+    request<TeamShare>('POST', `/${kind}/${id}/shares`, { team_id, permission } satisfies Schemas['ShareCreate']),
+  unshare: (kind: ShareKind, id: string, shareId: string) => request<void>('DELETE', `/${kind}/${id}/shares/${shareId}`),
+  createLink: (kind: ShareKind, id: string) => request<ShareLinkCreated>('POST', `/${kind}/${id}/links`),
+  revokeLink: (kind: ShareKind, id: string, linkId: string) => request<void>('DELETE', `/${kind}/${id}/links/${linkId}`),
 
   // --- sweeps and autotuning
   createSweep: (recordingId: string, name: string, sweep: SweepDoc) =>

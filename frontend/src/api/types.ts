@@ -121,6 +121,13 @@ export type ApiToken = Schemas['TokenPublic'];
 
 export type ApiTokenCreated = Schemas['TokenCreated'];
 export type PasswordChanged = Schemas['PasswordChanged'];
+export type Team = Schemas['TeamPublic'];
+export type ShareList = Schemas['ShareList'];
+export type TeamShare = Schemas['SharePublic'];
+export type ShareLink = Schemas['LinkPublic'];
+export type ShareLinkCreated = Schemas['LinkCreated'];
+/** The objects that can be shared (path segment of /{kind}/{id}/shares). */
+export type ShareKind = 'recordings' | 'solutions' | 'comparisons';
 
 // object_type: one of three (generated: string); the present object carries the narrowed types.
 export type SharedObject = Narrow<Schemas['SharedObject'], {

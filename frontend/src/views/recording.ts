@@ -14,6 +14,7 @@ import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme, onThemeChange } from '../ui/theme';
 import { kvTable, section, showError, statusBadge } from './common';
+import { sharingSection } from './sharing';
 import { configureForm } from './configure';
 import { watchJob } from './jobwatch';
 import { sweepForm, sweepList } from './sweep';
@@ -114,6 +115,11 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
   root.append(section('Solutions', solHost));
   if (!opts.readOnly) root.append(section('Configure new solutions', cfgHost), section('Sweeps and autotuning', sweepHost));
   void loadSolutions();
+  if (!opts.readOnly) {
+    const shareHost = h('div', { id: 'sharing' });
+    root.append(shareHost);
+    void sharingSection('recordings', id).then((el) => { if (el && !signal.aborted) shareHost.append(el); });
+  }
   if (!opts.readOnly) {
     api.configDefaults().then((d) => {
       const kinds = (obj(report.recording).gps_solutions as string[] | undefined) ?? Object.keys(gps);

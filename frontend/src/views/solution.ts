@@ -19,6 +19,7 @@ import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme, onThemeChange } from '../ui/theme';
 import { kvTable, section, showError, statusBadge } from './common';
+import { sharingSection } from './sharing';
 import { watchJob } from './jobwatch';
 
 const MAX_POINTS = 4000;
@@ -165,6 +166,11 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   const trajHost = h('div', { class: 'sticky-traj' });
   const timeHost = h('div', { class: 'time-plots' });
   root.append(h('div', { class: 'solution-layout' }, section('Trajectory', trajHost), section('Time series', timeHost)));
+  if (!opts.readOnly) {
+    const shareHost = h('div', { id: 'sharing' });
+    root.append(shareHost);
+    void sharingSection('solutions', sol.id).then((el) => { if (el && !signal.aborted) shareHost.append(el); });
+  }
 
   const traj = new PlotPanel(trajectorySpec(overview, theme()));
   trajHost.append(traj.el);
