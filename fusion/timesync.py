@@ -562,38 +562,53 @@ def _pulse_fit(
     ff_s = d.f[ar, np.clip((d.fs - d.e + 1).astype(np.int64), 0, d.f.shape[1] - 1)]
     on_r = (fr_e > d.floor) & (fr_e < 1.0 - d.floor)
     on_f = (ff_s > d.floor) & (ff_s < 1.0 - d.floor) & tail
-    lo_x = np.maximum(d.e - 1.0, d.fs - 1.0 - c0)
-    hi_x = np.minimum(d.e - tau_prior * math.log(1.0 / d.floor),
-                      d.fs - c0 - (tau_prior * math.log(1.0 / d.floor) if tail else 0.0))
-    ok = lo_x < hi_x
-    x_i = np.where(ok, 0.5 * (lo_x + hi_x), d.e - 0.5)
-    w_i = np.where(ok, 1.0 / np.maximum(hi_x - lo_x, 0.05) ** 2, 1.0)
-    x_r = d.e + tau_prior * np.log1p(-np.clip(fr_e, 0.0, 1.0 - d.floor))
-    x_f = d.fs + tau_prior * np.log(np.clip(ff_s, d.floor, 1.0)) - c0
-    x_i = np.where(on_f, x_f, x_i)
-    x_i = np.where(on_r, x_r, x_i)
-    w_i = np.where(on_r | on_f, 1e4, w_i)
-    if nk >= 2:
-        b0, a0 = (float(q) for q in np.polyfit(d.kf, x_i, 1, w=np.sqrt(w_i)))
+
+    def start_line(tau_s: float) -> tuple[float, float]:
+        """Line through every edge's most informative position, for an assumed tau."""
+        lo_x = np.maximum(d.e - 1.0, d.fs - 1.0 - c0)
+        hi_x = np.minimum(d.e - tau_s * math.log(1.0 / d.floor),
+                          d.fs - c0 - (tau_s * math.log(1.0 / d.floor) if tail else 0.0))
+        ok = lo_x < hi_x
+        x_i = np.where(ok, 0.5 * (lo_x + hi_x), d.e - 0.5)
+        w_i = np.where(ok, 1.0 / np.maximum(hi_x - lo_x, 0.05) ** 2, 1.0)
+        x_r = d.e + tau_s * np.log1p(-np.clip(fr_e, 0.0, 1.0 - d.floor))
+        x_f = d.fs + tau_s * np.log(np.clip(ff_s, d.floor, 1.0)) - c0
+        x_i = np.where(on_f, x_f, x_i)
+        x_i = np.where(on_r, x_r, x_i)
+        w_i = np.where(on_r | on_f, 1e4, w_i)
+        if nk < 2:
+            return a0, b0
+        bb, aa = (float(q) for q in np.polyfit(d.kf, x_i, 1, w=np.sqrt(w_i)))
+        return aa, bb
+
     best = None
+    # starts at the prior's tau and a factor 3 either way, each with its own start line
     tries = [tau_prior] + ([0.3 * tau_prior, 3.0 * tau_prior] if tau_sigma_ln >= 1e-3 else [])
     for tau_try in tries:
-        p_list = [a0, b0, math.log(tau_try), width_s * b0] + ([math.log(tau_try)] if tail else [])
-        p_init = np.clip(np.array(p_list), np.array(lo_b) + 1e-9, np.array(hi_b) - 1e-9)
-        sol = least_squares(
-            lambda p: fun_jac(p, False)[0], p_init, jac=lambda p: fun_jac(p, True)[1],
-            bounds=(lo_b, hi_b), x_scale=np.array([0.1, 1e-4, 0.1, 0.1] + [0.1] * tail),
-            method="trf", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=300,
-        )
-        if best is None or sol.cost < best.cost:
-            best = sol
+        a_s, b_s = start_line(tau_try)
+        for tf_try in [tau_try]:
+            p_list = [a_s, b_s, math.log(tau_try), width_s * b_s] + (
+                [math.log(tf_try)] if tail else [])
+            p_init = np.clip(np.array(p_list), np.array(lo_b) + 1e-9, np.array(hi_b) - 1e-9)
+            sol = least_squares(
+                lambda p: fun_jac(p, False)[0], p_init, jac=lambda p: fun_jac(p, True)[1],
+                bounds=(lo_b, hi_b), x_scale=np.array([0.1, 1e-4, 0.1, 0.1] + [0.1] * tail),
+                method="trf", ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=300,
+            )
+            if best is None or sol.cost < best.cost:
+                best = sol
     assert best is not None
     p_map = best.x
     r_map, jac_map = fun_jac(p_map, True)
     assert jac_map is not None
     nv = ffl.size
-    # Laplace: voltage and prior rows only (an active hinge is a one-sided wall, not curvature)
-    rows = np.r_[np.arange(nv), np.arange(nv + 2 * nk, r_map.size)]
+    # Laplace: the voltage rows of samples that read an intermediate level, and the priors. An
+    # active hinge is a one-sided wall, not curvature; so is a sample that reads fully low or
+    # high: the model turns on at the sample's own time, and a MAP with an edge exactly at a
+    # sample would take that kink's slope for a sharp peak (a wall of the feasible region, not
+    # its centre: 10 ms off at 25 Hz with a 20 us sigma, no sample ever on a rise or fall)
+    on_level = (ffl > d.floor) & (ffl < 1.0 - d.floor)
+    rows = np.r_[np.flatnonzero(on_level), np.arange(nv + 2 * nk, r_map.size)]
     jj = jac_map[rows]
     k_span = max(float(d.kf[-1] - d.kf[0]), 1.0)
     reg = np.zeros(npar)

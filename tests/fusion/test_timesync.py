@@ -236,6 +236,27 @@ def test_no_edge_on_the_rise_is_flagged() -> None:
     assert abs(cs.t0_gps_s - ch.t0_gps_s) < 0.5 / NOMINAL_HZ  # within half a sample
 
 
+def test_no_edge_on_a_rise_or_fall_at_a_near_nominal_clock(tmp_path: Path) -> None:
+    """-1 ppm for 40 min at 25 Hz, a 1 ms rise and fall (simulated recording, seed 111): the
+    edges stay 30-32 ms before the next sample, so no sample ever reads an intermediate level,
+    and the falls sit half a sample off the rises. The estimate is the centre of the 20 ms the
+    brackets leave, with an honest sigma. Before, a MAP with an edge exactly on a sample took
+    that kink for a sharp peak: 10 ms off with a 20 us sigma and no note."""
+    from fusion.simulate.params import SimParams
+    from fusion.simulate.run import simulate_run
+
+    res = simulate_run(tmp_path, SimParams(seed=111, clock_ppm=-1.0, duration_s=2400.0,
+                                           timeref_tau_s=0.001, sample_rate_hz=25.0))
+    v = np.loadtxt(res.files["daq"], usecols=7)
+    marker = json.loads(res.run_json.read_text())["marker_utc"]
+    cs = synchronise(v, 25.0, marker)
+    assert cs.n_edges_on_rise == 0 and cs.n_phase_wraps == 0
+    err = abs(cs.t0_gps_s - res.t0_gps_s)
+    assert cs.t0_sigma_s > 2e-3  # a flat 20 ms window: 5.8 ms
+    assert err < 2.0 * cs.t0_sigma_s
+    assert cs.timing_note is not None and "interval" in cs.timing_note
+
+
 def test_detect_pulses_no_pulses() -> None:
     rng = np.random.default_rng(13)
     p = detect_pulses(_quantise(rng.normal(0.0, 0.01, 5000)))
