@@ -6,7 +6,10 @@ Usage: OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/eval_real_drive.py [drive
 Scored at every 4 Hz Q=1 RTK epoch NOT used for an update while the speed is above 1 m/s
 (``fusion.imulog.score_withheld``). Cases: (a) positions every 4 s, (b) positions every 1 s
 with 0.5 m white noise added (seed 1; the reference is the clean track), (c) positions and
-velocities every 1 s.
+velocities every 1 s, (d) positions at random intervals (half-normal, sigma 4 s, seed 1), (e)
+positions every 1 s with a 60 s outage from 300 s after the IMU start. Models: the paper's LKF,
+the augmented filter with the drive's settings, and with its defaults (raised to the rest-phase
+floors).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from fusion.imulog import (
     with_noisy_track,
 )
 from fusion.pipeline import Preprocessed, parse_config, solve
+from fusion.timebase import t_gps_s_to_week_sow
 
 DEFAULT_DIR = Path("/work/shared/field-data/real/drive_0708")
 
@@ -40,11 +44,18 @@ CASES: dict[str, tuple[dict[str, Any], float]] = {
         {"update": {"every_s": 1}, "observations": ["position"]}, 0.5),
     "c: positions + velocities every 1 s": (
         {"update": {"every_s": 1}, "observations": ["position", "velocity"]}, 0.0),
+    "d: positions at random, sigma 4 s": (
+        {"update": {"random_sigma_s": 4, "seed": 1}, "observations": ["position"]}, 0.0),
+    "e: positions every 1 s, 60 s outage": (
+        {"update": {"every_s": 1}, "observations": ["position"],
+         "_outage_after_start_s": [300.0, 360.0]}, 0.0),
 }
 
 MODELS: dict[str, dict[str, Any]] = {
     "paper_lkf": {"model": "paper_lkf"},
     "augmented": {"model": "augmented", "augmented": dict(DRIVE_0708_AUGMENTED)},
+    # the defaults (the 1998 sample's IMU), raised to this drive's rest-phase floors
+    "augmented_defaults": {"model": "augmented"},
 }
 
 
@@ -61,7 +72,11 @@ def score_case(pre: Preprocessed, model: str, case: str) -> dict[str, tuple[floa
     """{'forward': (rms, p95, max), 'smoothed': (...)} in metres."""
     doc = dict(MODELS[model])
     upd, noise = CASES[case]
-    doc.update(upd)
+    doc.update({k: v for k, v in upd.items() if not k.startswith("_")})
+    if "_outage_after_start_s" in upd:  # relative to the IMU start -> GPS seconds of week
+        _, sow0 = t_gps_s_to_week_sow(float(pre.t_gps_s[0]))
+        lo, hi = upd["_outage_after_start_s"]
+        doc["outages_gps_sow"] = [[float(sow0) + lo, float(sow0) + hi]]
     doc["smoother"] = True
     p = with_noisy_track(pre, noise, seed=1) if noise > 0 else pre
     sol = solve(p, parse_config(doc))
