@@ -82,6 +82,14 @@ def cmd_process(args: argparse.Namespace) -> int:
               f"RMS {m['horizontal_rms_m']:.3f} m, 95% {m['horizontal_p95_m']:.3f} m, "
               f"max {m['horizontal_max_m']:.3f} m; INS alone RMS "
               f"{m['ins_horizontal_rms_m']:.1f} m")
+    for est, label in (("fused", "smoothed" if m.get("estimate") == "smoothed" else "filter"),
+                       ("forward", "forward filter")):
+        w = (m.get("withheld") or {}).get(est)
+        if est == "forward" and m.get("estimate") != "smoothed":
+            continue
+        if w and w.get("n_epochs"):
+            print(f"{label} at the {w['n_epochs']} {w['reference']}: RMS {w['rms_m']:.3f} m, "
+                  f"95% {w['p95_m']:.3f} m, max {w['max_m']:.3f} m")
     return 0
 
 

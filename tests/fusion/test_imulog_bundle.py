@@ -109,3 +109,25 @@ def test_bad_csv_line_is_named(tmp_path: Path) -> None:
     with pytest.raises(InputFormatError) as ei:
         read_imulog_bundle(tmp_path, display_names={"imu_1934.csv": "my_imu.csv"})
     assert ei.value.file == "my_imu.csv" and ei.value.line == 2
+
+
+def test_cli_on_the_drive_bundle_with_default_settings(real_drive_dir: Path, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]
+                                                        ) -> None:
+    """`python -m fusion process` on the imulog.json folder, the augmented model with its
+    default settings (raised to the rest-phase floors), RTS, positions every 4 s: the issue's
+    bars at the withheld epochs, printed and in metrics.json."""
+    from fusion.cli import main as cli_main
+
+    for f in ("imu_1934.csv", "imu_1934.csv.tag", "gnss_1934_sf.pos"):
+        shutil.copy(real_drive_dir / f, tmp_path / f)
+    _bundle(tmp_path, DRIVE_DOC)
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"model": "augmented", "smoother": True, "update": {"every_s": 4}}))
+    assert cli_main(["process", str(tmp_path), "--out", str(tmp_path / "out"),
+                     "--config", str(cfg)]) == 0
+    w = json.loads((tmp_path / "out" / "metrics.json").read_text())["withheld"]
+    assert w["fused"]["rms_m"] <= 0.05 and w["forward"]["rms_m"] <= 0.5
+    assert w["fused"]["n_epochs"] > 1500
+    out = capsys.readouterr().out
+    assert "forward filter at the" in out and "withheld epochs" in out
