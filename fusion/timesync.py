@@ -102,12 +102,20 @@ def _levels(v: NDArray[np.float64], high_V: float | None) -> tuple[float, float,
     noise = 1.4826 * float(np.median(np.abs(below - low)))
     if high - low < max(20.0 * noise, 0.5):  # no pulses: only noise around one level
         return None
-    if high_V is None:
-        # re-estimate the high level on the plateau only (drop edge samples)
-        plateau = above[np.abs(above - high) < 0.1 * (high - low)]
-        if plateau.size:
-            high = float(np.median(plateau))
-    return low, high, max(noise, 1e-6)
+    # re-estimate the levels on their plateaus only: the samples on a rise or a fall tail are
+    # up to 40 % of the high samples at 25 Hz (one of 2-3 per 0.1 s pulse) and pull a plain
+    # median off the plateau by a few mV, which the rise-time fit then reads as a shorter rise
+    # (2.8 ms of t0 at 50 Hz, -1 ppm, 3 ms rise). Windows: 10 % of the step, then 5 noise sigma
+    sd = max(noise, 1e-6)
+    for win in (0.1 * (high - low), 5.0 * sd, 5.0 * sd):
+        lo_pl = below[np.abs(below - low) < win]
+        if lo_pl.size:
+            low = float(np.median(lo_pl))
+        if high_V is None:
+            hi_pl = above[np.abs(above - high) < win]
+            if hi_pl.size:
+                high = float(np.median(hi_pl))
+    return low, high, sd
 
 
 def detect_pulses(

@@ -257,6 +257,22 @@ def test_no_edge_on_a_rise_or_fall_at_a_near_nominal_clock(tmp_path: Path) -> No
     assert cs.timing_note is not None and "interval" in cs.timing_note
 
 
+def test_levels_ignore_the_samples_on_edges() -> None:
+    """40 % of the high samples on a rise (as at 25 Hz with every edge on it), 2 % of the low
+    ones on a fall tail: the levels are those of the plateaus, within a fraction of a mV (a
+    plain median was 3 mV low, which the rise-time fit took for a shorter rise)."""
+    from fusion.timesync import _levels
+
+    rng = np.random.default_rng(4)
+    hi = rng.normal(5.0, 0.01, 600)
+    on_rise = rng.uniform(4.6, 4.95, 400)
+    lo = rng.normal(0.0, 0.01, 20000)
+    tails = rng.uniform(0.05, 0.4, 400)
+    low, high, noise = _levels(np.concatenate([hi, on_rise, lo, tails]), None)  # type: ignore[misc]
+    assert abs(high - 5.0) < 1.5e-3 and abs(low) < 0.5e-3
+    assert abs(noise - 0.01) < 1e-3
+
+
 def test_detect_pulses_no_pulses() -> None:
     rng = np.random.default_rng(13)
     p = detect_pulses(_quantise(rng.normal(0.0, 0.01, 5000)))
