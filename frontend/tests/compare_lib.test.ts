@@ -42,6 +42,17 @@ describe('compare helpers', () => {
     expect(m.find((r) => r.key === 'custom_x')!.cells[0]!.value).toBeNull();
   });
 
+  it('compares the withheld-epoch errors of solutions without truth', () => {
+    const m = metricsMatrix([
+      { id: 'a', metrics: { withheld: { fused: { rms_m: 0.029, max_m: 0.17 }, forward: { rms_m: 0.316 } } } },
+      { id: 'b', metrics: { withheld: { fused: { rms_m: 0.073, max_m: 0.33 }, forward: { rms_m: 1.553 } } } },
+    ] as never, 'a');
+    const fwd = m.find((r) => r.key === 'withheld.forward.rms_m')!;
+    expect(fwd.label).toContain('forward');
+    expect(fwd.cells[1]!.delta).toBeCloseTo(1.237, 12);
+    expect(m.find((r) => r.key === 'withheld.fused.rms_m')!.cells[0]!.value).toBe(0.029);
+  });
+
   const entry = (id: string, off: number, dt = 0): CompareEntry => {
     const t = Array.from({ length: 11 }, (_, i) => 100 + i + dt);
     return { id, label: id, color: '#000', series: { t_gps_s: t, err_horizontal_m: t.map((x) => x - 100 + off), fused_north_m: t.map(() => off), fused_east_m: t.map(() => 0) } };

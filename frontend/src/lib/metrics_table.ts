@@ -14,6 +14,12 @@ export const METRIC_KEYS: { key: string; label: string; unit: string; lowerIsBet
   { key: 'forward.horizontal_rms_m', label: 'forward filter horizontal RMS', unit: 'm', lowerIsBetter: true },
   { key: 'forward.horizontal_p95_m', label: 'forward filter horizontal 95 %', unit: 'm', lowerIsBetter: true },
   { key: 'forward.heading_rms_deg', label: 'forward filter heading RMS', unit: 'deg', lowerIsBetter: true },
+  // without truth: the errors at the carrier-phase epochs the filter did not use (fusion/withheld.py)
+  { key: 'withheld.fused.rms_m', label: 'withheld epochs RMS', unit: 'm', lowerIsBetter: true },
+  { key: 'withheld.fused.p95_m', label: 'withheld epochs 95 %', unit: 'm', lowerIsBetter: true },
+  { key: 'withheld.fused.max_m', label: 'withheld epochs max', unit: 'm', lowerIsBetter: true },
+  { key: 'withheld.forward.rms_m', label: 'withheld epochs RMS, forward filter', unit: 'm', lowerIsBetter: true },
+  { key: 'withheld.forward.max_m', label: 'withheld epochs max, forward filter', unit: 'm', lowerIsBetter: true },
   // diagnostics (fusion/metrics.py): an honest filter has NIS/dof ~ 1 and 95.4 % within 2 sigma
   { key: 'diagnostics.sigma_honesty.within_1_sigma', label: 'within 1 σ (68.3 % expected)', unit: '%', lowerIsBetter: false },
   { key: 'diagnostics.sigma_honesty.within_2_sigma', label: 'within 2 σ (95.4 % expected)', unit: '%', lowerIsBetter: false },
