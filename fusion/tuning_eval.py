@@ -39,6 +39,7 @@ from fusion.pipeline import (
     effective_config,
 )
 from fusion.strapdown import integrate
+from fusion.withheld import withheld_errors
 
 FloatArray = npt.NDArray[np.float64]
 LOG_2PI = float(np.log(2.0 * np.pi))
@@ -49,7 +50,7 @@ __all__ = ["METRICS", "Measurements", "PreparedRecording", "innovation_log_likel
 METRICS = (
     "horizontal_rms_m", "horizontal_p95_m", "horizontal_max_m", "heading_rms_deg",
     "velocity_rms_m_s", "outage_max_error_m", "nis_mean_over_dof", "nis_fraction_outside_95",
-    "within_2_sigma", "log_likelihood", "n_updates",
+    "within_2_sigma", "log_likelihood", "n_updates", "withheld_rms_m", "withheld_forward_rms_m",
 )
 
 
@@ -249,7 +250,10 @@ class PreparedRecording:
             if e_w.size:
                 worst = max(worst or 0.0, float(np.max(e_w)))
         ll, _ = innovation_log_likelihood(out.innov, out.S_diag, out.nis)
+        wh, wh_fwd = self._withheld(cfg, meas, out, best)
         return {
+            "withheld_rms_m": wh,
+            "withheld_forward_rms_m": wh_fwd,
             "horizontal_rms_m": h["rms"],
             "horizontal_p95_m": h["p95"],
             "horizontal_max_m": h["max"],
@@ -262,6 +266,25 @@ class PreparedRecording:
             "log_likelihood": ll if np.isfinite(ll) else None,
             "n_updates": int(meas.idx.size),
         }
+
+    def _withheld(self, cfg: FilterConfig, meas: Measurements, out: FilterOutput,
+                  best: FloatArray) -> tuple[float | None, float | None]:
+        """RMS at the carrier-phase epochs not used (``solve``'s metrics.withheld), without
+        truth only: (smoothed or filtered, forward of a smoothed run)."""
+        if self.ref_kind != "carrier_phase":
+            return None, None
+        ref_tr = self.pre.tracks["carrier_phase"]
+        tr = self.track(cfg.gps_solution)
+        used = tr.t_gps_s[meas.k_ep] if cfg.gps_solution == "carrier_phase" else np.zeros(0)
+        start = float(self.t[self.alignment(cfg.gps_solution).start_idx])
+        vals: list[float | None] = []
+        for nav in (best, out.nav if out.nav_smoothed is not None else None):
+            if nav is None:
+                vals.append(None)
+                continue
+            r = withheld_errors(ref_tr, used, self.t, nav[:, 0], nav[:, 1], start)
+            vals.append(r["rms_m"])
+        return vals[0], vals[1]
 
     def score_full(self, cfg: FilterConfig) -> dict[str, Any]:
         """``solve``'s own metric functions on all samples (slower; the check of ``score``)."""

@@ -105,3 +105,19 @@ def test_slope_compensation_matters_forward(real_drive_dir: Path, drive: Preproc
     levelled = _score_4s(drive)["forward"]
     assert grade < 0.7 * plain  # measured 0.67 vs 1.13 m
     assert levelled < 0.6 * grade  # measured 0.31 vs 0.67 m
+
+
+def test_sweep_rows_carry_the_withheld_scores_of_solve(drive: Preprocessed) -> None:
+    """A sweep on a recording without truth ranks by what solve reports at the withheld epochs
+    (its horizontal_rms_m is against the aiding track itself, updates included)."""
+    from fusion.tuning_eval import PreparedRecording
+
+    cfg = parse_config({"model": "augmented", "update": {"every_s": 4},
+                        "observations": ["position"], "smoother": True})
+    row = PreparedRecording(drive).score(cfg)
+    sol = solve(drive, cfg)
+    assert row["withheld_rms_m"] == pytest.approx(sol.metrics["withheld"]["fused"]["rms_m"],
+                                                  rel=1e-9)
+    assert row["withheld_forward_rms_m"] == pytest.approx(
+        sol.metrics["withheld"]["forward"]["rms_m"], rel=1e-9)
+    assert row["horizontal_rms_m"] < row["withheld_rms_m"]  # the used epochs flatter it

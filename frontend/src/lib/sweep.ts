@@ -1,8 +1,12 @@
 /** Pure helpers of the sweep form and the sweep page (fusion/tuning.py result shapes). */
 import type { Json, JsonObject, SweepDoc, SweepResultDoc, SweepRow, TuneResultDoc } from '../api/types';
 
-/** The metrics the sweep page plots (parallel coordinates) and shows first in the table. */
-export const SWEEP_METRICS = ['horizontal_rms_m', 'heading_rms_deg', 'within_2_sigma', 'nis_mean_over_dof'] as const;
+/**
+ * The metrics the sweep page plots (parallel coordinates) and shows first in the table.
+ * withheld_rms_m exists only without truth: the errors at the carrier-phase epochs the filter
+ * did not use, the figure to rank by when the aiding is also the reference.
+ */
+export const SWEEP_METRICS = ['withheld_rms_m', 'horizontal_rms_m', 'heading_rms_deg', 'within_2_sigma', 'nis_mean_over_dof'] as const;
 
 export type SweepMode = 'grid' | 'random';
 export type RandomDist = 'choice' | 'uniform' | 'log_uniform';

@@ -117,9 +117,10 @@ export async function sweepList(recordingId: string): Promise<HTMLElement> {
 }
 
 function sweepTable(sw: Sweep, result: SweepResultDoc): HTMLElement {
-  const metricCols = [...SWEEP_METRICS, ...result.metrics.filter((m) => !(SWEEP_METRICS as readonly string[]).includes(m))];
+  const present = (m: string) => result.rows.some((r) => typeof r.metrics?.[m] === 'number');
+  const metricCols = [...SWEEP_METRICS, ...result.metrics.filter((m) => !(SWEEP_METRICS as readonly string[]).includes(m))].filter(present);
   const columns = ['index', ...result.params.map((p) => `values.${p}`), ...metricCols.map((m) => `metrics.${m}`)];
-  let sortCol = 'metrics.horizontal_rms_m';
+  let sortCol = present('withheld_rms_m') ? 'metrics.withheld_rms_m' : 'metrics.horizontal_rms_m';
   let desc = false;
   const selected = new Set<number>();
   const host = h('div', {});
