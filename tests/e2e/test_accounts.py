@@ -190,8 +190,8 @@ def test_sharing_from_the_recording_page(apage, browser, accounts_server: Accoun
         csrf = {"X-CSRF-Token": login.json()["csrf_token"]}
         files = [("files", (f, (sample_dir / f).read_bytes())) for f in RUN_FILES]
         up = c.post("/recordings", files=files, data={"name": "sharing-e2e"}, headers=csrf)
-        assert up.status_code == 201, up.text
-        rec_id = up.json()["id"]
+        assert up.status_code in (200, 201), up.text  # 200: the same bundle as another test's
+        rec_id, rec_name = up.json()["id"], up.json()["name"]
         deadline = time.monotonic() + 180
         while c.get(f"/recordings/{rec_id}").json()["status"] in ("pending", "processing"):
             assert time.monotonic() < deadline, "processing took too long"
@@ -201,7 +201,6 @@ def test_sharing_from_the_recording_page(apage, browser, accounts_server: Accoun
     page.wait_for_selector("#signin-form", timeout=15_000)
     _sign_in(page, acc)
     page.wait_for_selector("#sharing #share-form", timeout=60_000)
-    assert "not shared with a team" in page.locator("#share-teams").inner_text().lower()
     page.fill("#team-name", "survey crew")
     page.click("#team-create")
     page.wait_for_function(
@@ -213,6 +212,7 @@ def test_sharing_from_the_recording_page(apage, browser, accounts_server: Accoun
     assert "survey crew" in row and "write" in row
     page.click("#share-teams tbody tr button")
     page.wait_for_function("() => !document.querySelector('#share-teams tbody tr')")
+    assert "not shared with a team" in page.locator("#share-teams").inner_text().lower()
 
     page.click("#share-link-create")
     page.wait_for_selector("#share-link-url")
@@ -221,16 +221,18 @@ def test_sharing_from_the_recording_page(apage, browser, accounts_server: Accoun
     token = url.split("#/shared/")[1]
     page.wait_for_selector("#share-links tbody tr")
     assert token not in page.locator("#share-links").inner_text()  # the secret is shown once
+    n_links = page.locator("#share-links tbody tr").count()
 
     viewer = browser.new_context(viewport={"width": 1200, "height": 800})
     try:
         v = viewer.new_page()
         v.goto(url)
-        v.wait_for_selector("h1:has-text('sharing-e2e')", timeout=30_000)
+        v.wait_for_selector(f"h1:has-text('{rec_name}')", timeout=30_000)
         assert v.locator("#signin-form").count() == 0
         assert v.locator("#sharing").count() == 0  # a link viewer cannot share
-        page.click("#share-links tbody tr button")
-        page.wait_for_function("() => !document.querySelector('#share-links tbody tr')")
+        page.click("#share-links tbody tr:last-child button")  # the newest link
+        page.wait_for_function(
+            f"() => document.querySelectorAll('#share-links tbody tr').length < {n_links}")
         v.goto(f"{acc.base}/#/")
         v.goto(url)
         v.wait_for_selector(".error-box", timeout=15_000)

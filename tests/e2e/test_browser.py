@@ -260,7 +260,7 @@ def real_drive_dir() -> Path:
     return d
 
 
-def test_imu_log_form_builds_imulog_json(page, real_drive_dir: Path) -> None:  # type: ignore[no-untyped-def]
+def test_imu_log_form_builds_imulog_json(page, server: str, real_drive_dir: Path) -> None:  # type: ignore[no-untyped-def]
     """Drop an IMU CSV + .pos + .tag (no run.json): the IMU log form appears with the files
     guessed; filled as in docs/real-data.md, the upload is accepted and processed."""
     page.goto("/#/upload")
@@ -289,6 +289,32 @@ def test_imu_log_form_builds_imulog_json(page, real_drive_dir: Path) -> None:  #
     status = page.locator("#rec-status")
     assert page.locator("#rec-status .error-box").count() == 0, status.inner_text()
     assert "imulog.json" in page.locator("body").inner_text()  # listed among the files
+    # the roll/pitch of the attitude levelling are plotted with the IMU channels
+    page.wait_for_function("() => document.body.innerText.includes('roll and pitch')",
+                           timeout=60_000)
+
+    # a solution with the augmented defaults: the page shows the withheld-epoch errors and
+    # the settings raised to the rest-phase floors
+    import time
+
+    import httpx
+
+    rec_id = page.url.rsplit("/", 1)[1]
+    r = httpx.post(f"{server}/api/v1/recordings/{rec_id}/solutions", timeout=30, json={
+        "name": "augmented 4 s", "config": {"model": "augmented", "smoother": True,
+                                            "update": {"every_s": 4}}})
+    assert r.status_code == 202, r.text
+    sol_id = r.json()["id"]
+    deadline = time.monotonic() + 300
+    while (st := httpx.get(f"{server}/api/v1/solutions/{sol_id}").json()["status"]) in (
+            "queued", "running"):
+        assert time.monotonic() < deadline
+        time.sleep(1)
+    assert st == "succeeded"
+    page.goto(f"/#/solutions/{sol_id}")
+    page.wait_for_selector("text=withheld epochs, forward filter", timeout=60_000)
+    body = page.locator("body").inner_text()
+    assert "raised to the rest-phase floors" in body and "acc_noise_m_s2_sqrt_hz" in body
     assert not page.errors  # type: ignore[attr-defined]
 
 
