@@ -452,7 +452,7 @@ _SPEC_KEYS = {
     "columns", "acc_unit", "gyro_unit", "delimiter", "has_header", "mounting_rpy_deg",
     "time_source", "time_offset_s", "logger_delay_s", "residual_offset", "offset_course_from",
     "tag_line_ends", "base_llh", "lever_arm_imu_m", "lever_arm_antenna_m", "gps_velocity",
-    "pitch_compensation", "grade_every_s", "attitude_tau_s",
+    "pitch_compensation", "grade_every_s", "attitude_tau_s", "grade_causal",
 }
 
 
@@ -472,6 +472,8 @@ class ImuLogSpec:
                    of epochs grade_every_s apart) | "attitude" (roll and pitch from the three
                    gyros held to that grade with time constant attitude_tau_s; the specific
                    force is levelled: fusion.slopes)
+    grade_causal   false (central grade, looks grade_every_s ahead) | true (the last interval's
+                   grade, held: only epochs already received, as a real-time filter)
     """
 
     columns: dict[str, int]
@@ -493,6 +495,7 @@ class ImuLogSpec:
     pitch_compensation: str = "attitude"
     grade_every_s: float = 4.0
     attitude_tau_s: float = 10.0
+    grade_causal: bool = False
 
     @staticmethod
     def _num(key: str, v: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -601,6 +604,11 @@ class ImuLogSpec:
                                                    PITCH_COMPENSATIONS)
         if "grade_every_s" in doc:
             kw["grade_every_s"] = cls._num("grade_every_s", doc["grade_every_s"], 0.01, 60.0)
+        if "grade_causal" in doc:
+            if not isinstance(doc["grade_causal"], bool):
+                raise ConfigError("grade_causal", f"must be true or false, got "
+                                                  f"{doc['grade_causal']!r}")
+            kw["grade_causal"] = doc["grade_causal"]
         if "attitude_tau_s" in doc:
             kw["attitude_tau_s"] = cls._num("attitude_tau_s", doc["attitude_tau_s"], 0.5, 600.0)
         return cls(**kw)
@@ -630,7 +638,7 @@ def load_imu_log_spec(spec: ImuLogSpec, imu_csv: Path | str, pos: Path | str,
         base_llh=spec.base_llh, lever_arm_imu_m=spec.lever_arm_imu_m,
         lever_arm_antenna_m=spec.lever_arm_antenna_m, gps_velocity=spec.gps_velocity,
         pitch_compensation=spec.pitch_compensation, grade_every_s=spec.grade_every_s,
-        attitude_tau_s=spec.attitude_tau_s, **kw)
+        attitude_tau_s=spec.attitude_tau_s, grade_causal=spec.grade_causal, **kw)
 
 
 # --------------------------------------------------------------------------- loader
@@ -681,6 +689,7 @@ def load_imu_log_recording(
     pitch_compensation: str = "attitude",
     grade_every_s: float = 4.0,
     attitude_tau_s: float = 10.0,
+    grade_causal: bool = False,
     delimiter: str | None = None,
     has_header: bool = False,
     display_names: Mapping[str, str] | None = None,
@@ -810,9 +819,10 @@ def load_imu_log_recording(
     tr, lever = lever_arm_to_imu(tr, lever_arm_imu_m, lever_arm_antenna_m)
     attitude = None
     if pitch_compensation == "gps_grade":
-        imu, _ = compensate_grade(imu, t_gps_s, tr, grade_every_s)
+        imu, _ = compensate_grade(imu, t_gps_s, tr, grade_every_s, causal=grade_causal)
     elif pitch_compensation == "attitude":
-        imu, _, attitude = compensate_attitude(imu, t_gps_s, tr, grade_every_s, attitude_tau_s)
+        imu, _, attitude = compensate_attitude(imu, t_gps_s, tr, grade_every_s, attitude_tau_s,
+                                               causal=grade_causal)
     tracks = {"carrier_phase": tr}
     gps_rep = {"carrier_phase": tr.to_dict()}
     gps_rep["carrier_phase"].update({

@@ -57,70 +57,89 @@ def _thinned(tr: GpsTrack, every_s: float) -> npt.NDArray[np.int64]:
 
 
 def gps_grade_rad(t_gps_s: FloatArray, tr: GpsTrack, every_s: float = 4.0,
-                  min_speed_m_s: float = 1.0) -> FloatArray:
+                  min_speed_m_s: float = 1.0, causal: bool = False) -> FloatArray:
     """Road grade (rad, positive uphill) at the IMU times from the GPS heights.
 
     Only the epochs ``every_s`` apart are used (every ``every_s / step``-th valid epoch, so a
-    4 s grade carries no more GPS information than 4 s updates): the grade between epochs
-    k-1 and k+1 is ``atan2(-(d_{k+1} - d_{k-1}), |p_{k+1} - p_{k-1}|_horizontal)``, taken where
-    the horizontal speed over that span is above ``min_speed_m_s`` and interpolated linearly to
-    the IMU times (held at the ends). Central, so not causal: it looks ``every_s`` ahead.
+    4 s grade carries no more GPS information than 4 s updates), where the horizontal speed
+    over the span is above ``min_speed_m_s``.
+
+    * central (default): the grade between epochs k-1 and k+1,
+      ``atan2(-(d_{k+1} - d_{k-1}), |p_{k+1} - p_{k-1}|_horizontal)``, placed at epoch k and
+      interpolated linearly to the IMU times (held at the ends); it looks ``every_s`` ahead.
+    * ``causal``: the grade between epochs k-1 and k, held from epoch k until the next one:
+      at any IMU time only epochs already received are used (a real-time filter could).
     """
     t = np.asarray(t_gps_s, np.float64)
     k = _thinned(tr, every_s)
-    if k.size < 3:
+    if k.size < (2 if causal else 3):
         return np.zeros(t.size)
     p = tr.p_ned_m[k]
-    d = p[2:] - p[:-2]
+    tk = tr.t_gps_s[k]
+    lag = 1 if causal else 2
+    d = p[lag:] - p[:-lag]
     dist = np.hypot(d[:, 0], d[:, 1])
-    span = tr.t_gps_s[k][2:] - tr.t_gps_s[k][:-2]
+    span = tk[lag:] - tk[:-lag]
     moving = dist / span > min_speed_m_s
     if not np.any(moving):
         return np.zeros(t.size)
     grade = np.arctan2(-d[moving, 2], dist[moving])
-    return np.interp(t, tr.t_gps_s[k][1:-1][moving], grade)
+    if causal:
+        known = tk[1:][moving]
+        i = np.searchsorted(known, t, side="right") - 1
+        return grade[np.maximum(i, 0)]  # before the first: the first (the car stood)
+    return np.interp(t, tk[1:-1][moving], grade)
 
 
-def thinned_speed_m_s(t_gps_s: FloatArray, tr: GpsTrack, every_s: float = 4.0) -> FloatArray:
+def thinned_speed_m_s(t_gps_s: FloatArray, tr: GpsTrack, every_s: float = 4.0,
+                      causal: bool = False) -> FloatArray:
     """Horizontal speed at the IMU times from the positions of epochs ``every_s`` apart.
 
-    Central differences of those positions, interpolated linearly; NaN outside the track.
+    Central differences of those positions, interpolated linearly; ``causal``: the last
+    interval's mean speed, held until the next epoch. NaN outside the track.
     """
     t = np.asarray(t_gps_s, np.float64)
     k = _thinned(tr, every_s)
     if k.size < 2:
         return np.full(t.size, np.nan)
     tk = tr.t_gps_s[k]
+    if causal:
+        d = np.diff(tr.p_ned_m[k, :2], axis=0)
+        sp = np.hypot(d[:, 0], d[:, 1]) / np.diff(tk)
+        i = np.searchsorted(tk[1:], t, side="right") - 1
+        return np.where((t >= tk[0]) & (t <= tk[-1]), sp[np.maximum(i, 0)], np.nan)
     v = np.gradient(tr.p_ned_m[k, :2], tk, axis=0)
     return np.interp(t, tk, np.hypot(v[:, 0], v[:, 1]), left=np.nan, right=np.nan)
 
 
 def compensate_grade(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
-                     every_s: float = 4.0) -> tuple[CalibratedImu, dict[str, Any]]:
+                     every_s: float = 4.0, causal: bool = False,
+                     ) -> tuple[CalibratedImu, dict[str, Any]]:
     """Remove the gravity the road grade puts on the x accelerometer: ``f_x -= g sin(grade)``.
 
     The grade comes from the GPS heights (``gps_grade_rad``); the car's own pitch on its
     suspension (braking, 0.5-1 deg) and the cross slope on f_y are not removed. The rest-phase
     levelling stays as it was (the parking spot's tilt is in the bias removed at rest).
     """
-    grade = gps_grade_rad(t_gps_s, tr, every_s)
+    grade = gps_grade_rad(t_gps_s, tr, every_s, causal=causal)
     f = imu.f_b_m_s2.copy()
     f[:, 0] -= G_M_S2 * np.sin(grade)
     rep = dict(imu.report)
     info: dict[str, Any] = {
-        "method": "gps_grade", "grade_every_s": float(every_s),
+        "method": "gps_grade", "grade_every_s": float(every_s), "grade_causal": causal,
         "grade_rms_deg": float(np.degrees(np.sqrt(np.mean(grade**2)))),
         "grade_max_deg": float(np.degrees(np.max(np.abs(grade)))),
         "removed_rms_m_s2": float(G_M_S2 * np.sqrt(np.mean(np.sin(grade) ** 2))),
         "note": "f_x -= g sin(grade), grade from the GPS heights of epochs every grade_every_s "
-                "(central differences: looks grade_every_s ahead)",
+                + ("(causal: the last interval's, held)" if causal
+                   else "(central differences: looks grade_every_s ahead)"),
     }
     rep["pitch_compensation"] = info
     return dataclasses.replace(imu, f_b_m_s2=f, f_b_g=f / G_M_S2, report=rep), info
 
 
 def compensate_attitude(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
-                        every_s: float = 4.0, tau_s: float = 10.0,
+                        every_s: float = 4.0, tau_s: float = 10.0, causal: bool = False,
                         ) -> tuple[CalibratedImu, dict[str, Any], RollPitch]:
     """Level the specific force with roll and pitch from the gyros (``fusion.attitude``).
 
@@ -137,8 +156,8 @@ def compensate_attitude(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
     rest_g = np.asarray(imu.report["rest_specific_force_body_g"], np.float64)
     f_raw = imu.f_b_m_s2 + (rest_g - np.array([0.0, 0.0, -1.0])) * G_M_S2
     t = np.asarray(t_gps_s, np.float64)
-    grade = gps_grade_rad(t, tr, every_s)
-    speed = thinned_speed_m_s(t, tr, every_s)
+    grade = gps_grade_rad(t, tr, every_s, causal=causal)
+    speed = thinned_speed_m_s(t, tr, every_s, causal=causal)
     att = estimate_roll_pitch(f_raw, np.radians(imu.omega_b_deg_s), t, imu.rest.end_idx,
                               rest_g * G_M_S2, grade, speed, tau_s=tau_s)
     f = imu.f_b_m_s2.copy()
@@ -147,6 +166,7 @@ def compensate_attitude(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
     body_minus_road = att.pitch_rad[moving] - grade[moving]
     info: dict[str, Any] = {
         "method": "attitude", "grade_every_s": float(every_s), "tau_s": float(tau_s),
+        "grade_causal": causal,
         "roll_rms_deg": float(np.degrees(np.sqrt(np.mean(att.roll_rad**2)))),
         "roll_max_deg": float(np.degrees(np.max(np.abs(att.roll_rad)))),
         "pitch_rms_deg": float(np.degrees(np.sqrt(np.mean(att.pitch_rad**2)))),

@@ -148,3 +148,33 @@ def test_start_index_holds_the_initial_attitude_before_it() -> None:
     att = estimate_roll_pitch(f_b, w, t, 200, f_b[0], np.zeros(n), np.zeros(n))
     assert att.start_idx == 200
     assert np.all(np.isfinite(att.roll_rad)) and np.all(att.pitch_rad[:200] == att.pitch_rad[0])
+
+
+def test_causal_grade_uses_only_received_epochs() -> None:
+    """Changing the heights after time T leaves the causal grade before T as it was."""
+    from fusion.gps import GpsTrack
+    from fusion.slopes import gps_grade_rad, thinned_speed_m_s
+
+    t = np.arange(0.0, 120.0, 0.25)
+    n = t.size
+    down = -0.05 * 8.0 * t  # 5 % up at 8 m/s
+    p = np.column_stack([8.0 * t, np.zeros(n), down])
+    nan = np.full(n, np.nan)
+
+    def track(pp: np.ndarray) -> GpsTrack:
+        return GpsTrack(t_gps_s=t, p_ned_m=pp, psi_rad=np.zeros(n), ant1_ned_m=pp,
+                        ant2_ned_m=None, baseline_length_m=None, baseline_error_m=None,
+                        q=np.ones(n, np.int64), sd_n_m=nan, sd_e_m=nan, sd_psi_rad=nan,
+                        fixed=np.ones(n, bool))
+
+    t_imu = np.arange(0.0, 120.0, 0.01)
+    g = gps_grade_rad(t_imu, track(p), 4.0, causal=True)
+    assert np.allclose(g[t_imu > 4.0], np.arctan(0.05), atol=1e-9)
+    p2 = p.copy()
+    p2[t > 60.0, 2] += 3.0  # a step in height after 60 s
+    g2 = gps_grade_rad(t_imu, track(p2), 4.0, causal=True)
+    assert np.array_equal(g[t_imu < 60.0], g2[t_imu < 60.0])
+    central = gps_grade_rad(t_imu, track(p2), 4.0)
+    assert not np.allclose(central[(t_imu > 56.5) & (t_imu < 60.0)], np.arctan(0.05))
+    sp = thinned_speed_m_s(t_imu, track(p), 4.0, causal=True)
+    assert np.allclose(sp[(t_imu > 4.0) & (t_imu < 116.0)], 8.0)

@@ -121,3 +121,14 @@ def test_sweep_rows_carry_the_withheld_scores_of_solve(drive: Preprocessed) -> N
     assert row["withheld_forward_rms_m"] == pytest.approx(
         sol.metrics["withheld"]["forward"]["rms_m"], rel=1e-9)
     assert row["horizontal_rms_m"] < row["withheld_rms_m"]  # the used epochs flatter it
+
+
+def test_causal_grade_and_speed(real_drive_dir: Path, drive: Preprocessed) -> None:
+    """grade_causal: the attitude's references use only GPS epochs already received (the last
+    interval's grade and speed, held), as a real-time filter would: measured forward 0.63 m
+    (the bar of 0.5 m is for the default, central grade: 0.31 m), smoothed 0.030 m."""
+    pre = _load(real_drive_dir, grade_causal=True)
+    assert pre.report["calibration"]["pitch_compensation"]["grade_causal"] is True
+    r = _score_4s(pre)
+    assert r["forward"] <= 0.7 and r["smoothed"] <= 0.05
+    assert r["forward"] > _score_4s(drive)["forward"]  # the look-ahead is worth something
