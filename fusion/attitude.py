@@ -21,8 +21,9 @@ It starts at the end of the rest phase from the tilt of the raw rest specific fo
 ``level_specific_force`` then rotates the raw body specific force into the levelled heading
 frame: its x/y are horizontal accelerations plus the accelerometer biases (no gravity).
 
-Forward only (causal in the IMU), apart from what the references carry: the grade between GPS
-epochs ``every_s`` apart is central, so it looks ``every_s`` ahead.
+Forward only (causal in the IMU), apart from what the references carry: the grade and speed of
+``fusion.slopes`` are central by default (they look ``every_s`` ahead); with its ``causal``
+option they come from GPS epochs already received.
 """
 
 from __future__ import annotations
