@@ -49,12 +49,14 @@ from fusion.errors import ConfigError, InputFormatError, ProcessingError
 from fusion.gps import GpsTrack, single_antenna_track
 from fusion.io import ImuLog, PosSolution, RunMeta, TimeTag, read_imu_csv, read_pos, read_timetag
 from fusion.io.imu_csv import COLUMN_KEYS
+from fusion.mounting_check import residual_yaw
 from fusion.pipeline import Preprocessed, Solution, track_series
 from fusion.slopes import (
     PITCH_COMPENSATIONS,
     compensate_attitude,
     compensate_grade,
     gps_grade_rad,
+    thinned_speed_m_s,
 )
 from fusion.timebase import t_gps_s_to_gpst_calendar, t_gps_s_to_week_sow
 from fusion.timeoffset import (
@@ -823,6 +825,11 @@ def load_imu_log_recording(
     elif pitch_compensation == "attitude":
         imu, _, attitude = compensate_attitude(imu, t_gps_s, tr, grade_every_s, attitude_tau_s,
                                                causal=grade_causal)
+    check = residual_yaw(imu.f_b_m_s2, imu.omega_z_nav_rad_s,
+                         thinned_speed_m_s(t_gps_s, tr, grade_every_s), t_gps_s)
+    imu.report["mounting_check"] = check
+    if check.get("significant"):
+        imu.report["notes"].append(check["note"])  # type: ignore[attr-defined]
     tracks = {"carrier_phase": tr}
     gps_rep = {"carrier_phase": tr.to_dict()}
     gps_rep["carrier_phase"].update({

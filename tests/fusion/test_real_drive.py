@@ -132,3 +132,18 @@ def test_causal_grade_and_speed(real_drive_dir: Path, drive: Preprocessed) -> No
     r = _score_4s(pre)
     assert r["forward"] <= 0.7 and r["smoothed"] <= 0.05
     assert r["forward"] > _score_4s(drive)["forward"]  # the look-ahead is worth something
+
+
+def test_mounting_check_points_at_a_wrong_yaw(real_drive_dir: Path, drive: Preprocessed) -> None:
+    """The given mounting passes the check; 3 deg more yaw in it is flagged with its sign."""
+    ok = drive.report["calibration"]["mounting_check"]
+    assert ok["n_samples"] > 50 and not ok["significant"]
+    rot = [list(r) for r in DRIVE_0708_MOUNTING_RPY_DEG]
+    rot[-1][2] += 3.0
+    bad = load_imu_log_recording(
+        real_drive_dir / "imu_1934.csv", real_drive_dir / "gnss_1934_sf.pos", columns=COLUMNS,
+        mounting_rpy_deg=rot, tag=real_drive_dir / "imu_1934.csv.tag", logger_delay_s=0.125,
+        lever_arm_imu_m=(0, 0, -0.65), lever_arm_antenna_m=(0, -0.05, -0.65))
+    chk = bad.report["calibration"]["mounting_check"]
+    assert chk["significant"] and 1.0 < chk["residual_yaw_deg"] < 4.0
+    assert any("mounting looks off" in n for n in bad.report["calibration"]["notes"])
