@@ -289,9 +289,14 @@ def test_imu_log_form_builds_imulog_json(page, server: str, real_drive_dir: Path
     status = page.locator("#rec-status")
     assert page.locator("#rec-status .error-box").count() == 0, status.inner_text()
     assert "imulog.json" in page.locator("body").inner_text()  # listed among the files
-    # the roll/pitch of the attitude levelling are plotted with the IMU channels
+    # the roll/pitch of the attitude levelling are plotted with the IMU channels; the IMU log's
+    # time base, its calibration and the processing's notes (the 2-D model's limits) are shown
     page.wait_for_function("() => document.body.innerText.includes('roll and pitch')",
                            timeout=60_000)
+    body = page.locator("body").inner_text()
+    assert "Time base of the IMU log" in body and "offset estimate vs the GPS course" in body
+    assert "rest noise" in body and "mounting check (yaw)" in body
+    assert "2-D model" in page.locator("#report-notes").inner_text()
 
     # a solution with the augmented defaults: the page shows the withheld-epoch errors and
     # the settings raised to the rest-phase floors

@@ -15,6 +15,7 @@ import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme, onThemeChange } from '../ui/theme';
 import { kvTable, section, showError, statusBadge } from './common';
 import { sharingSection } from './sharing';
+import { calibrationRows, imuLogSyncRows, isImuLogReport, reportNotes } from '../lib/report';
 import { configureForm } from './configure';
 import { watchJob } from './jobwatch';
 import { sweepForm, sweepList } from './sweep';
@@ -162,13 +163,18 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
   };
   onThemeChange(() => { if (!signal.aborted) void refetch(link.range); });
 
+  const notes = reportNotes(rec.report as Json | undefined);
+  if (notes.length)
+    root.append(section('Notes from the processing', h('ul', { id: 'report-notes' }, notes.map((n) => h('li', {}, n)))));
   const syncHost = h('div', {});
+  if (isImuLogReport(rec.report as Json | undefined))
+    root.append(section('Time base of the IMU log', kvTable(imuLogSyncRows(rec.report as Json | undefined))));
   const syncInfo: SyncInfo = {
     first_pps_t_gps_s: sync.first_pps_t_gps_s as number | undefined,
     last_pps_t_gps_s: sync.last_pps_t_gps_s as number | undefined,
     marker_t_gps_s: sync.marker_t_gps_s as number | undefined,
   };
-  root.append(section('Time synchronisation', kvTable([
+  if (!isImuLogReport(rec.report as Json | undefined)) root.append(section('Time synchronisation', kvTable([
     ['first DAQ sample (GPS week / SoW)', `${sync.daq_first_sample_gps_week ?? '–'} / ${fmt(sync.daq_first_sample_gps_sow as number, 4)} s`],
     ['leap seconds (GPS − UTC)', `${sync.gps_minus_utc_s ?? '–'} s`],
     ['DAQ clock error', `${fmt(sync.daq_clock_ppm as number, 2)} ppm (rate ${fmt(sync.rate_hz as number, 6)} Hz, nominal ${sync.nominal_rate_hz ?? '–'} Hz)`],
@@ -187,16 +193,10 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
   }
 
   const calHost = h('div', {});
-  const acc = obj(cal.accelerometer);
-  const gyr = obj(cal.gyroscope);
-  const biasRows: [string, string][] = [
-    ...Object.entries(acc).map(([ax, v]): [string, string] => [`accelerometer ${ax}`, `k0 turn-on ${fmt(obj(v).k0_turn_on_V as number, 5)} V (file ${fmt(obj(v).k0_file_V as number, 5)} V, Δ ${fmt(obj(v).bias_vs_file_mg as number, 2)} mg)`]),
-    ...Object.entries(gyr).map(([ax, v]): [string, string] => [`gyroscope ${ax}`, `k0 turn-on ${fmt(obj(v).k0_turn_on_V as number, 5)} V (file ${fmt(obj(v).k0_file_V as number, 5)} V, Δ ${fmt(obj(v).bias_vs_file_deg_s as number, 4)} deg/s)`]),
-  ];
-  const rest = obj(cal.rest);
-  biasRows.push(['rest phase', `${fmt(rest.duration_s as number, 1)} s (samples ${rest.start_idx ?? '–'}…${rest.end_idx ?? '–'})`]);
+  const biasRows = calibrationRows(rec.report?.calibration as Json | undefined);
   const temp = obj(cal.temperature_degC);
-  biasRows.push(['temperature', `${fmt(temp.min as number, 2)} … ${fmt(temp.max as number, 2)} °C (mean ${fmt(temp.mean as number, 2)} °C)`]);
+  if (typeof temp.min === 'number')
+    biasRows.push(['temperature', `${fmt(temp.min as number, 2)} … ${fmt(temp.max as number, 2)} °C (mean ${fmt(temp.mean as number, 2)} °C)`]);
   root.append(section('Calibration', kvTable(biasRows, 'Turn-on biases estimated in the rest phase'), calHost));
   await addPlot(calHost, 'imu', ['temperature_degC'], (c) => channelsSpec(c, ['temperature_degC'], 'temperature', 'T (°C)', '°C', 'temperature', t0, theme()));
 
