@@ -406,6 +406,22 @@ def _interval_means(f_b: FloatArray, omega: FloatArray) -> tuple[FloatArray, Flo
     return f2, w2
 
 
+def initial_covariance(cfg: FilterConfig, align: Alignment) -> FloatArray:
+    """P0 diagonal (5,) of the nav error states: the configured sigmas, at least the
+    alignment's own uncertainty when ``use_reported_sd``."""
+    nz = cfg.noise
+    return np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
+                                nz.p0_velocity_m_s, nz.p0_heading_rad]),
+                      np.nan_to_num(align.sd) if cfg.use_reported_sd else 0.0) ** 2
+
+
+def lkf_qc(cfg: FilterConfig) -> FloatArray:
+    """Continuous process noise diagonal (5,) of the paper's LKF (section V)."""
+    nz = cfg.noise
+    return np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s,
+                     nz.q_velocity_m_s, nz.q_heading_rad]) ** 2
+
+
 def _withheld(pre: Preprocessed, cfg: FilterConfig, tr: GpsTrack,
               k_ep: npt.NDArray[np.int64], series: dict[str, FloatArray],
               start_t_gps_s: float) -> dict[str, Any]:
@@ -513,13 +529,7 @@ def solve(
     outages = outage_windows(float(t[0]), cfg)
     meas = build_measurements(t, tr, cfg, i0, outages)
     k_ep, idx, shift, z, R = meas.k_ep, meas.idx, meas.shift, meas.z, meas.R(cfg)
-    nz = cfg.noise
-
-    P0 = np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
-                              nz.p0_velocity_m_s, nz.p0_heading_rad]),
-                    np.nan_to_num(align.sd) if cfg.use_reported_sd else 0.0) ** 2
-    qc = np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s,
-                   nz.q_velocity_m_s, nz.q_heading_rad]) ** 2
+    P0, qc = initial_covariance(cfg, align), lkf_qc(cfg)
     progress("filter", 0.2)
     run_cfg, floors = effective_config(pre, cfg)
     out = _run_filter(run_cfg, nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R)

@@ -37,6 +37,8 @@ from fusion.pipeline import (
     _reference,
     _run_filter,
     effective_config,
+    initial_covariance,
+    lkf_qc,
 )
 from fusion.strapdown import integrate
 from fusion.withheld import withheld_errors
@@ -150,12 +152,7 @@ class PreparedRecording:
         """The arguments of ``pipeline._run_filter`` / ``run_lkf`` for this configuration."""
         al = self.alignment(cfg.gps_solution)
         meas = self.measurements(cfg)
-        nz = cfg.noise
-        P0 = np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
-                                  nz.p0_velocity_m_s, nz.p0_heading_rad]),
-                        np.nan_to_num(al.sd) if cfg.use_reported_sd else 0.0) ** 2
-        qc = np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s,
-                       nz.q_velocity_m_s, nz.q_heading_rad]) ** 2
+        P0, qc = initial_covariance(cfg, al), lkf_qc(cfg)
         f_b, omega = self.inputs(cfg)
         return (al.nav0, al.start_idx, f_b, omega, self.dt, P0, qc, meas.idx, meas.shift,
                 meas.z, meas.R(cfg))

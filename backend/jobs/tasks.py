@@ -199,7 +199,7 @@ def _process(db: Database, settings: Settings, job: Job, progress: Progress) -> 
 
 
 def _solve(db: Database, settings: Settings, job: Job, progress: Progress) -> None:
-    from fusion.pipeline import load_truth, parse_config, solve, trajectory_columns
+    from fusion.pipeline import parse_config, solve, trajectory_columns
 
     assert job.solution_id is not None
     with db.session() as s:
@@ -208,14 +208,7 @@ def _solve(db: Database, settings: Settings, job: Job, progress: Progress) -> No
             raise state.JobLostError(job.id)
         config_doc = dict(sol_row.config)
     cfg = parse_config(config_doc)
-    run_dir = materialise(db, settings, job.recording_id, job.id)
-    try:
-        pre = _read_cache(settings, job.recording_id)
-        if pre is None:  # processed by an older core, or the cache was removed
-            pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.3))
-        truth = load_truth(run_dir / TRUTH_FILE) if (run_dir / TRUTH_FILE).exists() else None
-    finally:
-        shutil.rmtree(run_dir, ignore_errors=True)
+    pre, truth = _preprocessed_inputs(db, settings, job, progress, share=0.3)
     sol = solve(pre, cfg, truth=truth, progress=progress.scaled(0.3, 0.95))
     progress("write", 0.96)
     tables: dict[str, Any] = {"series": sol.series, "gps": sol.gps,
@@ -230,16 +223,17 @@ def _solve(db: Database, settings: Settings, job: Job, progress: Progress) -> No
         s.execute(update(Solution).where(Solution.id == job.solution_id).values(metrics=metrics))
 
 
-def _tuning_inputs(db: Database, settings: Settings, job: Job,
-                   progress: Progress) -> tuple[Any, Any]:
-    """The cached preprocessed recording (recomputed when absent) and its truth (or None)."""
+def _preprocessed_inputs(db: Database, settings: Settings, job: Job, progress: Progress,
+                         share: float = 0.2) -> tuple[Any, Any]:
+    """The cached preprocessed recording (recomputed when absent, reporting progress up to
+    ``share``) and its truth (or None)."""
     from fusion.pipeline import load_truth
 
     run_dir = materialise(db, settings, job.recording_id, job.id)
     try:
         pre = _read_cache(settings, job.recording_id)
         if pre is None:  # processed by an older core, or the cache was removed
-            pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.2))
+            pre = _load_and_preprocess(run_dir, progress.scaled(0.0, share))
         truth = load_truth(run_dir / TRUTH_FILE) if (run_dir / TRUTH_FILE).exists() else None
     finally:
         shutil.rmtree(run_dir, ignore_errors=True)
@@ -282,7 +276,7 @@ def _sweep(db: Database, settings: Settings, job: Job, progress: Progress) -> No
         if row is None:
             raise state.JobLostError(job.id)
         spec = dict(row.spec)
-    pre, truth = _tuning_inputs(db, settings, job, progress)
+    pre, truth = _preprocessed_inputs(db, settings, job, progress)
     work = progress.scaled(0.2, 0.98)
     if job.kind == JobKind.sweep:
         res: Any = sweep(pre, None, parse_sweep(spec), truth=truth, progress=work)

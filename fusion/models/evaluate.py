@@ -23,6 +23,8 @@ from fusion.pipeline import (
     Preprocessed,
     _initial_state,
     _reference,
+    initial_covariance,
+    lkf_qc,
 )
 
 __all__ = ["FilterInputs", "filter_inputs", "lkf_qc", "run_paper_lkf", "score"]
@@ -64,21 +66,12 @@ def filter_inputs(pre: Preprocessed, cfg: FilterConfig,
     outages = outage_windows(float(t[0]), cfg) + list(extra_outages_t_gps_s or [])
     i0 = align.start_idx
     meas = build_measurements(t, tr, cfg, i0, outages)
-    nz = cfg.noise
-    P0 = np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
-                              nz.p0_velocity_m_s, nz.p0_heading_rad]),
-                    np.nan_to_num(align.sd) if cfg.use_reported_sd else 0.0) ** 2
+    P0 = initial_covariance(cfg, align)
     return FilterInputs(
         nav0=align.nav0, start=i0, f_b_m_s2=np.ascontiguousarray(pre.imu.f_b_m_s2[:, :2]),
         omega_z_rad_s=np.ascontiguousarray(pre.imu.omega_z_nav_rad_s), dt_s=dt,
         P0_nav_diag=P0, meas_idx=meas.idx, meas_shift_s=meas.shift, meas_z=meas.z,
         meas_R_diag=meas.R(cfg), t_gps_s=t, outages_t_gps_s=outages)
-
-
-def lkf_qc(cfg: FilterConfig) -> NDArray[np.float64]:
-    nz = cfg.noise
-    return np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s, nz.q_velocity_m_s,
-                     nz.q_heading_rad]) ** 2
 
 
 def run_paper_lkf(inp: FilterInputs, cfg: FilterConfig) -> NDArray[np.float64]:

@@ -146,9 +146,10 @@ def browser():  # type: ignore[no-untyped-def]
             b.close()
 
 
-@pytest.fixture()
-def page(browser, server: str):  # type: ignore[no-untyped-def]
-    ctx = browser.new_context(viewport={"width": 1500, "height": 1000}, base_url=server)
+@contextlib.contextmanager
+def page_of(browser, base_url: str, width: int, height: int):  # type: ignore[no-untyped-def]
+    """A page in a fresh context; ``page.errors`` collects uncaught page errors."""
+    ctx = browser.new_context(viewport={"width": width, "height": height}, base_url=base_url)
     pg = ctx.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
@@ -157,6 +158,12 @@ def page(browser, server: str):  # type: ignore[no-untyped-def]
         yield pg
     finally:
         ctx.close()
+
+
+@pytest.fixture()
+def page(browser, server: str):  # type: ignore[no-untyped-def]
+    with page_of(browser, server, 1500, 1000) as pg:
+        yield pg
 
 
 @pytest.fixture()

@@ -10,7 +10,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.e2e.conftest import AccountsServer
+from tests.e2e.conftest import AccountsServer, page_of
 
 pytestmark = pytest.mark.browser
 
@@ -20,16 +20,8 @@ RUN_FILES = ["run.json", "daq.txt", "calibration.json", "rover1_cp.pos", "rover2
 
 @pytest.fixture()
 def apage(browser, accounts_server: AccountsServer):  # type: ignore[no-untyped-def]
-    ctx = browser.new_context(viewport={"width": 1400, "height": 900},
-                              base_url=accounts_server.base)
-    pg = ctx.new_page()
-    errors: list[str] = []
-    pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.errors = errors  # type: ignore[attr-defined]
-    try:
+    with page_of(browser, accounts_server.base, 1400, 900) as pg:
         yield pg
-    finally:
-        ctx.close()
 
 
 def _sign_in(page, acc: AccountsServer) -> None:  # type: ignore[no-untyped-def]
