@@ -57,3 +57,14 @@ describe('trace type', () => {
     expect(small.type).toBe('scatter');
   });
 });
+
+import { fmtDuration } from '../src/ui/dom';
+
+describe('durations', () => {
+  it('rounds to whole seconds before splitting minutes', () => {
+    expect(fmtDuration(479.7)).toBe('8 min 00 s');
+    expect(fmtDuration(717.73)).toBe('11 min 58 s');
+    expect(fmtDuration(59.4)).toBe('0 min 59 s');
+    expect(fmtDuration(null)).toBe('–');
+  });
+});

@@ -38,8 +38,9 @@ export function fmtDate(iso: string | null | undefined): string {
 
 export function fmtDuration(s: number | null | undefined): string {
   if (s === null || s === undefined || !Number.isFinite(s)) return '–';
-  const m = Math.floor(s / 60);
-  const sec = Math.round(s - 60 * m);
+  const whole = Math.round(s); // round first: 479.7 s is 8 min 00 s, not 7 min 60 s
+  const m = Math.floor(whole / 60);
+  const sec = whole - 60 * m;
   return `${m} min ${sec.toString().padStart(2, '0')} s`;
 }
 
