@@ -19,6 +19,7 @@ import base64
 import hashlib
 import hmac
 import logging
+import math
 import re
 import secrets
 import threading
@@ -442,29 +443,157 @@ def create_session(db: Database, settings: Settings, user_id: str) -> tuple[str,
     return secret, csrf_for(settings, secret)
 
 
-# --- failed sign-ins: a small in-process limiter per e-mail -----------------------------------
+# --- failed password checks: back-off per source address and per account ---------------------
 
-class LoginLimiter:
-    def __init__(self, max_failures: int = 10, window_s: float = 900.0) -> None:
-        self.max_failures = max_failures
-        self.window_s = window_s
-        self._fail: dict[str, list[float]] = {}
+@dataclass(frozen=True)
+class Backoff:
+    free: int  # failures within the window that cost nothing
+    base_s: float  # the first wait
+    cap_s: float  # the longest wait
+    window_s: float  # failures older than this are forgotten
+
+
+class Throttle:
+    """Exponential back-off after failed password checks, in memory (per process).
+
+    Each key (``("ip", address)``, ``("acct", e-mail)``, ``("device", id)``, ...) keeps its
+    failures of the last ``window_s`` seconds. The first ``free`` of them cost nothing; after
+    that the key must wait ``min(cap_s, base_s * 2**(n - free))`` seconds after its last
+    failure before the next check. Nothing is ever locked for longer than ``cap_s``, and a key
+    forgets its failures ``window_s`` after the last one, so no key can be locked out for good.
+    """
+
+    def __init__(self, rule: Backoff, clock: Callable[[], float] = time.monotonic,
+                 max_keys: int = 100_000) -> None:
+        self.rule = rule
+        self.free, self.base_s, self.cap_s, self.window_s = (rule.free, rule.base_s,
+                                                             rule.cap_s, rule.window_s)
+        self.clock = clock
+        self.max_keys = max_keys
+        self._fail: dict[tuple[str, ...], list[float]] = {}
         self._lock = threading.Lock()
 
-    def blocked(self, key: str) -> bool:
-        now = time.monotonic()
-        with self._lock:
-            xs = [t for t in self._fail.get(key, []) if now - t < self.window_s]
+    def _recent(self, key: tuple[str, ...], now: float) -> list[float]:
+        xs = [t for t in self._fail.get(key, ()) if now - t < self.window_s]
+        if xs:
             self._fail[key] = xs
-            return len(xs) >= self.max_failures
+        else:
+            self._fail.pop(key, None)
+        return xs
 
-    def failed(self, key: str) -> None:
+    def delay_for(self, n_failures: int) -> float:
+        """The wait after the last of ``n_failures`` recent failures."""
+        if n_failures < self.free or n_failures == 0:
+            return 0.0
+        return float(min(self.cap_s, self.base_s * 2.0 ** (n_failures - self.free)))
+
+    def wait_s(self, key: tuple[str, ...]) -> float:
+        """Seconds until ``key`` may try again (0: now)."""
+        now = self.clock()
         with self._lock:
-            self._fail.setdefault(key, []).append(time.monotonic())
+            xs = self._recent(key, now)
+            if not xs:
+                return 0.0
+            return max(0.0, xs[-1] + self.delay_for(len(xs)) - now)
 
-    def succeeded(self, key: str) -> None:
+    def failures(self, key: tuple[str, ...]) -> int:
+        with self._lock:
+            return len(self._recent(key, self.clock()))
+
+    def failed(self, key: tuple[str, ...]) -> None:
+        now = self.clock()
+        with self._lock:
+            if len(self._fail) >= self.max_keys:  # bounded memory: forget expired keys first
+                for k in list(self._fail):
+                    self._recent(k, now)
+                while len(self._fail) >= self.max_keys:
+                    self._fail.pop(next(iter(self._fail)))
+            self._fail.setdefault(key, []).append(now)
+
+    def clear(self, key: tuple[str, ...]) -> None:
         with self._lock:
             self._fail.pop(key, None)
+
+    def clear_matching(self, pred: Callable[[tuple[str, ...]], bool]) -> None:
+        with self._lock:
+            for k in [k for k in self._fail if pred(k)]:
+                del self._fail[k]
+
+
+# sign-in: per source address (spraying many accounts from one address) and per account from
+# clients it has not seen sign in before (guessing one account from many addresses). A browser
+# or script that signed in to an account before holds a device cookie for it and is throttled
+# on its own key only, so others' failures never block the account's owner (OWASP "device
+# cookies"); password changes have a throttle of their own per user.
+SIGNIN_IP = Backoff(free=20, base_s=1.0, cap_s=300.0, window_s=900.0)
+SIGNIN_ACCOUNT = Backoff(free=5, base_s=1.0, cap_s=60.0, window_s=900.0)
+SIGNIN_DEVICE = Backoff(free=5, base_s=1.0, cap_s=60.0, window_s=900.0)
+PASSWORD_CHANGE = Backoff(free=5, base_s=1.0, cap_s=60.0, window_s=900.0)
+DEVICE_COOKIE = "fr_device"
+DEVICE_COOKIE_TTL_S = 365 * 24 * 3600
+
+
+class SignInThrottle:
+    """The sign-in throttles: ``ip``, ``acct`` (untrusted clients) and ``device`` keys."""
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self.ip = Throttle(SIGNIN_IP, clock)
+        self.account = Throttle(SIGNIN_ACCOUNT, clock)
+        self.device = Throttle(SIGNIN_DEVICE, clock)
+
+    def wait_s(self, address: str, email: str, device: str | None) -> float:
+        if device is not None:
+            return self.device.wait_s(("device", email, device))
+        return max(self.ip.wait_s(("ip", address)), self.account.wait_s(("acct", email)))
+
+    def failed(self, address: str, email: str, device: str | None) -> None:
+        if device is not None:
+            self.device.failed(("device", email, device))
+        else:
+            self.ip.failed(("ip", address))
+            self.account.failed(("acct", email))
+
+    def succeeded(self, email: str, device: str | None) -> None:
+        # the source address keeps its count: signing in to one's own account between guesses
+        # at others must not reset it
+        self.account.clear(("acct", email))
+        if device is not None:
+            self.device.clear(("device", email, device))
+
+    def reset_account(self, email: str) -> None:
+        """An administrator's password reset: the account's counters start again."""
+        self.account.clear(("acct", email))
+        self.device.clear_matching(lambda k: len(k) > 1 and k[1] == email)
+
+
+def device_cookie_value(settings: Settings, email: str) -> str:
+    """A device cookie for ``email``: ``<id>.<HMAC(SECRET_KEY, email, id)>``."""
+    dev = secrets.token_urlsafe(16)
+    return f"{dev}.{_device_mac(settings, email, dev)}"
+
+
+def _device_mac(settings: Settings, email: str, dev: str) -> str:
+    return hmac.new(settings.SECRET_KEY.encode(), f"device:{email}:{dev}".encode(),
+                    hashlib.sha256).hexdigest()[:32]
+
+
+def trusted_device(settings: Settings, email: str, cookie: str | None) -> str | None:
+    """The device id of a valid device cookie for ``email``, else None (untrusted client)."""
+    if not cookie or "." not in cookie or len(cookie) > 200:
+        return None
+    dev, _, mac = cookie.partition(".")
+    if not dev or not hmac.compare_digest(mac, _device_mac(settings, email, dev)):
+        return None
+    return dev
+
+
+def too_many(wait_s: float, what: str) -> AppError:
+    """429 with the wait in the message and a Retry-After header."""
+    secs = max(1, math.ceil(wait_s))
+    exc = AppError(429, "too_many_requests",
+                   f"too many failed {what}; try again in {secs} s",
+                   headers={"Retry-After": str(secs)})
+    return exc
 
 
 # --- no secrets in logs ------------------------------------------------------------------------

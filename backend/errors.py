@@ -21,8 +21,10 @@ class AppError(Exception):
     """An error the API reports as is (status, code, message, details)."""
 
     def __init__(self, status: int, code: str, message: str,
-                 details: list[dict[str, Any]] | None = None) -> None:
+                 details: list[dict[str, Any]] | None = None,
+                 headers: dict[str, str] | None = None) -> None:
         super().__init__(message)
+        self.headers = headers
         self.status = status
         self.code = code
         self.message = message
@@ -61,8 +63,9 @@ def fusion_error_body(exc: FusionError, prefix: str = "") -> dict[str, Any]:
     return body("fusion_error", str(exc))
 
 
-def envelope(status: int, inner: dict[str, Any]) -> JSONResponse:
-    return JSONResponse(status_code=status, content={"error": inner})
+def envelope(status: int, inner: dict[str, Any],
+             headers: dict[str, str] | None = None) -> JSONResponse:
+    return JSONResponse(status_code=status, content={"error": inner}, headers=headers)
 
 
 def _http_code(status: int) -> str:
@@ -73,7 +76,7 @@ def _http_code(status: int) -> str:
 def register(app: FastAPI) -> None:
     @app.exception_handler(AppError)
     async def _app(_: Request, exc: AppError) -> JSONResponse:
-        return envelope(exc.status, body(exc.code, exc.message, exc.details))
+        return envelope(exc.status, body(exc.code, exc.message, exc.details), exc.headers)
 
     @app.exception_handler(InputFormatError)
     @app.exception_handler(ConfigError)

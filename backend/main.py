@@ -48,7 +48,8 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
     )
     app.state.settings = settings
     app.state.db = db
-    app.state.login_limiter = auth.LoginLimiter()
+    app.state.login_limiter = auth.SignInThrottle()
+    app.state.password_limiter = auth.Throttle(auth.PASSWORD_CHANGE)
     errors.register(app)
     auth.install_log_redaction()
     security.install(app, settings, API)

@@ -19,6 +19,7 @@ from backend.models import ApiToken, AuthSession, User
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/auth", tags=["auth"])
+API_AUTH = "/api/v1/auth"
 
 
 class LoginBody(BaseModel):
@@ -123,23 +124,33 @@ def _set_cookie(response: Response, settings: SettingsDep, key: str, value: str,
 @auth.public
 def login(body: LoginBody, response: Response, db: DbDep, settings: SettingsDep,
           request: Request) -> LoginResult:
+    """Sign in. Failed attempts slow down the source address and, for clients that have not
+    signed in to this account before, the account (exponential back-off, at most 60 s / 300 s;
+    429 with Retry-After); a client holding the account's device cookie (set by an earlier
+    sign-in) is throttled on its own, so others' failures never lock the owner out."""
     _accounts_only(settings)
     email = body.email.strip().lower()
-    limiter: auth.LoginLimiter = request.app.state.login_limiter
-    if limiter.blocked(email):
-        raise AppError(429, "too_many_requests",
-                       "too many failed sign-ins for this account; try again in 15 minutes")
+    throttle: auth.SignInThrottle = request.app.state.login_limiter
+    address = request.client.host if request.client else "-"
+    device = auth.trusted_device(settings, email, request.cookies.get(auth.DEVICE_COOKIE))
+    wait = throttle.wait_s(address, email, device)
+    if wait > 0:
+        raise auth.too_many(wait, "sign-ins")
     with db.session() as s:
         u = s.scalar(select(User).where(User.email == email))
         stored = u.password_hash if u is not None and not u.disabled else None
     if not auth.verify_password(body.password, stored) or u is None:
-        limiter.failed(email)
+        throttle.failed(address, email, device)
         log.info("failed sign-in for %s", email)
         raise AppError(401, "unauthorized", "wrong e-mail or password")
-    limiter.succeeded(email)
+    throttle.succeeded(email, device)
     secret, csrf = auth.create_session(db, settings, u.id)
     _set_cookie(response, settings, auth.SESSION_COOKIE, secret, http_only=True)
     _set_cookie(response, settings, auth.CSRF_COOKIE, csrf, http_only=False)
+    if device is None:
+        response.set_cookie(auth.DEVICE_COOKIE, auth.device_cookie_value(settings, email),
+                            max_age=auth.DEVICE_COOKIE_TTL_S, path=f"{API_AUTH}/login",
+                            httponly=True, samesite="strict", secure=settings.COOKIE_SECURE)
     log.info("sign-in of %s", email)
     return LoginResult(user=_user_public(u), csrf_token=csrf, expires_in_s=settings.SESSION_TTL_S)
 
@@ -249,22 +260,22 @@ def change_password(body: PasswordChange, p: CurrentUser, db: DbDep, settings: S
     end; API tokens stay valid (revoke them separately)."""
     _accounts_only(settings)
     assert p.user_id is not None  # read-only credentials never get here (POST)
-    limiter: auth.LoginLimiter = request.app.state.login_limiter
-    key = (p.email or p.user_id).lower()
-    if limiter.blocked(key):
-        raise AppError(429, "too_many_requests",
-                       "too many wrong passwords for this account; try again in 15 minutes")
+    throttle: auth.Throttle = request.app.state.password_limiter
+    key = ("user", p.user_id)
+    wait = throttle.wait_s(key)
+    if wait > 0:
+        raise auth.too_many(wait, "password changes (wrong current password)")
     with db.session() as s:
         u = s.get(User, p.user_id)
         if u is None or not auth.verify_password(body.current_password, u.password_hash):
-            limiter.failed(key)
+            throttle.failed(key)
             raise AppError(422, "validation_error", "current_password: wrong password",
                            [{"field": "current_password", "message": "wrong password"}])
         auth.validate_password(body.new_password, field="new_password")
         u.password_hash = auth.hash_password(body.new_password)
         keep = p.credential_id if p.via == "session" else None
         ended = _end_sessions(s, u.id, keep)
-    limiter.succeeded(key)
+    throttle.clear(key)
     log.info("password of %s changed; %d other sessions ended", p.email, ended)
     return PasswordChanged(sessions_ended=ended)
 
@@ -272,9 +283,9 @@ def change_password(body: PasswordChange, p: CurrentUser, db: DbDep, settings: S
 @router.post("/users/{user_id}/password", response_model=PasswordChanged,
              responses=err(401, 403, 404, 409, 422))
 def reset_password(user_id: str, body: PasswordReset, p: AdminUser, db: DbDep,
-                   settings: SettingsDep) -> PasswordChanged:
+                   settings: SettingsDep, request: Request) -> PasswordChanged:
     """An administrator sets a user's password (no e-mail here: tell them out of band). All of
-    that user's browser sessions end."""
+    that user's browser sessions end and the account's sign-in throttle starts again."""
     _accounts_only(settings)
     auth.validate_password(body.new_password, field="new_password")
     with db.session() as s:
@@ -284,5 +295,7 @@ def reset_password(user_id: str, body: PasswordReset, p: AdminUser, db: DbDep,
         u.password_hash = auth.hash_password(body.new_password)
         ended = _end_sessions(s, u.id, None)
         email = u.email
+    request.app.state.login_limiter.reset_account(email)
+    request.app.state.password_limiter.clear(("user", user_id))
     log.info("password of %s reset by %s; %d sessions ended", email, p.email, ended)
     return PasswordChanged(sessions_ended=ended)

@@ -143,14 +143,120 @@ def test_secure_cookie_and_hsts_when_configured(acc: Settings, db: Database) -> 
         assert r.headers["Strict-Transport-Security"].startswith("max-age=")
 
 
-def test_failed_logins_are_limited(ac: TestClient) -> None:
-    for _ in range(10):
-        r = ac.post(f"{API}/auth/login", json={"email": "b@example.org", "password": "nope" * 3})
-        assert r.status_code == 401
-    r = ac.post(f"{API}/auth/login", json={"email": "b@example.org", "password": PW})
-    assert r.status_code == 429
-    assert ac.post(f"{API}/auth/login",
-                   json={"email": "a@example.org", "password": PW}).status_code == 200
+class FakeClock:
+    """A monotonic clock the test moves by hand (the throttles' waits without sleeping)."""
+
+    def __init__(self) -> None:
+        self.t = 1000.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def _throttled_app(ac: TestClient) -> FakeClock:
+    clock = FakeClock()
+    ac.app.state.login_limiter = auth.SignInThrottle(clock)  # type: ignore[attr-defined]
+    ac.app.state.password_limiter = auth.Throttle(  # type: ignore[attr-defined]
+        auth.PASSWORD_CHANGE, clock)
+    return clock
+
+
+def _sign_in(c: TestClient, email: str, password: str) -> tuple[int, str | None]:
+    r = c.post(f"{API}/auth/login", json={"email": email, "password": password})
+    return r.status_code, r.headers.get("Retry-After")
+
+
+def test_backoff_is_exponential_bounded_and_forgotten() -> None:
+    clock = FakeClock()
+    t = auth.Throttle(auth.Backoff(free=5, base_s=1.0, cap_s=60.0, window_s=900.0), clock)
+    waits = []
+    for _ in range(14):
+        waits.append(t.wait_s(("k",)))
+        t.failed(("k",))
+    waits.append(t.wait_s(("k",)))
+    assert waits == [0, 0, 0, 0, 0, 1, 2, 4, 8, 16, 32, 60, 60, 60, 60]
+    clock.t += 60
+    assert t.wait_s(("k",)) == 0 and t.wait_s(("other",)) == 0
+    clock.t += 900
+    assert t.failures(("k",)) == 0  # the window is over: all forgotten
+
+
+def test_failures_against_an_account_do_not_lock_its_owner_out(ac: TestClient) -> None:
+    clock = _throttled_app(ac)
+    owner = TestClient(ac.app, client=("192.0.2.10", 40000))
+    assert _sign_in(owner, "b@example.org", PW)[0] == 200  # the owner's device cookie
+    assert auth.DEVICE_COOKIE in owner.cookies
+    owner.cookies.delete(auth.SESSION_COOKIE)
+    attacker = TestClient(ac.app, client=("198.51.100.7", 40000))
+    statuses, waits = [], []
+    for _ in range(30):  # 30 wrong passwords, each sent as soon as the server allows it
+        code, retry = _sign_in(attacker, "b@example.org", "nope" * 3)
+        statuses.append(code)
+        if code == 429:
+            waits.append(int(retry or 0))
+            clock.t += int(retry or 0)
+            code, _ = _sign_in(attacker, "b@example.org", "nope" * 3)
+            assert code == 401
+    assert statuses[:5] == [401] * 5 and set(statuses[5:]) == {429}
+    assert waits[:7] == [1, 2, 4, 8, 16, 32, 60] and max(waits) == 60  # bounded back-off
+    # a client that never signed in to b@ waits at most a minute ...
+    fresh = TestClient(ac.app, client=("203.0.113.5", 40000))
+    code, retry = _sign_in(fresh, "b@example.org", PW)
+    assert code == 429 and 0 < int(retry or 0) <= 60
+    # ... while the owner's client (device cookie of an earlier sign-in) signs in at once
+    assert _sign_in(owner, "b@example.org", PW)[0] == 200
+    clock.t += int(retry or 0)
+    assert _sign_in(fresh, "b@example.org", PW)[0] == 200
+    # other accounts were never affected
+    assert _sign_in(TestClient(ac.app, client=("203.0.113.6", 1)), "a@example.org", PW)[0] == 200
+
+
+def test_spraying_many_accounts_from_one_address_is_slowed(ac: TestClient) -> None:
+    _throttled_app(ac)
+    sprayer = TestClient(ac.app, client=("198.51.100.8", 40000))
+    codes = [_sign_in(sprayer, f"user{i}@example.org", "nope" * 3)[0] for i in range(30)]
+    assert codes[:auth.SIGNIN_IP.free] == [401] * auth.SIGNIN_IP.free
+    assert set(codes[auth.SIGNIN_IP.free:]) == {429}
+    # another address is not affected
+    assert _sign_in(TestClient(ac.app, client=("198.51.100.9", 1)), "a@example.org",
+                    PW)[0] == 200
+
+
+def test_admin_reset_clears_the_account_throttle(ac: TestClient) -> None:
+    _throttled_app(ac)
+    attacker = TestClient(ac.app, client=("198.51.100.7", 40000))
+    for _ in range(6):
+        _sign_in(attacker, "b@example.org", "nope" * 3)
+    fresh = TestClient(ac.app, client=("203.0.113.5", 40000))
+    assert _sign_in(fresh, "b@example.org", PW)[0] == 429
+    admin = TestClient(ac.app, client=("192.0.2.1", 40000))
+    csrf = login(admin, *ADMIN)
+    b_id = next(u["id"] for u in admin.get(f"{API}/auth/users").json()["items"]
+                if u["email"] == "b@example.org")
+    r = admin.post(f"{API}/auth/users/{b_id}/password", json={"new_password": "b new password 1"},
+                   headers={"X-CSRF-Token": csrf})
+    assert r.status_code == 200
+    assert _sign_in(fresh, "b@example.org", "b new password 1")[0] == 200
+
+
+def test_password_change_failures_are_counted_apart_from_sign_in(ac: TestClient) -> None:
+    clock = _throttled_app(ac)
+    a = TestClient(ac.app, client=("192.0.2.20", 40000))
+    h = {"X-CSRF-Token": login(a, "a@example.org", PW)}
+    wrong = {"current_password": "not it at all", "new_password": "a new password 1"}
+    codes = [a.post(f"{API}/auth/password", json=wrong, headers=h).status_code
+             for _ in range(auth.PASSWORD_CHANGE.free + 1)]
+    assert codes == [422] * auth.PASSWORD_CHANGE.free + [429]
+    r = a.post(f"{API}/auth/password", json={**wrong, "current_password": PW}, headers=h)
+    assert r.status_code == 429 and r.headers["Retry-After"] == "1"
+    # sign-in of the same account, from a new client and address, is not affected
+    assert _sign_in(TestClient(ac.app, client=("203.0.113.9", 1)), "a@example.org", PW)[0] == 200
+    # and failed sign-ins do not count against password changes
+    for _ in range(5):
+        _sign_in(TestClient(ac.app, client=("203.0.113.10", 1)), "a@example.org", "nope" * 3)
+    clock.t += 1
+    r = a.post(f"{API}/auth/password", json={**wrong, "current_password": PW}, headers=h)
+    assert r.status_code == 200, r.text
 
 
 # --- users, tokens -------------------------------------------------------------------------------
