@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import APIRouter, Depends, FastAPI
@@ -23,6 +25,7 @@ from backend.api import (
 )
 from backend.config import Settings, get_settings
 from backend.db import Database, check_at_head
+from backend.jobs.state import JobReaper
 
 API = "/api/v1"
 DEFAULT_DIST = Path(__file__).resolve().parent.parent / "frontend" / "dist"
@@ -45,6 +48,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
         openapi_url=f"{API}/openapi.json", docs_url=f"{API}/docs", redoc_url=None,
         description="Field recordings of a low-cost strapdown IMU and a two-antenna DGPS, "
         "navigation solutions (Dorobantu & Zebhauser 1998), jobs and comparisons.",
+        lifespan=_lifespan,
     )
     app.state.settings = settings
     app.state.db = db
@@ -66,6 +70,23 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
     if (dist / "index.html").exists():
         _mount_frontend(app, dist)
     return app
+
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """While the app serves: the job reaper (jobs of lost workers failed and retried within
+    twice HEARTBEAT_STALE_S, local workers and Celery alike)."""
+    settings: Settings = app.state.settings
+    reaper = None
+    if settings.JOB_BACKEND in ("local", "celery"):
+        reaper = JobReaper(app.state.db, settings)
+        reaper.start()
+    app.state.reaper = reaper
+    try:
+        yield
+    finally:
+        if reaper is not None:
+            reaper.stop()
 
 
 def _start_auth(app: FastAPI, settings: Settings, db: Database) -> None:

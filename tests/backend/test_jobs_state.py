@@ -4,15 +4,20 @@ retry, stale running jobs recovered."""
 from __future__ import annotations
 
 import threading
+import time
 import uuid
 from datetime import timedelta
+from typing import Any
 
 import pytest
-from sqlalchemy import update
+from fastapi.testclient import TestClient
+from sqlalchemy import select, update
 
+from backend.config import Settings
 from backend.db import Database
 from backend.errors import AppError
 from backend.jobs import state
+from backend.main import create_app
 from backend.models import Job, JobKind, JobStatus, Recording, utcnow
 
 
@@ -147,3 +152,49 @@ def test_stale_running_job_recovered(db: Database) -> None:
     assert new.status == JobStatus.queued and new.attempt == 2
     assert _job(db, fresh_id).status == JobStatus.running
     assert state.recover_stale(db, stale_after_s=60) == []
+
+
+def _wait_for(pred: Any, timeout_s: float, what: str) -> Any:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if v := pred():
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def test_reap_interval_keeps_within_twice_the_stale_limit() -> None:
+    for stale in (0.5, 4.0, 60.0, 600.0):
+        # a dead worker's last heartbeat is followed by a pass at most stale + interval later
+        assert state.reap_interval_s(stale) <= stale
+
+
+def test_api_process_reaper_fails_and_retries_a_job_whose_heartbeat_is_stale(
+        db: Database, settings: Settings) -> None:
+    """The reaper of the API process (local mode without a pool here): a running job whose
+    worker stopped heartbeating is failed worker_lost and queued again, while the app runs."""
+    rec_id, (job_id,) = _recording_with_job(db)
+    assert state.claim(db, job_id, "local:elsewhere:4242")  # a worker that then dies
+    fresh_id = _recording_with_job(db)[1][0]
+    s = settings.model_copy(update={"JOB_BACKEND": "local", "WORKERS": 0,
+                                    "HEARTBEAT_STALE_S": 1.0})
+    with TestClient(create_app(s, db)) as c:
+        reaper = c.app.state.reaper  # type: ignore[attr-defined]
+        assert reaper is not None and reaper.interval_s == 0.25
+        assert state.claim(db, fresh_id, "local:elsewhere:4243")  # one that keeps heartbeating
+        with db.session() as sess:  # the dead worker's last heartbeat: now
+            sess.execute(update(Job).where(Job.id == job_id).values(heartbeat_at=utcnow()))
+        t0 = time.monotonic()
+        _wait_for(lambda: not state.heartbeat(db, fresh_id, "local:elsewhere:4243")
+                  and _job(db, job_id).status == JobStatus.failed, 30, "the reaper")
+        measured = time.monotonic() - t0
+        assert reaper.passes >= 1
+    j = _job(db, job_id)
+    assert j.error is not None and j.error["code"] == "worker_lost"
+    assert "local:elsewhere:4242" in j.error["message"]
+    with db.session() as sess:
+        retry = sess.scalar(select(Job).where(Job.retry_of == job_id))
+    assert retry is not None and retry.status == JobStatus.queued and retry.attempt == 2
+    assert _rec_status(db, rec_id) == "pending"
+    assert _job(db, fresh_id).status == JobStatus.running  # a live worker's job is left alone
+    print(f"lost job failed {measured:.2f} s after its last heartbeat (HEARTBEAT_STALE_S 1 s)")

@@ -155,3 +155,88 @@ def test_celery_worker_completes_job(settings: Settings, db: Database, db_url: s
             proc.kill()
             proc.wait(10)
         log.close()
+
+
+def _redis_url_or_skip() -> str:
+    redis_url = os.environ.get("REDIS_URL")
+    if not redis_url:
+        pytest.skip("REDIS_URL not set: Celery/Redis test skipped "
+                    "(set REDIS_URL=redis://127.0.0.1:6379/0)")
+    import redis
+
+    try:
+        redis.Redis.from_url(redis_url, socket_timeout=2).ping()
+    except redis.RedisError as exc:
+        pytest.skip(f"Redis at {redis_url} not reachable ({exc}): test skipped")
+    return redis_url
+
+
+def _start_celery_worker(env: dict[str, str], queue: str, log_path: Path) -> subprocess.Popen:
+    log = open(log_path, "a")  # noqa: SIM115
+    return subprocess.Popen(
+        [sys.executable, "-m", "celery", "-A", "backend.jobs.celery_app", "worker",
+         "--pool=solo", "--concurrency=1", "-Q", queue, "--without-gossip", "--without-mingle",
+         "--without-heartbeat", "--loglevel=INFO"],
+        cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+
+
+def _end(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(10)
+
+
+@pytest.mark.redis
+def test_celery_worker_killed_mid_job_is_reaped_and_retried(
+        settings: Settings, db: Database, db_url: str, sim_dir: Path, tmp_path: Path) -> None:
+    """SIGKILL of the Celery worker while it runs a job: the API process's reaper fails the job
+    (worker_lost) within 2 x HEARTBEAT_STALE_S and sends attempt 2, which a new worker runs."""
+    redis_url = _redis_url_or_skip()
+    from backend.main import create_app
+
+    queue = f"test-reap-{os.getpid()}-{int(time.time())}"
+    stale_s = 3.0
+    cset = settings.model_copy(update={"JOB_BACKEND": "celery", "REDIS_URL": redis_url,
+                                       "HEARTBEAT_STALE_S": stale_s})
+    env = {**os.environ, "DATABASE_URL": db_url, "DATA_DIR": str(settings.DATA_DIR),
+           "JOB_BACKEND": "celery", "REDIS_URL": redis_url, "CELERY_QUEUE": queue,
+           "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+    log_path = tmp_path / "celery.log"
+    first = _start_celery_worker(env, queue, log_path)
+    second: subprocess.Popen | None = None
+    try:
+        os.environ["CELERY_QUEUE"] = queue
+        with TestClient(create_app(cset, db)) as c:
+            rec = c.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
+            job_id = rec["job"]["id"]
+            t_end = time.monotonic() + 120
+            while (job := c.get(f"/api/v1/jobs/{job_id}").json())["status"] == "queued":
+                assert time.monotonic() < t_end and first.poll() is None, log_path.read_text()
+                time.sleep(0.05)
+            assert job["status"] == "running", job
+            assert job["worker_id"].endswith(f":{first.pid}")
+            first.kill()  # SIGKILL mid-job: the worker cannot report anything
+            first.wait(10)
+            t_kill = time.monotonic()
+            failed = _wait_final(c, job_id, 60)
+            reaped_after = time.monotonic() - t_kill
+            assert failed["status"] == "failed" and failed["error"]["code"] == "worker_lost"
+            jobs = c.get("/api/v1/jobs", params={"limit": 10}).json()["items"]
+            retry = next(j for j in jobs if j["retry_of"] == job_id)
+            assert retry["attempt"] == 2 and retry["status"] == "queued"
+            second = _start_celery_worker(env, queue, log_path)  # sent to the broker already
+            done = _wait_final(c, retry["id"], 180)
+            assert done["status"] == "succeeded", (done, log_path.read_text())
+            assert done["worker_id"].endswith(f":{second.pid}")
+            assert c.get(f"/api/v1/recordings/{rec['id']}").json()["status"] == "ready"
+            print(f"killed Celery worker's job failed {reaped_after:.1f} s after the kill "
+                  f"(HEARTBEAT_STALE_S {stale_s:g} s)")
+    finally:
+        os.environ.pop("CELERY_QUEUE", None)
+        _end(first)
+        if second is not None:
+            _end(second)
