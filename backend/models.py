@@ -159,7 +159,7 @@ class Sweep(Base):
     )
     kind: Mapped[str] = mapped_column(String(16))  # JobKind.sweep | JobKind.autotune
     name: Mapped[str] = mapped_column(String(200))
-    # the sweep document (fusion.tuning_space) or the autotune request, as validated
+    # the sweep document (fusion.tuning.space) or the autotune request, as validated
     spec: Mapped[dict[str, Any]] = mapped_column(JSON)
     n_runs: Mapped[int | None] = mapped_column(Integer, nullable=True)  # configurations (sweep)
     # SweepResult.to_dict() / TuneResult.to_dict(); None until the job succeeded

@@ -199,7 +199,7 @@ class SweepCreate(BaseModel):
 
     name: str | None = Field(default=None, max_length=200)
     sweep: dict[str, Any] = Field(description="sweep document: {base, grid | random, n, seed} "
-                                  "(fusion.tuning_space)")
+                                  "(fusion.tuning.space)")
 
 
 class AutotuneCreate(BaseModel):

@@ -18,7 +18,7 @@ Units
 Time
     One time base: ``t_gps_s`` = continuous seconds of GPS time since the GPS epoch
     1980-01-06T00:00:00 (no leap seconds inside GPS time). Week / seconds-of-week only at the
-    edges (``fusion.timebase``).
+    edges (``fusion.timing.timebase``).
 Names
     Quantities carry frame and unit: ``t_gps_s``, ``p_ned_m``, ``v_n_m_s``, ``f_b_m_s2``,
     ``omega_z_rad_s``, ``psi_rad``, ``sd_north_m``.

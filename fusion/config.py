@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from fusion.errors import ConfigError
-from fusion.models.settings import AugmentedSettings
+from fusion.nav.models.settings import AugmentedSettings
 from fusion.validation import config_number as _num
 
 OBSERVATIONS = ("position", "velocity", "heading")
@@ -110,10 +110,7 @@ class FilterConfig:
             "noise": asdict(self.noise),
         }
         if self.model == "augmented":  # its settings only where they apply
-            aug = self.augmented.to_dict()
-            aug.pop("smoother", None)  # the top-level "smoother" applies to every model
-            aug.pop("interval_mean_inputs", None)
-            d["augmented"] = aug
+            d["augmented"] = self.augmented.to_dict()
         return d
 
 
@@ -236,10 +233,7 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
 def default_config_dict() -> dict[str, Any]:
     """The default configuration with a description of each noise value (for the UI)."""
     d = FilterConfig().to_dict()
-    aug = AugmentedSettings().to_dict()
-    aug.pop("smoother", None)
-    aug.pop("interval_mean_inputs", None)
-    d["augmented"] = aug  # the defaults used when "model" is "augmented"
+    d["augmented"] = AugmentedSettings().to_dict()  # the defaults used when "model" is "augmented"
     d["_help"] = {
         "gps_solution": "which DGPS solution aids the filter",
         "update": "every_s: N seconds; random_sigma_s: random intervals |N(0, sigma^2)| "
@@ -256,7 +250,7 @@ def default_config_dict() -> dict[str, Any]:
         "lever arm (the paper's conclusion)",
         "interval_mean_inputs": "strapdown inputs held over each sample interval are the "
         "interval means (trapezoidal); false: the sample value (rectangular)",
-        "augmented": "settings of the augmented model (see fusion/models/settings.py)",
+        "augmented": "settings of the augmented model (see fusion/nav/models/settings.py)",
         **{f"noise.{k}": v for k, v in NOISE_HELP.items()},
     }
     return d

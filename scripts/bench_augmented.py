@@ -1,4 +1,4 @@
-"""Augmented filter (fusion.models) against the paper's LKF on the same recording, and timings.
+"""Augmented filter (fusion.nav.models) against the paper's LKF on the same recording, and timings.
 
 Usage: .venv/bin/python scripts/bench_augmented.py [--run DIR] [--settings JSON]
 
@@ -28,10 +28,10 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fusion.models import AugmentedSettings, run_augmented  # noqa: E402
-from fusion.models.evaluate import filter_inputs, run_paper_lkf, score  # noqa: E402
+from fusion.evaluation.scores import filter_inputs, run_paper_lkf, score  # noqa: E402
+from fusion.nav.models import AugmentedSettings, run_augmented  # noqa: E402
+from fusion.nav.strapdown import integrate  # noqa: E402
 from fusion.pipeline import load_recording, load_truth, parse_config, preprocess  # noqa: E402
-from fusion.strapdown import integrate  # noqa: E402
 
 FIELD = Path(os.environ.get("FIELD_DATA_DIR", "/work/shared/field-data"))
 
@@ -68,16 +68,16 @@ def bench_recording(run_dir: Path, st: AugmentedSettings) -> None:
         t1 = time.perf_counter()
         lkf_nav = run_paper_lkf(inp, cfg)
         t2 = time.perf_counter()
-        res = run_augmented(*inp.args(), st)
+        res = run_augmented(*inp.augmented_args(), st, smoother=True)
         t3 = time.perf_counter()
         print(f"\n== {name}  (LKF {1e3 * (t2 - t1):.0f} ms, augmented+RTS "
               f"{1e3 * (t3 - t2):.0f} ms; NHC {res.n_nhc}, ZUPT {res.n_zupt})")
-        print("  paper LKF  ", _fmt(score(pre, truth, lkf_nav, None, inp.start, outages)))
-        print("  augmented  ", _fmt(score(pre, truth, res.nav, res.P_diag, inp.start, outages)))
+        print("  paper LKF  ", _fmt(score(pre, truth, lkf_nav, None, inp.start_idx, outages)))
+        print("  augmented  ", _fmt(score(pre, truth, res.nav, res.P_diag, inp.start_idx, outages)))
         if res.nav_smoothed is not None:
             print("  + RTS      ", _fmt(score(pre, truth, res.nav_smoothed, res.P_smoothed_diag,
-                                              inp.start, outages)))
-        print(f"  NIS mean {np.nanmean(res.nis):.2f} (dof {np.sum(np.isfinite(inp.meas_z[0]))}); "
+                                              inp.start_idx, outages)))
+        print(f"  NIS mean {np.nanmean(res.nis):.2f} (dof {np.sum(np.isfinite(inp.meas.z[0]))}); "
               f"bias at end: acc {res.bias[-1, :2]} m/s^2, gyro {res.bias[-1, 2]:.2e} rad/s")
 
 
@@ -95,10 +95,10 @@ def bench_timing() -> None:
     R = np.full((k.size, 5), 1e-4)
     args = (nav0, 0, f_b, w, dt, np.full(5, 1e-4), k, np.zeros(k.size), z, R)
     for smoother in (False, True):
-        st = AugmentedSettings(smoother=smoother)
-        run_augmented(*args, st)
+        st = AugmentedSettings()
+        run_augmented(*args, st, smoother=smoother)
         t0 = time.perf_counter()
-        run_augmented(*args, st)
+        run_augmented(*args, st, smoother=smoother)
         print(f"1 h at 25 Hz (90000 samples, 1 s fixes), smoother={smoother}: "
               f"{time.perf_counter() - t0:.3f} s")
 

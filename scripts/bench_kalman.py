@@ -23,9 +23,9 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fusion.kalman import PAPER_P0_DIAG, run_lkf, run_lkf_filterpy  # noqa: E402
-from fusion.smoother import rts_smooth  # noqa: E402
-from fusion.strapdown import integrate  # noqa: E402
+from fusion.nav.kalman import PAPER_P0_DIAG, run_lkf, run_lkf_filterpy  # noqa: E402
+from fusion.nav.smoother import rts_smooth  # noqa: E402
+from fusion.nav.strapdown import integrate  # noqa: E402
 
 RATE_HZ = 25.0
 

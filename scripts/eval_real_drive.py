@@ -4,7 +4,7 @@ augmented filter, forward and smoothed (docs/real-data.md).
 Usage: OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/eval_real_drive.py [drive_dir] [--json]
 
 Scored at every 4 Hz Q=1 RTK epoch NOT used for an update while the speed is above 1 m/s
-(``fusion.imulog.score_withheld``). Cases: (a) positions every 4 s, (b) positions every 1 s
+(``fusion.formats.imu_log.score_withheld``). Cases: (a) positions every 4 s, (b) positions every 1 s
 with 0.5 m white noise added (seed 1; the reference is the clean track), (c) positions and
 velocities every 1 s, (d) positions at random intervals (half-normal, sigma 4 s, seed 1), (e)
 positions every 1 s with a 60 s outage from 300 s after the IMU start. Models: the paper's LKF,
@@ -15,20 +15,26 @@ floors).
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
-from fusion.imulog import (
-    DRIVE_0708_AUGMENTED,
+from fusion.evaluation.degrade import with_noisy_track
+from fusion.evaluation.withheld import score_withheld
+from fusion.formats.imu_log import (
     load_imu_log_recording,
-    score_withheld,
-    with_noisy_track,
 )
 from fusion.pipeline import Preprocessed, parse_config, solve
-from fusion.timebase import t_gps_s_to_week_sow
+from fusion.timing.timebase import t_gps_s_to_week_sow
 
-DEFAULT_DIR = Path("/work/shared/field-data/real/drive_0708")
+REPO = Path(__file__).resolve().parents[1]
+#: the shared test data beside the repository (override with FIELD_DATA_DIR)
+DEFAULT_DIR = Path(os.environ.get("FIELD_DATA_DIR", REPO.parent / "shared" / "field-data")) \
+    / "real" / "drive_0708"
+#: the augmented filter tuned for this drive's MEMS IMU (docs/examples/drive_0708.config.json)
+AUGMENTED: dict[str, Any] = json.loads(
+    (REPO / "docs" / "examples" / "drive_0708.config.json").read_text())["augmented"]
 
 LOADER_DRIVE_0708: dict[str, Any] = {
     "columns": {"ax": 0, "ay": 1, "az": 2, "gx": 3, "gy": 4, "gz": 5, "tick_ms": 6},
@@ -53,7 +59,7 @@ CASES: dict[str, tuple[dict[str, Any], float]] = {
 
 MODELS: dict[str, dict[str, Any]] = {
     "paper_lkf": {"model": "paper_lkf"},
-    "augmented": {"model": "augmented", "augmented": dict(DRIVE_0708_AUGMENTED)},
+    "augmented": {"model": "augmented", "augmented": dict(AUGMENTED)},
     # the defaults (the 1998 sample's IMU), raised to this drive's rest-phase floors
     "augmented_defaults": {"model": "augmented"},
 }

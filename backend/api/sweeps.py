@@ -52,7 +52,7 @@ def validate_autotune(body: AutotuneCreate) -> dict[str, Any]:
     from fusion.errors import ConfigError
     from fusion.pipeline import parse_config
     from fusion.tuning import DEFAULT_TUNE_PARAMS
-    from fusion.tuning_space import check_key, config_value
+    from fusion.tuning.space import check_key, config_value
 
     try:
         cfg = parse_config(body.base or {})

@@ -81,7 +81,7 @@ describe('sweep form', () => {
     expect(() => parseValueList('[1,')).toThrow(/JSON/);
   });
 
-  it('builds grid and random documents as fusion.tuning_space expects', () => {
+  it('builds grid and random documents as fusion.tuning.space expects', () => {
     const e = [{ key: 'noise.q_position_m', values: [0.1, 1, 5] }, { key: 'update.every_s', values: [1, 4] }];
     expect(gridSize(e)).toBe(6);
     expect(gridSize([])).toBe(0);

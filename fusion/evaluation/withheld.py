@@ -9,14 +9,18 @@ epochs (Q=1) while driving (speed above ``min_speed_m_s``) after the filter star
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
-from fusion.gps import GpsTrack
+from fusion.errors import ConfigError
+from fusion.gnss.track import GpsTrack
 
-__all__ = ["withheld_errors"]
+if TYPE_CHECKING:
+    from fusion.results import Preprocessed, Solution
+
+__all__ = ["score_withheld", "withheld_errors"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -72,3 +76,29 @@ def withheld_errors(
         out["ins_alone_rms_m"] = float(np.sqrt(np.mean(err_ins**2)))
         out["ins_alone_max_m"] = float(err_ins.max())
     return out
+def score_withheld(
+    pre: Preprocessed, sol: Solution, *, reference: Preprocessed | None = None,
+    kind: str = "carrier_phase", min_speed_m_s: float = 1.0, fixed_only: bool = True,
+    estimate: str = "fused",
+) -> dict[str, Any]:
+    """Horizontal error of the fused track at the GPS epochs NOT used for updates, while driving.
+
+    The reference is ``reference``'s track (default ``pre``'s; pass the clean recording when
+    ``pre`` carries a degraded track). The fused solution is interpolated linearly to the epoch
+    times (100 Hz: the interpolation error is below a millimetre at 16 m/s). Epochs before the
+    filter starts or after the IMU ends are not scored. ``estimate``: "fused" (the smoothed
+    track when the solution was smoothed, else the forward one) or "forward" (the forward
+    filter of a smoothed solution).
+    """
+    if estimate not in ("fused", "forward"):
+        raise ConfigError("estimate", f"must be 'fused' or 'forward', got {estimate!r}")
+    if estimate == "forward" and "forward_north_m" not in sol.series:
+        estimate = "fused"  # not smoothed: the fused track is the forward filter
+    ref_tr = (reference or pre).tracks[kind]
+    s = sol.series
+    return withheld_errors(
+        ref_tr, sol.gps["t_gps_s"][sol.gps["used"] > 0.5], s["t_gps_s"],
+        s[f"{estimate}_north_m"], s[f"{estimate}_east_m"],
+        float(sol.metrics.get("filter_start_t_gps_s", s["t_gps_s"][0])),
+        ins_north_m=s["ins_north_m"], ins_east_m=s["ins_east_m"],
+        min_speed_m_s=min_speed_m_s, fixed_only=fixed_only)

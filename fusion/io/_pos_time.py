@@ -8,7 +8,7 @@ import numpy as np
 import numpy.typing as npt
 
 from fusion.errors import InputFormatError
-from fusion.timebase import GPS_EPOCH, SECONDS_PER_WEEK, gps_minus_utc_s, week_sow_to_t_gps_s
+from fusion.timing.timebase import GPS_EPOCH, SECONDS_PER_WEEK, gps_minus_utc_s, week_sow_to_t_gps_s
 
 F64 = npt.NDArray[np.float64]
 JST_MINUS_UTC_S = 9 * 3600

@@ -19,7 +19,7 @@ from fusion.errors import InputFormatError
 from fusion.io._common import PathLike
 from fusion.io._json import Doc, load_json_object
 from fusion.io.daq import DAQ_ENCODINGS, STANDARD_CHANNELS, check_channels
-from fusion.timebase import GPS_EPOCH
+from fusion.timing.timebase import GPS_EPOCH
 
 FORMAT = "field-run/1"
 GPS_KINDS = ("carrier_phase", "pseudorange")

@@ -13,7 +13,7 @@ import numpy.typing as npt
 
 from fusion.errors import InputFormatError
 from fusion.io._common import PathLike, decode_text, display, parse_table_lines, read_bytes
-from fusion.timebase import week_sow_to_t_gps_s
+from fusion.timing.timebase import week_sow_to_t_gps_s
 
 F64 = npt.NDArray[np.float64]
 TRUTH_COLUMNS = (

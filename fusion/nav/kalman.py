@@ -1,7 +1,7 @@
 """The paper's 5-state linearized Kalman filter (section V) about the strapdown reference.
 
 Error state ``dx = [ds_n_m, ds_e_m, dv_n_m_s, dv_e_m_s, dpsi_rad]`` (eq. 10: ``dx = x - x*``)
-about the reference trajectory ``x*`` of the 2-D mechanisation (``fusion.strapdown``, eq. 9).
+about the reference trajectory ``x*`` of the 2-D mechanisation (``fusion.nav.strapdown``, eq. 9).
 
 Model
 -----
@@ -37,9 +37,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from fusion.nblinalg import chol_solve as _chol_solve
-from fusion.nblinalg import cholesky as _cholesky
-from fusion.strapdown import mechanise_step
+from fusion.nav.nblinalg import chol_solve as _chol_solve
+from fusion.nav.nblinalg import cholesky as _cholesky
+from fusion.nav.strapdown import mechanise_step
 
 __all__ = [
     "PAPER_P0_DIAG",
@@ -482,7 +482,7 @@ def run_lkf(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: NDArray
 
     nav0 (5,): nav state at sample ``start`` (and before it: vehicle at rest).
     f_b_m_s2 (n, 2), omega_z_rad_s (n,), dt_s (n,): IMU inputs as for
-    ``fusion.strapdown.integrate`` (``dt_s[k] = t[k+1] - t[k]``).
+    ``fusion.nav.strapdown.integrate`` (``dt_s[k] = t[k+1] - t[k]``).
     P0_diag (5,): initial error variances; qc_diag (5,): diagonal of the continuous process-noise
     spectral density Qc (units^2 / s).
     meas_idx (m,) sorted sample indices; meas_shift_s (m,) = t_sample - t_fix (the fix was taken
@@ -492,7 +492,7 @@ def run_lkf(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: NDArray
     are not applied.
     closed_loop: feed the correction back into the strapdown reference after each update
     (else the reference stays the pure INS and ``nav = ref + dx``).
-    store_smoother: keep what ``fusion.smoother.rts_smooth`` needs.
+    store_smoother: keep what ``fusion.nav.smoother.rts_smooth`` needs.
     """
     args = _prepare(nav0, start, f_b_m_s2, omega_z_rad_s, dt_s, P0_diag, qc_diag, meas_idx,
                     meas_shift_s, meas_z, meas_R_diag)

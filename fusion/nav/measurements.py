@@ -1,7 +1,7 @@
 """The GPS updates of a configuration: schedule, outages, exact fix times, z and R.
 
-One builder for ``fusion.pipeline.solve``, the sweep evaluator (``fusion.tuning_eval``) and the
-augmented model's evaluation helpers (``fusion.models.evaluate``).
+One builder for ``fusion.pipeline.solve``, the sweep evaluator (``fusion.tuning.evaluate``) and the
+augmented model's evaluation helpers (``fusion.evaluation.scores``).
 """
 
 from __future__ import annotations
@@ -12,14 +12,14 @@ import numpy as np
 import numpy.typing as npt
 
 from fusion.config import FilterConfig
-from fusion.gps import (
+from fusion.gnss.track import (
     GpsTrack,
     velocity_backward_difference,
     velocity_central_difference,
     velocity_spline,
 )
-from fusion.schedule import select_update_epochs
-from fusion.timebase import t_gps_s_to_week_sow, week_sow_to_t_gps_s
+from fusion.nav.schedule import select_update_epochs
+from fusion.timing.timebase import t_gps_s_to_week_sow, week_sow_to_t_gps_s
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -1,6 +1,6 @@
 """Small dense linear algebra for numba loops: Cholesky factor and solve of a leading block.
 
-Shared by the Kalman filter (fusion.kalman), the augmented model and the smoothers; the
+Shared by the Kalman filter (fusion.nav.kalman), the augmented model and the smoothers; the
 matrices are 5x5 to 10x10, where these loops beat calls into LAPACK from a numba loop.
 """
 

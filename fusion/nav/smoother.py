@@ -1,4 +1,4 @@
-"""Rauch-Tung-Striebel fixed-interval smoother over an LKF run (``fusion.kalman.run_lkf``).
+"""Rauch-Tung-Striebel fixed-interval smoother over an LKF run (``fusion.nav.kalman.run_lkf``).
 
 Closed loop resets the error state after every update (the correction goes into the strapdown
 reference), so the smoother cannot work on the stored ``dx`` alone. It works on total-state
@@ -26,7 +26,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from fusion.errors import ProcessingError
-from fusion.kalman import LkfResult, _chol_solve, _cholesky
+from fusion.nav.kalman import LkfResult, _chol_solve, _cholesky
 
 __all__ = ["SmoothResult", "rts_smooth"]
 

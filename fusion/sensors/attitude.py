@@ -22,7 +22,7 @@ It starts at the end of the rest phase from the tilt of the raw rest specific fo
 frame: its x/y are horizontal accelerations plus the accelerometer biases (no gravity).
 
 Forward only (causal in the IMU), apart from what the references carry: the grade and speed of
-``fusion.slopes`` are central by default (they look ``every_s`` ahead); with its ``causal``
+``fusion.sensors.slopes`` are central by default (they look ``every_s`` ahead); with its ``causal``
 option they come from GPS epochs already received.
 """
 

@@ -10,7 +10,7 @@ the report gives the angle by which the mounting's yaw looks too large.
 
 On drive_0708 (yaw of the misalignment rotation changed by +3 / -3 deg on purpose) the check
 reports +1.8 / -2.7 deg against -0.2 +- 0.4 deg with the given mounting: the sign is right and
-about three quarters of the error show (the roll levelling of ``fusion.attitude`` takes part
+about three quarters of the error show (the roll levelling of ``fusion.sensors.attitude`` takes part
 of a lateral leak for roll). It is a pointer to a wrong mounting, not a calibration.
 """
 
@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from fusion.models.constraints import window_mean
+from fusion.nav.models.constraints import window_mean
 
 __all__ = ["residual_yaw"]
 

@@ -10,7 +10,7 @@ IMU-log recording):
     apart. It sees only the mean slope between those epochs: a ramp entered within a few
     seconds, or the car pitching on its suspension, stays in f_x.
 ``"attitude"`` (``compensate_attitude``)
-    Roll and pitch from all three gyros (``fusion.attitude``), held to the same grade and to
+    Roll and pitch from all three gyros (``fusion.sensors.attitude``), held to the same grade and to
     the accelerometer's gravity direction with a time constant ``tau_s``; the raw specific force
     is rotated into the levelled heading frame. Needs the x/y gyros (an IMU-log always has
     them). On drive_0708 (a parking-garage ramp of 9 deg at the start, a hill later) it halves
@@ -28,10 +28,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from fusion.attitude import RollPitch, estimate_roll_pitch, level_specific_force
-from fusion.calibration import CalibratedImu
 from fusion.errors import ConfigError
-from fusion.gps import GpsTrack
+from fusion.gnss.track import GpsTrack
+from fusion.sensors.attitude import RollPitch, estimate_roll_pitch, level_specific_force
+from fusion.sensors.calibration import CalibratedImu
 
 __all__ = [
     "PITCH_COMPENSATIONS",
@@ -141,7 +141,7 @@ def compensate_grade(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
 def compensate_attitude(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
                         every_s: float = 4.0, tau_s: float = 10.0, causal: bool = False,
                         ) -> tuple[CalibratedImu, dict[str, Any], RollPitch]:
-    """Level the specific force with roll and pitch from the gyros (``fusion.attitude``).
+    """Level the specific force with roll and pitch from the gyros (``fusion.sensors.attitude``).
 
     The rest-phase levelling of ``calibrate_imu_log`` is undone first (its x/y shift is the
     tilt where the car stood, which the attitude now carries): the raw specific force is

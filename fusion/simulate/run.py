@@ -23,7 +23,7 @@ from fusion.simulate.writer import (
     write_pos,
     write_truth_csv,
 )
-from fusion.timebase import gps_minus_utc_s, t_gps_s_to_week_sow, utc_to_t_gps_s
+from fusion.timing.timebase import gps_minus_utc_s, t_gps_s_to_week_sow, utc_to_t_gps_s
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -11,7 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from fusion.simulate.gnss import Solution
-from fusion.timebase import GPS_EPOCH, t_gps_s_to_week_sow
+from fusion.timing.timebase import GPS_EPOCH, t_gps_s_to_week_sow
 
 FloatArray = npt.NDArray[np.float64]
 

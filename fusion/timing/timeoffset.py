@@ -1,6 +1,6 @@
 """IMU-to-GPS time offset from the yaw rate: gyro z against the GPS course rate.
 
-A timestamped IMU put on GPS time by its logger's time tags (``fusion.imulog``) is still off by
+A timestamped IMU put on GPS time by its logger's time tags (``fusion.formats.imu_log``) is still off by
 whatever latency the tags do not see. While the vehicle drives, the turn rate about the body's
 down axis equals the rate of the course over ground (no side slip, level road), so the lag that
 maximises the correlation between the gyro z rate and the GPS course rate is the residual time

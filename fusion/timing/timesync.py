@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from fusion.errors import ProcessingError
-from fusion.timebase import gps_minus_utc_s, t_gps_s_to_week_sow, utc_to_t_gps_s
+from fusion.timing.timebase import gps_minus_utc_s, t_gps_s_to_week_sow, utc_to_t_gps_s
 
 PPS_DURATION_S = 0.1
 MARKER_DURATION_S = 0.5

@@ -9,7 +9,7 @@
     tune.config, tune.values, tune.log_likelihood_after, tune.metrics_before/after
 
 Only the filter and the metrics run per configuration: alignment, reference, INS-alone run and
-the measurement arrays are prepared once (``fusion.tuning_eval.PreparedRecording``).
+the measurement arrays are prepared once (``fusion.tuning.evaluate.PreparedRecording``).
 
 The tuning criterion (Mehra's maximum-likelihood adaptive filtering) is the Gaussian innovation
 log-likelihood of the forward pass over the GPS updates, ``sum_k -0.5 (log det S_k +
@@ -35,9 +35,9 @@ import numpy as np
 from fusion.config import FilterConfig, parse_config
 from fusion.errors import ConfigError, FusionError
 from fusion.io.truth import Truth
-from fusion.pipeline import Preprocessed
-from fusion.tuning_eval import METRICS, PreparedRecording, innovation_log_likelihood
-from fusion.tuning_space import (
+from fusion.results import Preprocessed
+from fusion.tuning.evaluate import METRICS, PreparedRecording, innovation_log_likelihood
+from fusion.tuning.space import (
     MAX_RUNS,
     SweepSpace,
     check_key,

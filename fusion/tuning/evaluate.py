@@ -11,7 +11,7 @@ configuration by the parts it depends on:
 * per (gps_solution, schedule, observations, outages, velocity_method, use_reported_sd): the
   measurement epochs, z and the reported sds; R and P0/Qc are rebuilt from ``cfg.noise`` per run.
 
-The measurements come from the same builder as ``solve`` (``fusion.measurements``); the tests
+The measurements come from the same builder as ``solve`` (``fusion.nav.measurements``); the tests
 check that its metrics equal ``solve``'s for several configurations.
 """
 
@@ -23,25 +23,16 @@ import numpy as np
 import numpy.typing as npt
 
 from fusion.config import FilterConfig
-from fusion.errors import ProcessingError
+from fusion.evaluation.metrics import _stats, error_metrics, nis_diagnostics, sigma_honesty, wrap_pi
+from fusion.evaluation.reference import reference
+from fusion.evaluation.withheld import withheld_errors
 from fusion.io.truth import Truth
-from fusion.kalman import run_lkf
-from fusion.measurements import Measurements, build_measurements, outage_windows
-from fusion.metrics import _stats, error_metrics, nis_diagnostics, sigma_honesty, wrap_pi
-from fusion.pipeline import (
-    Alignment,
-    FilterOutput,
-    Preprocessed,
-    _initial_state,
-    _interval_means,
-    _reference,
-    _run_filter,
-    effective_config,
-    initial_covariance,
-    lkf_qc,
-)
-from fusion.strapdown import integrate
-from fusion.withheld import withheld_errors
+from fusion.nav.engine import run_filter
+from fusion.nav.kalman import run_lkf
+from fusion.nav.measurements import Measurements
+from fusion.nav.strapdown import integrate
+from fusion.preparation import FilterInputs, Preparation
+from fusion.results import Alignment, FilterOutput, Preprocessed
 
 FloatArray = npt.NDArray[np.float64]
 LOG_2PI = float(np.log(2.0 * np.pi))
@@ -81,44 +72,37 @@ def innovation_log_likelihood(innov: FloatArray, S_diag: FloatArray, nis: FloatA
 
 
 class PreparedRecording:
-    """One preprocessed recording (and optional truth), ready for many filter runs."""
+    """One preprocessed recording (and optional truth), ready for many filter runs.
+
+    The filter inputs come from the preparation stage (``fusion.preparation.Preparation``),
+    the same as ``solve``'s; this adds the reference, the scored samples and the INS alone.
+    """
 
     def __init__(self, pre: Preprocessed, truth: Truth | None = None) -> None:
         self.pre = pre
-        t = pre.t_gps_s
-        n = t.size
-        self.t = t
-        dt = np.empty(n)
-        dt[:-1] = np.diff(t)
-        dt[-1] = dt[-2] if n > 1 else 0.0
-        self.dt = dt
-        f_b = np.ascontiguousarray(pre.imu.f_b_m_s2[:, :2])
-        omega = np.ascontiguousarray(pre.imu.omega_z_nav_rad_s)
-        self._inputs = {False: (f_b, omega), True: _interval_means(f_b, omega)}
-        self.ref_kind, self.ref, self.ref_psi = _reference(pre, truth)
+        self.prep = Preparation(pre)
+        self.t = pre.t_gps_s
+        self.dt = self.prep.dt_s
+        self.ref_kind, self.ref, self.ref_psi = reference(pre, truth)
         self.driving = np.hypot(self.ref[:, 2], self.ref[:, 3]) > 1.0
-        self._align: dict[str, Alignment] = {}
         self._ins: dict[tuple[str, bool], FloatArray] = {}
-        self._meas: dict[tuple[Any, ...], Measurements] = {}
         self._cache: dict[str, Any] = {}
         self._chi2: dict[float, tuple[float, float]] = {}
-        self.measurement_builds = 0  # how often the measurement arrays were built (cache test)
+
+    @property
+    def measurement_builds(self) -> int:
+        """How often the measurement arrays were built (cache test)."""
+        return self.prep.measurement_builds
 
     # ------------------------------------------------------------------ cached pieces
     def track(self, gps_solution: str) -> Any:
-        if gps_solution not in self.pre.tracks:
-            raise ProcessingError(
-                f"the recording has no {gps_solution} solution (it has: "
-                f"{', '.join(sorted(self.pre.tracks))})")
-        return self.pre.tracks[gps_solution]
+        return self.prep.track(gps_solution)
 
     def alignment(self, gps_solution: str) -> Alignment:
-        if gps_solution not in self._align:
-            self._align[gps_solution] = _initial_state(self.pre, self.track(gps_solution))
-        return self._align[gps_solution]
+        return self.prep.alignment(gps_solution)
 
     def inputs(self, cfg: FilterConfig) -> tuple[FloatArray, FloatArray]:
-        return self._inputs[bool(cfg.interval_mean_inputs)]
+        return self.prep.imu_inputs(bool(cfg.interval_mean_inputs))
 
     def ins(self, cfg: FilterConfig) -> FloatArray:
         key = (cfg.gps_solution, bool(cfg.interval_mean_inputs))
@@ -128,42 +112,27 @@ class PreparedRecording:
             self._ins[key] = integrate(al.nav0, f_b, omega, self.dt, start=al.start_idx)
         return self._ins[key]
 
-    @staticmethod
-    def measurement_key(cfg: FilterConfig) -> tuple[Any, ...]:
-        return (cfg.gps_solution, tuple(sorted(cfg.update.to_dict().items())), cfg.observations,
-                cfg.outages_gps_sow,
-                cfg.velocity_method if "velocity" in cfg.observations else None,
-                cfg.use_reported_sd)
-
     def measurements(self, cfg: FilterConfig) -> Measurements:
         """The update epochs and observations of ``solve`` for this configuration (cached)."""
-        key = self.measurement_key(cfg)
-        if key in self._meas:
-            return self._meas[key]
-        self.measurement_builds += 1
-        tr = self.track(cfg.gps_solution)
-        i0 = self.alignment(cfg.gps_solution).start_idx
-        meas = build_measurements(self.t, tr, cfg, i0, outage_windows(float(self.t[0]), cfg))
-        self._meas[key] = meas
-        return meas
+        return self.prep.measurements(cfg)
 
     # ------------------------------------------------------------------ runs
+    def filter_inputs(self, cfg: FilterConfig) -> FilterInputs:
+        """The preparation stage's output for this configuration (what ``solve`` runs on)."""
+        return self.prep.inputs(cfg)
+
     def filter_args(self, cfg: FilterConfig) -> tuple[Any, ...]:
-        """The arguments of ``pipeline._run_filter`` / ``run_lkf`` for this configuration."""
-        al = self.alignment(cfg.gps_solution)
-        meas = self.measurements(cfg)
-        P0, qc = initial_covariance(cfg, al), lkf_qc(cfg)
-        f_b, omega = self.inputs(cfg)
-        return (al.nav0, al.start_idx, f_b, omega, self.dt, P0, qc, meas.idx, meas.shift,
-                meas.z, meas.R(cfg))
+        """The arguments of ``run_filter`` / ``run_lkf`` for this configuration."""
+        return self.filter_inputs(cfg).args()
 
     def effective(self, cfg: FilterConfig) -> FilterConfig:
-        """``pipeline.effective_config``: the augmented settings raised to the rest floors."""
-        return effective_config(self.pre, cfg)[0]
+        """The configuration as run (the augmented settings raised to the rest floors)."""
+        return self.prep.effective(cfg)[0]
 
     def run(self, cfg: FilterConfig) -> FilterOutput:
         """The filter of ``solve`` (forward pass and, when configured, the smoother)."""
-        return _run_filter(self.effective(cfg), *self.filter_args(cfg))
+        inp = self.filter_inputs(cfg)
+        return run_filter(inp.run_cfg, *inp.args())
 
     def log_likelihood(self, cfg: FilterConfig, full: bool | None = None) -> tuple[float, int]:
         """Innovation log-likelihood of the forward pass (see ``innovation_log_likelihood``).
@@ -206,7 +175,7 @@ class PreparedRecording:
 
     def score(self, cfg: FilterConfig) -> dict[str, Any]:
         """The sweep's figures of one configuration: the numbers of ``solve().metrics``
-        (``fusion.metrics.error_metrics`` / ``sigma_honesty`` / ``nis_diagnostics``), computed
+        (``fusion.evaluation.metrics.error_metrics`` / ``sigma_honesty`` / ``nis_diagnostics``), computed
         on the scored samples only."""
         out = self.run(cfg)
         meas = self.measurements(cfg)

@@ -30,7 +30,7 @@ import numpy as np
 
 from fusion.config import NOISE_HELP, TOP_KEYS, FilterConfig, parse_config
 from fusion.errors import ConfigError
-from fusion.models.settings import AugmentedSettings
+from fusion.nav.models.settings import AugmentedSettings
 
 __all__ = ["MAX_RUNS", "SweepSpace", "config_value", "expand", "parse_sweep", "set_dotted"]
 
@@ -40,8 +40,7 @@ MAX_RUNS = 500
 SWEEP_KEYS = ("base", "grid", "random", "n", "seed", "max_runs")
 UPDATE_KEYS = ("every_s", "random_sigma_s", "seed", "all_epochs")
 UPDATE_KINDS = ("every_s", "random_sigma_s", "all_epochs")
-AUGMENTED_KEYS = tuple(f.name for f in fields(AugmentedSettings)
-                       if f.name not in ("smoother", "interval_mean_inputs"))
+AUGMENTED_KEYS = tuple(f.name for f in fields(AugmentedSettings))
 DISTRIBUTIONS = ("log_uniform", "uniform", "int_uniform", "choice")
 
 

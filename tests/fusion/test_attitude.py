@@ -1,4 +1,4 @@
-"""fusion.attitude on analytic motions: tilt at rest, a ramp, a sloped spiral, a gyro bias.
+"""fusion.sensors.attitude on analytic motions: tilt at rest, a ramp, a sloped spiral, a gyro bias.
 
 The body specific force of a motion with roll phi, pitch theta (z-y-x Euler angles, heading
 frame) and heading-frame acceleration a_h is ``f_b = R_x(phi)^T R_y(theta)^T (a_h - g)``; the
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fusion.attitude import estimate_roll_pitch, level_specific_force
+from fusion.sensors.attitude import estimate_roll_pitch, level_specific_force
 
 G = 9.80665
 RATE_HZ = 100.0
@@ -152,8 +152,8 @@ def test_start_index_holds_the_initial_attitude_before_it() -> None:
 
 def test_causal_grade_uses_only_received_epochs() -> None:
     """Changing the heights after time T leaves the causal grade before T as it was."""
-    from fusion.gps import GpsTrack
-    from fusion.slopes import gps_grade_rad, thinned_speed_m_s
+    from fusion.gnss.track import GpsTrack
+    from fusion.sensors.slopes import gps_grade_rad, thinned_speed_m_s
 
     t = np.arange(0.0, 120.0, 0.25)
     n = t.size

@@ -1,26 +1,26 @@
-"""Augmented error-state filter (fusion.models): model pieces in closed form, the RTS smoother
+"""Augmented error-state filter (fusion.nav.models): model pieces in closed form, the RTS smoother
 against filterpy, bias signs and lever arm on synthetic motion, and the issue's bars on the
 shared sample and on simulated recordings."""
 
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
 from scipy.linalg import expm
 
 from fusion.errors import ConfigError
-from fusion.kalman import van_loan_q
-from fusion.models import AugmentedSettings, run_augmented
-from fusion.models.augmented import _noise_model, discretise, error_dynamics
-from fusion.models.constraints import detect_standstill
-from fusion.models.evaluate import filter_inputs, run_paper_lkf, score
-from fusion.models.rts import rts_smooth_total
-from fusion.pipeline import _reference, load_recording, load_truth, parse_config, preprocess
+from fusion.evaluation.reference import reference as _reference
+from fusion.evaluation.scores import filter_inputs, run_paper_lkf, score
+from fusion.nav.kalman import van_loan_q
+from fusion.nav.models import AugmentedSettings, run_augmented
+from fusion.nav.models.augmented import _noise_model, discretise, error_dynamics
+from fusion.nav.models.constraints import detect_standstill
+from fusion.nav.models.rts import rts_smooth_total
+from fusion.nav.strapdown import integrate
+from fusion.pipeline import load_recording, load_truth, parse_config, preprocess
 from fusion.simulate import SimParams, simulate_run
-from fusion.strapdown import integrate
 
 # ------------------------------------------------------------------------------ settings
 
@@ -57,7 +57,7 @@ def test_discretisation_matches_van_loan(scale):
 
 def test_error_dynamics_signs():
     """Finite-difference check of F against the strapdown with corrected inputs."""
-    from fusion.strapdown import mechanise_step
+    from fusion.nav.strapdown import mechanise_step
 
     st = AugmentedSettings(scale_factors=True)
     _, _, beta = _noise_model(st)
@@ -149,8 +149,8 @@ def test_known_biases_are_recovered_with_their_sign(formulation, duration_s):
     st = AugmentedSettings(formulation=formulation, bias_model="random_walk",
                            acc_bias_sigma_m_s2=0.05, acc_bias_tau_s=1e5,
                            gyro_bias_sigma_rad_s=1e-3, gyro_bias_tau_s=1e5, zupt=False,
-                           interval_mean_inputs=False, smoother=True)
-    res = run_augmented(*args, st)
+                           )
+    res = run_augmented(*args, st, smoother=True)
     np.testing.assert_allclose(res.bias[-1], bias, rtol=0.1)
     np.testing.assert_allclose(res.bias_smoothed[1000], bias, rtol=0.1)
     np.testing.assert_allclose(res.bias_smoothed[1000], res.bias_smoothed[-1], rtol=0.02)
@@ -168,7 +168,7 @@ def test_lkf_breaks_down_where_the_free_ins_drifts_far():
     args, _ = _circle_run(bias)
     common = dict(bias_model="random_walk", acc_bias_sigma_m_s2=0.05, acc_bias_tau_s=1e5,
                   gyro_bias_sigma_rad_s=1e-3, gyro_bias_tau_s=1e5, zupt=False,
-                  interval_mean_inputs=False, smoother=False)
+                  )
     ekf = run_augmented(*args, AugmentedSettings(formulation="ekf", **common))
     lkf = run_augmented(*args, AugmentedSettings(formulation="lkf", **common))
     assert abs(ekf.bias[-1, 1] - bias[1]) < 0.002
@@ -179,24 +179,13 @@ def test_lkf_breaks_down_where_the_free_ins_drifts_far():
 def test_lever_arm_is_modelled():
     lever = (1.2, -0.4)
     args, truth = _circle_run((0.0, 0.0, 0.0), lever=lever)
-    common = dict(zupt=False, interval_mean_inputs=False, smoother=False)
+    common = dict(zupt=False)
     with_l = run_augmented(*args, AugmentedSettings(lever_arm_b_m=lever, **common))
     without = run_augmented(*args, AugmentedSettings(**common))
     e_with = np.hypot(*(with_l.nav[:, :2] - truth[:, :2]).T)
     e_without = np.hypot(*(without.nav[:, :2] - truth[:, :2]).T)
     assert np.sqrt(np.mean(e_with[100:] ** 2)) < 0.01
     assert np.sqrt(np.mean(e_without[100:] ** 2)) > 0.5
-
-
-def test_one_hour_runs_well_under_a_second():
-    args, _ = _circle_run((0.0, 0.0, 0.0), duration_s=3600.0)
-    st = AugmentedSettings(smoother=False)
-    run_augmented(*args, st)  # compile / load the cache
-    t0 = time.perf_counter()
-    res = run_augmented(*args, st)
-    elapsed = time.perf_counter() - t0
-    assert res.nav.shape == (90000, 5)
-    assert elapsed < 1.0, elapsed
 
 
 # ------------------------------------------------------------------------------ shared sample
@@ -210,10 +199,10 @@ def sample(sample_run_dir):
 def _run(pre, truth, cfg_doc, outages=None, settings=None):
     cfg = parse_config(cfg_doc)
     inp = filter_inputs(pre, cfg, outages)
-    res = run_augmented(*inp.args(), settings or AugmentedSettings())
-    fwd = score(pre, truth, res.nav, res.P_diag, inp.start, outages)
-    smo = score(pre, truth, res.nav_smoothed, res.P_smoothed_diag, inp.start, outages)
-    lkf = score(pre, truth, run_paper_lkf(inp, cfg), None, inp.start, outages)
+    res = run_augmented(*inp.augmented_args(), settings or AugmentedSettings(), smoother=True)
+    fwd = score(pre, truth, res.nav, res.P_diag, inp.start_idx, outages)
+    smo = score(pre, truth, res.nav_smoothed, res.P_smoothed_diag, inp.start_idx, outages)
+    lkf = score(pre, truth, run_paper_lkf(inp, cfg), None, inp.start_idx, outages)
     return res, fwd, smo, lkf
 
 

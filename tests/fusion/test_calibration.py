@@ -7,7 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from fusion.calibration import (
+from fusion.errors import ProcessingError
+from fusion.io.calibration import parse_calibration
+from fusion.sensors.calibration import (
     EARTH_RATE_RAD_S,
     accel_model_V,
     accel_volts_to_g,
@@ -15,8 +17,6 @@ from fusion.calibration import (
     detect_rest_phase,
     gyro_volts_to_deg_s,
 )
-from fusion.errors import ProcessingError
-from fusion.io.calibration import parse_calibration
 
 CAL_DOC = {
     "format": "imu-calibration/1",

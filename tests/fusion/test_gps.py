@@ -1,4 +1,4 @@
-"""fusion.gps: local NED, two-antenna centre/heading/baseline, single antenna, velocities."""
+"""fusion.gnss.track: local NED, two-antenna centre/heading/baseline, single antenna, velocities."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import numpy as np
 import pymap3d
 import pytest
 
-from fusion import gps
 from fusion.errors import ProcessingError
+from fusion.gnss import track as gps
 
 BASE = (48.1316, 11.5497, 567.0)
 

@@ -1,4 +1,4 @@
-"""Timestamped IMU log + single-antenna RTK -> Preprocessed (fusion.imulog).
+"""Timestamped IMU log + single-antenna RTK -> Preprocessed (fusion.formats.imu_log).
 
 Synthetic closed cases (mounting, tag mapping of a CRLF log, the upload spec) and the real
 drive_0708 (skipped when /work/shared is absent).
@@ -12,24 +12,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from drive_0708_example import MOUNTING_RPY_DEG
 
 from fusion.config import parse_config
 from fusion.errors import ConfigError
-from fusion.imulog import (
-    DRIVE_0708_MOUNTING_RPY_DEG,
+from fusion.evaluation.degrade import with_noisy_track
+from fusion.evaluation.withheld import score_withheld
+from fusion.formats.imu_log import (
     ImuLogSpec,
     load_imu_log_recording,
     load_imu_log_spec,
-    mounting_matrix,
-    score_withheld,
-    tag_arrival_t_gps_s,
-    tick_sync_from_tag,
-    with_noisy_track,
 )
 from fusion.io import read_imu_csv, read_timetag
 from fusion.io.timetag import UNIX_AT_GPS_EPOCH_S
 from fusion.pipeline import Preprocessed, solve
-from fusion.timebase import gpst_calendar_to_t_gps_s
+from fusion.sensors.mounting import mounting_matrix
+from fusion.timing.ticksync import tag_arrival_t_gps_s, tick_sync_from_tag
+from fusion.timing.timebase import gpst_calendar_to_t_gps_s
 
 COLUMNS = {"ax": 0, "ay": 1, "az": 2, "gx": 3, "gy": 4, "gz": 5, "tick_ms": 6}
 G = 9.80665
@@ -119,12 +118,12 @@ def test_tag_arrival_is_the_first_record_covering_the_line(tmp_path: Path) -> No
 @pytest.mark.parametrize("name", ["lf.csv", "crlf.csv"])
 def test_tag_mapping_of_a_synthetic_crlf_log(tmp_path: Path, name: str) -> None:
     tick, t_sample, t_arrive = _synthetic_log(tmp_path)
-    from fusion.imulog import _line_end_adjustment
+    from fusion.timing.ticksync import line_end_adjustment
 
     log = read_imu_csv(tmp_path / name, columns=COLUMNS)
     tag = read_timetag(tmp_path / "log.tag")
     raw = (tmp_path / name).read_bytes()
-    adjust, how = _line_end_adjustment(log, raw, tag, "auto")
+    adjust, how = line_end_adjustment(log, raw, tag, "auto")
     assert (adjust is not None) == (name == "lf.csv"), how
     arrival = tag_arrival_t_gps_s(log.line_end_offsets, tag, adjust)
     # the arrival is at or after the true arrival, by less than one flush interval
@@ -159,7 +158,7 @@ def test_spec_round_trip_and_defaults() -> None:
            "logger_delay_s": 0.125, "residual_offset": "estimate",
            "lever_arm_imu_m": [0, 0, -0.65], "lever_arm_antenna_m": [0, -0.05, -0.65]}
     spec = ImuLogSpec.from_dict(doc)
-    assert spec.mounting_rpy_deg == DRIVE_0708_MOUNTING_RPY_DEG
+    assert spec.mounting_rpy_deg == MOUNTING_RPY_DEG
     assert ImuLogSpec.from_dict(spec.to_dict()) == spec
     assert ImuLogSpec.from_dict({"columns": COLUMNS}).residual_offset == "estimate"
 
@@ -187,7 +186,7 @@ def test_spec_errors_name_the_key(doc: dict, key: str) -> None:
 # --------------------------------------------------------------------------- real drive
 
 _KW = {
-    "columns": COLUMNS, "mounting_rpy_deg": DRIVE_0708_MOUNTING_RPY_DEG, "logger_delay_s": 0.125,
+    "columns": COLUMNS, "mounting_rpy_deg": MOUNTING_RPY_DEG, "logger_delay_s": 0.125,
     "lever_arm_imu_m": (0.0, 0.0, -0.65), "lever_arm_antenna_m": (0.0, -0.05, -0.65),
 }
 
@@ -246,10 +245,10 @@ def test_real_mounting(drive: Preprocessed) -> None:
     assert straight.sum() > 200
     assert abs(float(np.mean(fy_ep[straight]))) < 0.3  # m/s^2 (road camber, 1.7 deg)
     # the two mounting rotations composed the other way round leave a worse rest x
-    from fusion.imulog import mounting_matrix as mm
+    from fusion.sensors.mounting import mounting_matrix as mm
 
-    wrong = mm([DRIVE_0708_MOUNTING_RPY_DEG[1], DRIVE_0708_MOUNTING_RPY_DEG[0]])
-    right = mm(DRIVE_0708_MOUNTING_RPY_DEG)
+    wrong = mm([MOUNTING_RPY_DEG[1], MOUNTING_RPY_DEG[0]])
+    right = mm(MOUNTING_RPY_DEG)
     f_imu = np.linalg.solve(right, np.asarray(f))  # back to the IMU axes
     assert abs((wrong @ f_imu)[0]) > 3 * abs(f[0]) + 0.002
 
@@ -295,7 +294,7 @@ def test_real_constant_offset_and_spec(drive: Preprocessed, real_drive_dir: Path
     """A constant tick offset equal to the tag fit's gives the same time base."""
     s = drive.report["sync"]
     spec = ImuLogSpec.from_dict({
-        "columns": COLUMNS, "mounting_rpy_deg": [list(r) for r in DRIVE_0708_MOUNTING_RPY_DEG],
+        "columns": COLUMNS, "mounting_rpy_deg": [list(r) for r in MOUNTING_RPY_DEG],
         "time_source": "offset", "time_offset_s": s["offset_s"], "logger_delay_s": 0.125,
         "residual_offset": s["residual_offset_s"],
     })

@@ -1,4 +1,4 @@
-"""The imulog.json upload bundle (fusion.imulog_bundle): drive_0708 and bad bundles."""
+"""The imulog.json upload bundle (fusion.formats.imu_log.bundle): drive_0708 and bad bundles."""
 
 from __future__ import annotations
 
@@ -9,10 +9,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from drive_0708_example import MOUNTING_RPY_DEG
 
 from fusion.errors import InputFormatError
-from fusion.imulog import DRIVE_0708_MOUNTING_RPY_DEG, load_imu_log_recording
-from fusion.imulog_bundle import FORMAT, preprocess_imulog_bundle, read_imulog_bundle
+from fusion.formats.imu_log import load_imu_log_recording
+from fusion.formats.imu_log.bundle import FORMAT, preprocess_imulog_bundle, read_imulog_bundle
 
 DRIVE_DOC: dict[str, Any] = {
     "format": FORMAT,
@@ -22,7 +23,7 @@ DRIVE_DOC: dict[str, Any] = {
     "columns": {"ax": 0, "ay": 1, "az": 2, "gx": 3, "gy": 4, "gz": 5, "tick_ms": 6},
     "acc_unit": "g",
     "gyro_unit": "deg_s",
-    "mounting_rpy_deg": [list(r) for r in DRIVE_0708_MOUNTING_RPY_DEG],
+    "mounting_rpy_deg": [list(r) for r in MOUNTING_RPY_DEG],
     "logger_delay_s": 0.125,
     "residual_offset": "estimate",
     "lever_arm_imu_m": [0, 0, -0.65],
@@ -50,7 +51,7 @@ def test_drive_bundle_matches_the_loader(real_drive_dir: Path, tmp_path: Path) -
     assert pre.report["recording"]["bundle"]["format"] == FORMAT
     direct = load_imu_log_recording(
         real_drive_dir / "imu_1934.csv", real_drive_dir / "gnss_1934_sf.pos",
-        columns=DRIVE_DOC["columns"], mounting_rpy_deg=DRIVE_0708_MOUNTING_RPY_DEG,
+        columns=DRIVE_DOC["columns"], mounting_rpy_deg=MOUNTING_RPY_DEG,
         tag=real_drive_dir / "imu_1934.csv.tag", logger_delay_s=0.125,
         lever_arm_imu_m=(0, 0, -0.65), lever_arm_antenna_m=(0, -0.05, -0.65),
         pitch_compensation="attitude")

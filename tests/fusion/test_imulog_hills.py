@@ -22,12 +22,12 @@ import pymap3d
 import pytest
 
 from fusion.config import parse_config
-from fusion.imulog import (
+from fusion.evaluation.withheld import score_withheld
+from fusion.formats.imu_log import (
     load_imu_log_recording,
-    mounting_matrix,
-    score_withheld,
 )
 from fusion.pipeline import Preprocessed, solve
+from fusion.sensors.mounting import mounting_matrix
 from fusion.simulate.gnss import Solution
 from fusion.simulate.writer import write_pos
 

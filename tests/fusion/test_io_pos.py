@@ -11,7 +11,7 @@ import pymap3d as pm
 import pytest
 
 from fusion.io import PosSolution, read_pos
-from fusion.timebase import (
+from fusion.timing.timebase import (
     gpst_calendar_to_t_gps_s,
     t_gps_s_to_gpst_calendar,
     t_gps_s_to_week_sow,

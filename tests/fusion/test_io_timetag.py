@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from fusion.io import read_imu_csv, read_timetag
-from fusion.timebase import gpst_calendar_to_t_gps_s
+from fusion.timing.timebase import gpst_calendar_to_t_gps_s
 
 IMU_COLUMNS = {"ax": 0, "ay": 1, "az": 2, "gx": 3, "gy": 4, "gz": 5, "tick_ms": 6}
 

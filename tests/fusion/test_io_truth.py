@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from fusion.io import read_truth_csv
-from fusion.timebase import week_sow_to_t_gps_s
+from fusion.timing.timebase import week_sow_to_t_gps_s
 
 
 def test_sample_truth(sample_dir: Path) -> None:

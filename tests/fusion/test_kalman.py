@@ -10,7 +10,7 @@ import pytest
 from filterpy.common import van_loan_discretization
 from scipy.integrate import cumulative_trapezoid
 
-from fusion.kalman import (
+from fusion.nav.kalman import (
     PAPER_P0_DIAG,
     PAPER_QC_DIAG,
     PAPER_R_DIAG,
@@ -23,7 +23,7 @@ from fusion.kalman import (
     van_loan_q,
     wrap_pi,
 )
-from fusion.strapdown import integrate
+from fusion.nav.strapdown import integrate
 
 RATE_HZ = 25.0
 T0_S = 0.013  # IMU sample times are offset from the integer GPS seconds

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fusion.metrics import error_metrics, wrap_pi
+from fusion.evaluation.metrics import error_metrics, wrap_pi
 
 
 def test_wrap_pi():

@@ -1,4 +1,4 @@
-"""fusion.mounting_check: a yaw error of the mounting mixes a_x into f_y on straights."""
+"""fusion.sensors.mounting_check: a yaw error of the mounting mixes a_x into f_y on straights."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from fusion.mounting_check import residual_yaw
+from fusion.sensors.mounting_check import residual_yaw
 
 
 def _straight_drive(delta_deg: float, seed: int = 2) -> tuple[np.ndarray, ...]:

@@ -20,7 +20,7 @@ from fusion.pipeline import (
     trajectory_columns,
 )
 from fusion.simulate import SimParams, simulate_run
-from fusion.timebase import t_gps_s_to_week_sow
+from fusion.timing.timebase import t_gps_s_to_week_sow
 
 
 @pytest.fixture(scope="module")

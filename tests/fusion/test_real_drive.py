@@ -1,7 +1,7 @@
 """Bars of the real-data issue on drive_0708 (skipped when /work/shared is absent).
 
 Scored at every 4 Hz Q=1 RTK epoch not used for an update while driving (speed > 1 m/s),
-``fusion.imulog.score_withheld``. Measured (scripts/eval_real_drive.py, docs/real-data.md),
+``fusion.formats.imu_log.score_withheld``. Measured (scripts/eval_real_drive.py, docs/real-data.md),
 augmented filter, positions every 4 s, specific force levelled by the gyro attitude (the
 default ``pitch_compensation='attitude'``): smoothed 0.029 m RMS, forward 0.31 m RMS; with the
 residual IMU time offset ignored: smoothed 0.139 m; with the GPS grade only: forward 0.67 m;
@@ -14,13 +14,12 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from drive_0708_example import AUGMENTED, MOUNTING_RPY_DEG
 
 from fusion.config import parse_config
-from fusion.imulog import (
-    DRIVE_0708_AUGMENTED,
-    DRIVE_0708_MOUNTING_RPY_DEG,
+from fusion.evaluation.withheld import score_withheld
+from fusion.formats.imu_log import (
     load_imu_log_recording,
-    score_withheld,
 )
 from fusion.pipeline import Preprocessed, solve
 
@@ -30,7 +29,7 @@ COLUMNS = {"ax": 0, "ay": 1, "az": 2, "gx": 3, "gy": 4, "gz": 5, "tick_ms": 6}
 def _load(d: Path, **kw: Any) -> Preprocessed:
     return load_imu_log_recording(
         d / "imu_1934.csv", d / "gnss_1934_sf.pos", columns=COLUMNS,
-        mounting_rpy_deg=DRIVE_0708_MOUNTING_RPY_DEG, tag=d / "imu_1934.csv.tag",
+        mounting_rpy_deg=MOUNTING_RPY_DEG, tag=d / "imu_1934.csv.tag",
         logger_delay_s=0.125, lever_arm_imu_m=(0, 0, -0.65),
         lever_arm_antenna_m=(0, -0.05, -0.65), **kw)
 
@@ -44,7 +43,7 @@ def _score_4s(pre: Preprocessed, model: str = "augmented") -> dict[str, float]:
     doc: dict[str, Any] = {"model": model, "update": {"every_s": 4},
                            "observations": ["position"], "smoother": True}
     if model == "augmented":
-        doc["augmented"] = dict(DRIVE_0708_AUGMENTED)
+        doc["augmented"] = dict(AUGMENTED)
     sol = solve(pre, parse_config(doc))
     fwd = score_withheld(pre, sol, estimate="forward")
     sm = score_withheld(pre, sol, estimate="fused")
@@ -110,7 +109,7 @@ def test_slope_compensation_matters_forward(real_drive_dir: Path, drive: Preproc
 def test_sweep_rows_carry_the_withheld_scores_of_solve(drive: Preprocessed) -> None:
     """A sweep on a recording without truth ranks by what solve reports at the withheld epochs
     (its horizontal_rms_m is against the aiding track itself, updates included)."""
-    from fusion.tuning_eval import PreparedRecording
+    from fusion.tuning.evaluate import PreparedRecording
 
     cfg = parse_config({"model": "augmented", "update": {"every_s": 4},
                         "observations": ["position"], "smoother": True})
@@ -138,7 +137,7 @@ def test_mounting_check_points_at_a_wrong_yaw(real_drive_dir: Path, drive: Prepr
     """The given mounting passes the check; 3 deg more yaw in it is flagged with its sign."""
     ok = drive.report["calibration"]["mounting_check"]
     assert ok["n_samples"] > 50 and not ok["significant"]
-    rot = [list(r) for r in DRIVE_0708_MOUNTING_RPY_DEG]
+    rot = [list(r) for r in MOUNTING_RPY_DEG]
     rot[-1][2] += 3.0
     bad = load_imu_log_recording(
         real_drive_dir / "imu_1934.csv", real_drive_dir / "gnss_1934_sf.pos", columns=COLUMNS,

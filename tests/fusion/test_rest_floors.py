@@ -1,4 +1,4 @@
-"""fusion.models.rest_floors: sensor-setting floors from the rest phase, raised never lowered."""
+"""fusion.nav.models.rest_floors: sensor-setting floors from the rest phase, raised never lowered."""
 
 from __future__ import annotations
 
@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fusion.models.rest_floors import ACC_FACTOR, apply_rest_floors, rest_noise_floors
-from fusion.models.settings import AugmentedSettings
-from fusion.pipeline import effective_config, load_recording, parse_config, preprocess
+from fusion.nav.models.rest_floors import ACC_FACTOR, apply_rest_floors, rest_noise_floors
+from fusion.nav.models.settings import AugmentedSettings
+from fusion.pipeline import load_recording, parse_config, preprocess
+from fusion.preparation import effective_config
 
 RATE_HZ = 100.0
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 
 from fusion.config import UpdateSchedule
-from fusion.schedule import select_update_epochs
+from fusion.nav.schedule import select_update_epochs
 
 
 def test_every_4_s_on_1_hz_epochs():

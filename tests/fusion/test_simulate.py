@@ -22,7 +22,7 @@ from fusion.errors import ConfigError
 from fusion.simulate import SimParams, SimResult, simulate_run
 from fusion.simulate.__main__ import main as cli_main
 from fusion.simulate.trajectory import Trajectory
-from fusion.timebase import GPS_EPOCH, SECONDS_PER_WEEK, week_sow_to_t_gps_s
+from fusion.timing.timebase import GPS_EPOCH, SECONDS_PER_WEEK, week_sow_to_t_gps_s
 
 G = 9.80665
 OMEGA_E = 7.292115e-5

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter, rts_smoother
 
-from fusion.kalman import LkfResult
-from fusion.smoother import rts_smooth
+from fusion.nav.kalman import LkfResult
+from fusion.nav.smoother import rts_smooth
 
 _spec = importlib.util.spec_from_file_location(
     "_kalman_drive", Path(__file__).with_name("test_kalman.py"))

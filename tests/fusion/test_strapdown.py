@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from fusion.strapdown import body_acceleration, integrate, mechanise_step
+from fusion.nav.strapdown import body_acceleration, integrate, mechanise_step
 
 
 def _circle_errors(dt_s: float, duration_s: float = 60.0) -> tuple[float, float]:

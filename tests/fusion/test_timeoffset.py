@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fusion.errors import ProcessingError
-from fusion.timeoffset import (
+from fusion.timing.timeoffset import (
     course_rate_from_positions,
     course_rate_from_velocity,
     estimate_time_offset,
@@ -87,7 +87,7 @@ def test_parabolic_peak_of_a_parabola_is_exact() -> None:
 def test_real_drive_offsets(real_drive_dir: Path) -> None:
     """drive_0708: after the tag mapping and the 0.125 s logger delay, the gyro still leads
     the position-derived course by 0.13 s; the velocity columns lag the positions by as much."""
-    from fusion.imulog import load_imu_log_recording
+    from fusion.formats.imu_log import load_imu_log_recording
 
     pre = load_imu_log_recording(
         real_drive_dir / "imu_1934.csv", real_drive_dir / "gnss_1934_sf.pos",

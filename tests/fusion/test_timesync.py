@@ -1,4 +1,4 @@
-"""fusion.timesync: pulses, DAQ clock fit and absolute labelling by the marker.
+"""fusion.timing.timesync: pulses, DAQ clock fit and absolute labelling by the marker.
 
 Synthetic channels are generated here from first principles: PPS high for 0.1 s from every
 integer GPS second, a 0.5 s marker OR-ed in, a first-order analog rise (sharp fall, as in the
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from fusion.errors import ProcessingError
-from fusion.timebase import GPS_EPOCH, t_gps_s_to_week_sow
-from fusion.timesync import detect_pulses, synchronise
+from fusion.timing.timebase import GPS_EPOCH, t_gps_s_to_week_sow
+from fusion.timing.timesync import detect_pulses, synchronise
 
 NOMINAL_HZ = 25.0
 
@@ -90,7 +90,7 @@ D1998 = datetime(1998, 5, 14, 9, 58, 45, tzinfo=UTC)
 def _check(ch: Channel, marker_utc: datetime, leap: int, *, tol_ppm: float | None = None) -> None:
     """First-sample time within 1 ms; clock within 1 ppm when the edge phase sweeps over more
     than two samples (the data then fix the rise time), else within 5 ppm (the rise-time prior
-    decides along a family of equally good fits: see fusion.timesync._edge_fit)."""
+    decides along a family of equally good fits: see fusion.timing.timesync._edge_fit)."""
     sweep = abs(ch.ppm) * 1e-6 * ch.v.size
     if tol_ppm is None:
         tol_ppm = 1.0 if sweep > 2.0 else 5.0
@@ -261,7 +261,7 @@ def test_levels_ignore_the_samples_on_edges() -> None:
     """40 % of the high samples on a rise (as at 25 Hz with every edge on it), 2 % of the low
     ones on a fall tail: the levels are those of the plateaus, within a fraction of a mV (a
     plain median was 3 mV low, which the rise-time fit took for a shorter rise)."""
-    from fusion.timesync import _levels
+    from fusion.timing.timesync import _levels
 
     rng = np.random.default_rng(4)
     hi = rng.normal(5.0, 0.01, 600)

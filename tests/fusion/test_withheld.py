@@ -1,11 +1,11 @@
-"""fusion.withheld: errors at the reference epochs the filter did not use."""
+"""fusion.evaluation.withheld: errors at the reference epochs the filter did not use."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from fusion.gps import GpsTrack
-from fusion.withheld import withheld_errors
+from fusion.evaluation.withheld import withheld_errors
+from fusion.gnss.track import GpsTrack
 
 
 def _track(t: np.ndarray, q: np.ndarray, speed_m_s: float = 5.0) -> GpsTrack:

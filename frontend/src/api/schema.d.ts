@@ -1509,7 +1509,7 @@ export interface components {
             name?: string | null;
             /**
              * Sweep
-             * @description sweep document: {base, grid | random, n, seed} (fusion.tuning_space)
+             * @description sweep document: {base, grid | random, n, seed} (fusion.tuning.space)
              */
             sweep: {
                 [key: string]: unknown;

@@ -47,7 +47,7 @@ export type Recording = Narrow<Schemas['RecordingPublic'], {
   job: Job | null;
 }>;
 
-/** Solution metrics (fusion/metrics.py); generated: {[key: string]: unknown}. */
+/** Solution metrics (fusion/evaluation/metrics.py); generated: {[key: string]: unknown}. */
 export interface Metrics {
   horizontal_rms_m?: number | null;
   horizontal_p95_m?: number | null;

@@ -25,7 +25,7 @@ export const MODELS: { value: string; label: string }[] = [
 ];
 
 /**
- * Help for the augmented model's settings (fusion/models/settings.py; /config/defaults gives the
+ * Help for the augmented model's settings (fusion/nav/models/settings.py; /config/defaults gives the
  * values but describes "augmented" only as a whole).
  */
 export const AUGMENTED_HELP: Record<string, string> = {

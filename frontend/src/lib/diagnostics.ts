@@ -1,5 +1,5 @@
 /**
- * Filter diagnostics of a solution's metrics (fusion/metrics.py): NIS against chi-square,
+ * Filter diagnostics of a solution's metrics (fusion/evaluation/metrics.py): NIS against chi-square,
  * whiteness of the normalised innovations, sigma honesty, outages, forward vs smoothed.
  * Pure: metrics JSON in, typed rows out; missing or malformed parts become null.
  */
@@ -47,7 +47,7 @@ function num(v: Json | undefined): number | null {
 /** Value at a dotted path of a metrics object (e.g. "diagnostics.nis.mean_nis_over_dof"). */
 /**
  * The augmented settings the solver raised to the floors from the recording's rest phase
- * (metrics.rest_floors.raised, fusion/models/rest_floors.py), as "key given → used" text;
+ * (metrics.rest_floors.raised, fusion/nav/models/rest_floors.py), as "key given → used" text;
  * null when the solution has no such block (paper LKF, or the floors turned off).
  */
 export function restFloorsText(m: Metrics | null | undefined): string | null {
@@ -62,7 +62,7 @@ export function restFloorsText(m: Metrics | null | undefined): string | null {
 }
 
 /**
- * Errors at the carrier-phase epochs the filter did not use (metrics.withheld, fusion/withheld.py):
+ * Errors at the carrier-phase epochs the filter did not use (metrics.withheld, fusion/evaluation/withheld.py):
  * the honest score without truth. One row per estimate (smoothed first), or none.
  */
 export function withheldRows(m: Metrics | null | undefined): [string, string][] {

@@ -26,7 +26,7 @@ export interface ImulogForm {
   residual_offset: 'estimate' | number;
   lever_arm_imu_m: Triple;
   lever_arm_antenna_m: Triple;
-  /** How gravity on slopes is kept out of the horizontal specific force (fusion.slopes). */
+  /** How gravity on slopes is kept out of the horizontal specific force (fusion.sensors.slopes). */
   pitch_compensation: PitchCompensation;
 }
 

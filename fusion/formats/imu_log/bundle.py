@@ -13,7 +13,7 @@ folder holds ``imulog.json`` and the files it names (docs/real-data.md, "Upload 
       "mounting_rpy_deg": [[180, 0, 180], [0, -6.79, 5.35]],
       "logger_delay_s": 0.125, "residual_offset": "estimate",
       "lever_arm_imu_m": [0, 0, -0.65], "lever_arm_antenna_m": [0, -0.05, -0.65],
-      ... and any other key of ``fusion.imulog.ImuLogSpec``
+      ... and any other key of ``fusion.formats.imu_log.ImuLogSpec``
     }
 
 ``read_imulog_bundle`` validates the document (every error an ``InputFormatError`` naming
@@ -30,11 +30,12 @@ from pathlib import Path
 from typing import Any
 
 from fusion.errors import ConfigError, InputFormatError
-from fusion.imulog import ImuLogSpec, load_imu_log_spec
+from fusion.formats.imu_log.preprocess import load_imu_log_spec
+from fusion.formats.imu_log.spec import ImuLogSpec
 from fusion.io import ImuLog, PosSolution, TimeTag, read_imu_csv, read_pos, read_timetag
 from fusion.io._json import load_json_object
 from fusion.io.run import check_relative_name
-from fusion.pipeline import Preprocessed
+from fusion.results import Preprocessed
 
 __all__ = ["BUNDLE_FILE", "FORMAT", "ImuLogBundle", "preprocess_imulog_bundle",
            "read_imulog_bundle"]
@@ -129,7 +130,7 @@ def read_imulog_bundle(folder: Path | str,
 
 def preprocess_imulog_bundle(bundle: ImuLogBundle,
                              progress: Progress | None = None) -> Preprocessed:
-    """Time sync, calibration and the GPS track of a bundle (``fusion.imulog``)."""
+    """Time sync, calibration and the GPS track of a bundle (``fusion.formats.imu_log``)."""
     if progress is not None:
         progress("sync", 0.05)
     pl: dict[str, Any] = {"imu": bundle.imu, "imu_bytes": bundle.imu_bytes, "pos": bundle.pos}

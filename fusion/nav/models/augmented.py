@@ -9,7 +9,7 @@ Sensor model (bias = additive error of the measurement, scale factor = relative 
 
     f_x,meas = (1 + s_ax) f_x + b_ax,   f_y,meas = f_y + b_ay,   w_meas = (1 + s_gz) w + b_gz
 
-and the corrected inputs used by the strapdown (``fusion.strapdown.mechanise_step``, eq. 3/14)
+and the corrected inputs used by the strapdown (``fusion.nav.strapdown.mechanise_step``, eq. 3/14)
 are ``f_x = (f_x,meas - b_ax^) / (1 + s_ax^)``, ``f_y = f_y,meas - b_ay^``,
 ``w = (w_meas - b_gz^) / (1 + s_gz^)``. Then ``f_true - f_corr = -(db + ds f)`` to first order,
 so the continuous error dynamics (eq. 16 extended) are::
@@ -44,10 +44,10 @@ Observations
 * GPS (eq. 18, 19): position of the antenna centre ``p + C_b^n(psi) l_b`` (lever arm ``l_b``),
   H with the dpsi column ``dC/dpsi l_b``; velocity ``v + w dC/dpsi l_b``; baseline heading psi.
   The fix was taken ``meas_shift_s`` before its IMU sample and is moved forward with the current
-  rates (as ``fusion.kalman``).
+  rates (as ``fusion.nav.kalman``).
 * NHC: zero lateral body velocity ``v_y^b = -sin(psi) v_n + cos(psi) v_e = 0`` every
   ``nhc_every_s`` while moving (H = [0, 0, -sin psi, cos psi, -v_x^b, 0...]).
-* ZUPT: ``v = 0`` while the IMU test of ``fusion.models.constraints.detect_standstill`` says
+* ZUPT: ``v = 0`` while the IMU test of ``fusion.nav.models.constraints.detect_standstill`` says
   standing and the filter's speed is below ``zupt_max_speed_m_s``, every ``zupt_every_s``; with
   it a zero yaw-rate update: the mean raw gyro z over the last ``zupt_every_s`` observes b_gz.
 Updates are batch per epoch, Cholesky solve, Joseph form; P is symmetrised after every predict
@@ -69,7 +69,7 @@ implementation would compute the same numbers, so none is provided.
 KF in the strict sense (H at the reference, ``nu = z - h(ref) - H dx``) and degrades when the
 INS drifts far from the truth.
 
-Smoothing: ``fusion.models.rts.rts_smooth_total`` over the stored total priors/posteriors and
+Smoothing: ``fusion.nav.models.rts.rts_smooth_total`` over the stored total priors/posteriors and
 Phi (closed-loop resets handled by working on total states about the stored reference).
 """
 
@@ -83,12 +83,12 @@ from numba import njit
 from numpy.typing import NDArray
 
 from fusion.errors import ProcessingError
-from fusion.models.constraints import detect_standstill
-from fusion.models.rts import rts_smooth_total
-from fusion.models.settings import AugmentedSettings
-from fusion.nblinalg import chol_solve as _solve2
-from fusion.nblinalg import cholesky as _chol2
-from fusion.strapdown import mechanise_step
+from fusion.nav.models.constraints import detect_standstill
+from fusion.nav.models.rts import rts_smooth_total
+from fusion.nav.models.settings import AugmentedSettings
+from fusion.nav.nblinalg import chol_solve as _solve2
+from fusion.nav.nblinalg import cholesky as _chol2
+from fusion.nav.strapdown import mechanise_step
 
 __all__ = ["STATE_NAMES", "AugmentedResult", "discretise", "error_dynamics", "run_augmented"]
 
@@ -105,7 +105,7 @@ class AugmentedResult:
     sensor (n, ns) estimated sensor errors [b_ax, b_ay, b_gz (, s_gz, s_ax)];
     nav_smoothed / sensor_smoothed / P_smoothed_diag: RTS results (None without smoother);
     innov / S_diag (m, 5), nis (m,), meas_applied (m,) per GPS measurement as in
-    ``fusion.kalman.LkfResult``; n_nhc / n_zupt / n_yaw_rate: pseudo-measurements applied;
+    ``fusion.nav.kalman.LkfResult``; n_nhc / n_zupt / n_yaw_rate: pseudo-measurements applied;
     standstill (n,) the IMU standstill test.
     """
 
@@ -571,7 +571,7 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
 def _check_inputs(nav0, start, f_b_m_s2, omega_z_rad_s, dt_s, P0_nav_diag, meas_idx,
                   meas_shift_s, meas_z, meas_R_diag) -> tuple:
     # the same checks as the paper's LKF (one definition of valid inputs)
-    from fusion.kalman import PAPER_QC_DIAG, _prepare
+    from fusion.nav.kalman import PAPER_QC_DIAG, _prepare
 
     out = _prepare(nav0, start, f_b_m_s2, omega_z_rad_s, dt_s, P0_nav_diag, PAPER_QC_DIAG,
                    meas_idx, meas_shift_s, meas_z, meas_R_diag)
@@ -605,26 +605,23 @@ def _noise_model(st: AugmentedSettings) -> tuple[NDArray, NDArray, NDArray]:
 def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: NDArray,
                   dt_s: NDArray, P0_nav_diag: NDArray, meas_idx: NDArray,
                   meas_shift_s: NDArray, meas_z: NDArray, meas_R_diag: NDArray,
-                  settings: AugmentedSettings | None = None) -> AugmentedResult:
+                  settings: AugmentedSettings | None = None, *,
+                  smoother: bool = False) -> AugmentedResult:
     """Run the augmented filter (and the RTS smoother) over IMU samples ``start..n-1``.
 
-    Inputs as ``fusion.kalman.run_lkf`` (nav0 (5,), f_b_m_s2 (n, 2), omega_z_rad_s (n,),
+    Inputs as ``fusion.nav.kalman.run_lkf`` (nav0 (5,), f_b_m_s2 (n, 2), omega_z_rad_s (n,),
     dt_s (n,), P0_nav_diag (5,) variances of the nav error states, meas_idx (m,),
     meas_shift_s (m,), meas_z (m, 5) [p_n, p_e, v_n, v_e, psi] NaN where unobserved,
     meas_R_diag (m, 5) variances); the sensor-error states start at zero with their
-    steady-state variances from ``settings``.
+    steady-state variances from ``settings``. The inputs are integrated as given (the
+    preparation stage has made them interval means when so configured); ``smoother`` runs the
+    RTS smoother after the forward pass.
     """
     st = settings or AugmentedSettings()
     nav0_a, start_i, f_b, omega, dt, P0n, idx, shift, z, R = _check_inputs(
         nav0, start, f_b_m_s2, omega_z_rad_s, dt_s, P0_nav_diag, meas_idx, meas_shift_s,
         meas_z, meas_R_diag)
     n, m = omega.shape[0], idx.shape[0]
-    if st.interval_mean_inputs and n > 1:
-        # trapezoidal rule: the inputs held over [k, k+1] are the interval means
-        f_b = f_b.copy()
-        omega = omega.copy()
-        f_b[:-1] = 0.5 * (f_b[:-1] + f_b[1:])
-        omega[:-1] = 0.5 * (omega[:-1] + omega[1:])
     p0_s, qc, beta = _noise_model(st)
     P0 = np.concatenate([P0n, p0_s])
     nx = P0.size
@@ -643,7 +640,7 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
     lo = np.maximum(k_all + 1 - zupt_every, 0)
     yaw_z = (c[k_all + 1] - c[lo]) / (k_all + 1 - lo)
     yaw_R = st.gyro_noise_rad_s_sqrt_hz**2 / (zupt_every * step)
-    store = bool(st.smoother)
+    store = bool(smoother)
     ns = nx - 5
     nav = np.empty((n, 5))
     ref = np.empty((n, 5))

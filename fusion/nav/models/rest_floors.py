@@ -11,7 +11,7 @@ what the sensor does at least, so ``rest_noise_floors`` derives lower bounds fro
   density. Density = per-sample standard deviation / sqrt(sample rate).
 * ZUPT detector: the windowed standard deviations at least 1.25 x (acc) and 1.5 x (gyro) the
   rest per-sample standard deviation, the window means 2.5 x and 2 x.
-* when the specific force was levelled with the gyro attitude (``fusion.slopes``), the
+* when the specific force was levelled with the gyro attitude (``fusion.sensors.slopes``), the
   accelerometer bias states also carry the attitude error: steady-state sigma
   ``g * ARW_y * sqrt(tau / 2)`` (a first-order complementary filter with time constant tau
   driven by the y gyro's angle random walk ARW_y), correlation time 3 tau.
@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from fusion.models.settings import AugmentedSettings
+from fusion.nav.models.settings import AugmentedSettings
 
 __all__ = ["ACC_FACTOR", "apply_rest_floors", "rest_noise_floors"]
 

@@ -23,8 +23,8 @@ from numba import njit
 from numpy.typing import NDArray
 
 from fusion.errors import ProcessingError
-from fusion.nblinalg import chol_solve as _chol_solve
-from fusion.nblinalg import cholesky as _chol
+from fusion.nav.nblinalg import chol_solve as _chol_solve
+from fusion.nav.nblinalg import cholesky as _chol
 
 __all__ = ["rts_smooth_total"]
 

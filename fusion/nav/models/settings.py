@@ -23,13 +23,13 @@ __all__ = ["BIAS_MODELS", "FORMULATIONS", "AugmentedSettings"]
 
 BIAS_MODELS = ("gauss_markov", "random_walk")
 #: "ekf": closed loop, relinearised about the corrected estimate at every step (see
-#: fusion.models.augmented); "lkf": open loop about the free-running INS (the paper's choice)
+#: fusion.nav.models.augmented); "lkf": open loop about the free-running INS (the paper's choice)
 FORMULATIONS = ("ekf", "lkf")
 
 
 @dataclass(frozen=True)
 class AugmentedSettings:
-    """Settings of ``fusion.models.augmented.run_augmented`` (frozen; JSON round trip)."""
+    """Settings of ``fusion.nav.models.augmented.run_augmented`` (frozen; JSON round trip)."""
 
     formulation: str = "ekf"
     # --- sensor errors as states
@@ -60,18 +60,15 @@ class AugmentedSettings:
     zupt_acc_mean_m_s2: float = 0.05
     zupt_gyro_mean_rad_s: float = 0.005
     zupt_max_speed_m_s: float = 0.3  # and the filter's own speed must be below this
-    # --- floors from the recording's rest phase (fusion.models.rest_floors): the noise and
+    # --- floors from the recording's rest phase (fusion.nav.models.rest_floors): the noise and
     # ZUPT thresholds (and, after gyro-attitude levelling, the acc bias) are raised to what the
     # rest phase shows, never lowered
     noise_floor_from_rest: bool = True
     # --- geometry
     lever_arm_b_m: tuple[float, float] = (0.0, 0.0)  # antenna centre minus IMU, body x/y
-    # --- smoothing
-    smoother: bool = True
-    # --- inputs: samples are instantaneous values; the strapdown holds each over [k, k+1], which
-    # delays the heading by half a sample in turns (20 ms at 25 Hz: 0.25 deg RMS on the sample).
-    # True gives the mechanisation the trapezoidal interval mean (x_k + x_{k+1}) / 2 instead.
-    interval_mean_inputs: bool = True
+    # smoothing and the interval-mean inputs are the top-level FilterConfig keys ``smoother``
+    # and ``interval_mean_inputs`` (one default each, for every model): the inputs arrive here
+    # as the preparation stage (fusion.preparation) made them
 
     # ------------------------------------------------------------------ helpers
     @property

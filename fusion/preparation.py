@@ -1,0 +1,274 @@
+"""The one preparation stage: ``Preprocessed`` + a validated ``FilterConfig`` -> the filter's
+inputs (``FilterInputs``): the alignment, the IMU inputs as the strapdown integrates them
+(interval means when configured), the scheduled GPS measurements with the exact time shift of
+each fix and their R, P0, Q, and the configuration raised to the rest-phase floors.
+
+``fusion.pipeline.solve``, the sweeps and autotune (``fusion.tuning``) and the augmented
+model's evaluation (``fusion.evaluation.scores``) all call it, so every one of them runs the
+filter on exactly the same inputs. ``Preparation`` caches what does not depend on the
+configuration (alignment per GPS solution, inputs, measurements per schedule, rest floors) for
+callers that run many configurations on one recording.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from fusion.config import FilterConfig
+from fusion.errors import ProcessingError
+from fusion.gnss.track import GpsTrack
+from fusion.nav.measurements import Measurements, build_measurements, outage_windows
+from fusion.nav.models.rest_floors import apply_rest_floors, rest_noise_floors
+from fusion.results import Alignment, Preprocessed
+
+FloatArray = npt.NDArray[np.float64]
+
+__all__ = ["FilterInputs", "Preparation", "prepare", "initial_state", "interval_means",
+           "initial_covariance", "lkf_qc", "effective_config", "sample_intervals"]
+
+
+@dataclass(frozen=True)
+class FilterInputs:
+    """Everything the filter engine (``fusion.nav.engine.run_filter``) runs on."""
+
+    cfg: FilterConfig  # as given
+    run_cfg: FilterConfig  # as run: the augmented settings raised to the rest floors
+    floors: dict[str, Any]  # {"floors", "basis", "raised"} or {}
+    track: GpsTrack
+    align: Alignment
+    t_gps_s: FloatArray
+    dt_s: FloatArray
+    f_b_m_s2: FloatArray  # (n, 2) as integrated (interval means when configured)
+    omega_z_rad_s: FloatArray  # (n,)
+    outages_t_gps_s: list[tuple[float, float]]
+    meas: Measurements
+    P0_diag: FloatArray  # noqa: N815 (the filter's symbol)
+    qc_diag: FloatArray
+    R_diag: FloatArray  # noqa: N815
+
+    @property
+    def start_idx(self) -> int:
+        return self.align.start_idx
+
+    def args(self) -> tuple[Any, ...]:
+        """Positional arguments of ``run_lkf`` / ``run_filter``: (nav0, i0, f_b, omega, dt, P0,
+        qc, idx, shift, z, R)."""
+        return (self.align.nav0, self.align.start_idx, self.f_b_m_s2, self.omega_z_rad_s,
+                self.dt_s, self.P0_diag, self.qc_diag, self.meas.idx, self.meas.shift,
+                self.meas.z, self.R_diag)
+
+    def augmented_args(self) -> tuple[Any, ...]:
+        """Positional arguments of ``run_augmented`` before its settings (no qc: the
+        augmented model builds its own Q from the sensor noise)."""
+        a = self.args()
+        return a[:6] + a[7:]
+
+
+def sample_intervals(t_gps_s: FloatArray) -> FloatArray:
+    """dt of each IMU sample to the next (the last repeats the one before)."""
+    n = t_gps_s.size
+    dt = np.empty(n)
+    dt[:-1] = np.diff(t_gps_s)
+    dt[-1] = dt[-2] if n > 1 else 0.0
+    return dt
+
+
+class Preparation:
+    """The preparation stage of one recording, caching what does not depend on the
+    configuration. ``inputs(cfg)`` is the stage; ``prepare`` is it without reuse."""
+
+    def __init__(self, pre: Preprocessed) -> None:
+        self.pre = pre
+        self.t_gps_s = pre.t_gps_s
+        self.dt_s = sample_intervals(pre.t_gps_s)
+        f_b = np.ascontiguousarray(pre.imu.f_b_m_s2[:, :2])
+        omega = np.ascontiguousarray(pre.imu.omega_z_nav_rad_s)
+        self._raw = (f_b, omega)
+        self._means: tuple[FloatArray, FloatArray] | None = None
+        self._align: dict[str, Alignment] = {}
+        self._meas: dict[tuple[Any, ...], Measurements] = {}
+        self._floors: dict[float | None, dict[str, Any]] = {}
+        self.measurement_builds = 0  # how often measurement arrays were built (cache tests)
+
+    def track(self, gps_solution: str) -> GpsTrack:
+        if gps_solution not in self.pre.tracks:
+            raise ProcessingError(
+                f"the recording has no {gps_solution} solution (it has: "
+                f"{', '.join(sorted(self.pre.tracks))})")
+        return self.pre.tracks[gps_solution]
+
+    def alignment(self, gps_solution: str) -> Alignment:
+        if gps_solution not in self._align:
+            self._align[gps_solution] = initial_state(self.pre, self.track(gps_solution))
+        return self._align[gps_solution]
+
+    def imu_inputs(self, interval_mean: bool) -> tuple[FloatArray, FloatArray]:
+        """(f_b (n,2), omega_z (n,)) as the strapdown integrates them."""
+        if not interval_mean:
+            return self._raw
+        if self._means is None:
+            self._means = interval_means(*self._raw)
+        return self._means
+
+    @staticmethod
+    def measurement_key(cfg: FilterConfig,
+                        extra_outages: Sequence[tuple[float, float]] = ()) -> tuple[Any, ...]:
+        return (cfg.gps_solution, tuple(sorted(cfg.update.to_dict().items())), cfg.observations,
+                cfg.outages_gps_sow,
+                cfg.velocity_method if "velocity" in cfg.observations else None,
+                cfg.use_reported_sd, tuple(extra_outages))
+
+    def outages(self, cfg: FilterConfig, extra_outages: Sequence[tuple[float, float]] = ()
+                ) -> list[tuple[float, float]]:
+        return outage_windows(float(self.t_gps_s[0]), cfg) + list(extra_outages)
+
+    def measurements(self, cfg: FilterConfig,
+                     extra_outages: Sequence[tuple[float, float]] = ()) -> Measurements:
+        key = self.measurement_key(cfg, extra_outages)
+        if key not in self._meas:
+            self.measurement_builds += 1
+            i0 = self.alignment(cfg.gps_solution).start_idx
+            self._meas[key] = build_measurements(self.t_gps_s, self.track(cfg.gps_solution), cfg,
+                                                 i0, self.outages(cfg, extra_outages))
+        return self._meas[key]
+
+    def effective(self, cfg: FilterConfig) -> tuple[FilterConfig, dict[str, Any]]:
+        """``effective_config`` with the rest-phase floors computed once per recording."""
+        if cfg.model != "augmented" or not cfg.augmented.noise_floor_from_rest:
+            return cfg, {}
+        tau = _attitude_tau_s(self.pre)
+        if tau not in self._floors:
+            self._floors[tau] = _rest_floors(self.pre, tau)
+        fl = self._floors[tau]
+        st, raised = apply_rest_floors(cfg.augmented, fl["floors"])
+        return dataclasses.replace(cfg, augmented=st), {**fl, "raised": raised}
+
+    def inputs(self, cfg: FilterConfig,
+               extra_outages: Sequence[tuple[float, float]] = ()) -> FilterInputs:
+        """The stage: everything the filter runs on for this configuration."""
+        tr = self.track(cfg.gps_solution)
+        align = self.alignment(cfg.gps_solution)
+        f_b, omega = self.imu_inputs(bool(cfg.interval_mean_inputs))
+        meas = self.measurements(cfg, extra_outages)
+        run_cfg, floors = self.effective(cfg)
+        return FilterInputs(
+            cfg=cfg, run_cfg=run_cfg, floors=floors, track=tr, align=align,
+            t_gps_s=self.t_gps_s, dt_s=self.dt_s, f_b_m_s2=f_b, omega_z_rad_s=omega,
+            outages_t_gps_s=self.outages(cfg, extra_outages), meas=meas,
+            P0_diag=initial_covariance(cfg, align), qc_diag=lkf_qc(cfg), R_diag=meas.R(cfg))
+
+
+def prepare(pre: Preprocessed, cfg: FilterConfig,
+            extra_outages: Sequence[tuple[float, float]] = ()) -> FilterInputs:
+    """The preparation stage for one configuration (``Preparation(pre).inputs(cfg)``)."""
+    return Preparation(pre).inputs(cfg, extra_outages)
+
+
+def _attitude_tau_s(pre: Preprocessed) -> float | None:
+    pc = pre.imu.report.get("pitch_compensation")
+    return (float(pc["tau_s"]) if isinstance(pc, dict) and pc.get("method") == "attitude"
+            else None)
+
+
+def _rest_floors(pre: Preprocessed, tau: float | None) -> dict[str, Any]:
+    return rest_noise_floors(pre.imu.f_b_m_s2, np.radians(pre.imu.omega_b_deg_s), pre.t_gps_s,
+                             pre.imu.rest.start_idx, pre.imu.rest.end_idx, tau)
+
+
+def _circmean(a: FloatArray) -> float:
+    return float(np.arctan2(np.nanmean(np.sin(a)), np.nanmean(np.cos(a))))
+
+
+def _effective_n(n: int, interval_s: float, corr_s: float = 30.0) -> float:
+    """Independent samples in n epochs of errors correlated over ~corr_s (GPS multipath)."""
+    return max(1.0, n * interval_s / corr_s)
+
+
+def initial_state(pre: Preprocessed, tr: GpsTrack) -> Alignment:
+    """Align from GPS at the end of the rest phase (position and baseline heading).
+
+    The mean of the last minute of rest epochs at the best quality available; its uncertainty
+    (from the reported sd, allowing for time-correlated GPS errors) enters P0 so that a poor
+    alignment (a pseudorange baseline heading) is not trusted as if it were exact.
+    """
+    i0 = pre.imu.rest.end_idx
+    t_end = pre.t_gps_s[i0]
+    t_begin = pre.t_gps_s[pre.imu.rest.start_idx]
+    ok = np.isfinite(tr.p_ned_m[:, 0])
+    at_rest = ok & (tr.t_gps_s >= t_begin) & (tr.t_gps_s <= t_end)
+    step = float(np.median(np.diff(tr.t_gps_s))) if tr.t_gps_s.size > 1 else 1.0
+    if np.any(at_rest):
+        best_q = tr.q[at_rest].min()
+        sel = at_rest & (tr.q == best_q)
+        sel &= tr.t_gps_s >= max(t_end - 60.0, tr.t_gps_s[sel].min())
+        psi_ok = sel & np.isfinite(tr.psi_rad)
+        if np.any(psi_ok):
+            p = np.mean(tr.p_ned_m[sel, :2], axis=0)
+            n_eff = _effective_n(int(np.count_nonzero(sel)), step)
+            sd_p = float(np.sqrt(np.nanmean(tr.sd_n_m[sel] ** 2 + tr.sd_e_m[sel] ** 2) / 2
+                                 / n_eff))
+            sd_psi = float(np.sqrt(np.nanmean(tr.sd_psi_rad[psi_ok] ** 2) / n_eff))
+            nav0 = np.array([p[0], p[1], 0.0, 0.0, _circmean(tr.psi_rad[psi_ok])])
+            return Alignment(nav0, i0, np.array([sd_p, sd_p, 0.0, 0.0, sd_psi]),
+                             f"rest phase, {int(np.count_nonzero(sel))} epochs of Q={best_q}")
+    # no GPS at rest (or no baseline heading): start at the first epoch with a heading
+    after = ok & np.isfinite(tr.psi_rad) & (tr.t_gps_s > t_end)
+    if not np.any(after):
+        raise ProcessingError("no GPS epoch with a heading after the rest phase: cannot align")
+    k = int(np.argmax(after))
+    i = int(np.searchsorted(pre.t_gps_s, tr.t_gps_s[k]))
+    v = tr.v_ned_m_s[k, :2] if tr.v_ned_m_s is not None else np.zeros(2)
+    v = np.where(np.isfinite(v), v, 0.0)
+    dt = pre.t_gps_s[i] - tr.t_gps_s[k]
+    p = tr.p_ned_m[k, :2] + v * dt
+    sd_p = float(np.hypot(tr.sd_n_m[k], tr.sd_e_m[k]) / np.sqrt(2))
+    sd_v = 2.0 * sd_p / step
+    sd_psi = float(tr.sd_psi_rad[k]) if np.isfinite(tr.sd_psi_rad[k]) else 0.1
+    return Alignment(np.array([p[0], p[1], v[0], v[1], tr.psi_rad[k]]), i,
+                     np.array([sd_p, sd_p, sd_v, sd_v, sd_psi]),
+                     "first GPS epoch with a heading after the rest phase")
+
+
+def interval_means(f_b: FloatArray, omega: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Trapezoidal inputs: the value held over [k, k+1] is the mean of samples k and k+1.
+
+    Holding sample k's rate over the interval delays the heading by half a sample in turns
+    (20 ms at 25 Hz: about 0.3 deg RMS on the shared sample).
+    """
+    f2, w2 = f_b.copy(), omega.copy()
+    if omega.size > 1:
+        f2[:-1] = 0.5 * (f_b[:-1] + f_b[1:])
+        w2[:-1] = 0.5 * (omega[:-1] + omega[1:])
+    return f2, w2
+
+
+def initial_covariance(cfg: FilterConfig, align: Alignment) -> FloatArray:
+    """P0 diagonal (5,) of the nav error states: the configured sigmas, at least the
+    alignment's own uncertainty when ``use_reported_sd``."""
+    nz = cfg.noise
+    return np.maximum(np.array([nz.p0_position_m, nz.p0_position_m, nz.p0_velocity_m_s,
+                                nz.p0_velocity_m_s, nz.p0_heading_rad]),
+                      np.nan_to_num(align.sd) if cfg.use_reported_sd else 0.0) ** 2
+
+
+def lkf_qc(cfg: FilterConfig) -> FloatArray:
+    """Continuous process noise diagonal (5,) of the paper's LKF (section V)."""
+    nz = cfg.noise
+    return np.array([nz.q_position_m, nz.q_position_m, nz.q_velocity_m_s,
+                     nz.q_velocity_m_s, nz.q_heading_rad]) ** 2
+
+
+def effective_config(pre: Preprocessed, cfg: FilterConfig
+                     ) -> tuple[FilterConfig, dict[str, Any]]:
+    """The configuration the filter runs with: the augmented settings raised to the floors
+    from the recording's rest phase (``fusion.nav.models.rest_floors``) unless turned off.
+
+    Returns it and {"floors", "basis", "raised"} ({} when nothing applies).
+    """
+    return Preparation(pre).effective(cfg)
