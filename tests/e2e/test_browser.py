@@ -283,6 +283,9 @@ def test_imu_log_form_builds_imulog_json(page, server: str, real_drive_dir: Path
     page.fill("#imulog-lever-ant-2", "-0.65")
     page.select_option("#imulog-pitch", "attitude")
     page.fill("#rec-name", "drive 0708 (e2e)")
+    failed: list[str] = []
+    page.on("response", lambda r: failed.append(f"{r.status} {r.url}")
+            if "/api/v1/" in r.url and r.status >= 400 else None)
     page.click("#upload-submit")
     page.wait_for_url(re.compile(r".*#/recordings/[0-9a-f]+$"), timeout=120_000)
     page.wait_for_selector("#solutions, #rec-status .error-box", timeout=300_000)
@@ -297,6 +300,18 @@ def test_imu_log_form_builds_imulog_json(page, server: str, real_drive_dir: Path
     assert "Time base of the IMU log" in body and "offset estimate vs the GPS course" in body
     assert "rest noise" in body and "mounting check (yaw)" in body
     assert "2-D model" in page.locator("#report-notes").inner_text()
+    # the page asks for no column the IMU-log format lacks (no 422 for baseline_error_m),
+    # shows no error box and no plot without data
+    page.wait_for_selector(".view[data-ready='1']", timeout=60_000)
+    assert failed == [], failed
+    assert page.locator(".error-box").count() == 0
+    empty = page.evaluate("""() => [...document.querySelectorAll('[data-plot]')]
+        .filter((g) => !(g.data || []).some((t) => Array.from(t.y || [])
+          .some((v) => typeof v === 'number' && isFinite(v))))
+        .map((g) => g.dataset.plot)""")
+    assert empty == []
+    assert page.locator('[data-plot^="baseline_error"]').count() == 0
+    assert page.locator('[data-plot="imu_volts"]').count() == 0
 
     # a solution with the augmented defaults: the page shows the withheld-epoch errors and
     # the settings raised to the rest-phase floors
@@ -320,6 +335,9 @@ def test_imu_log_form_builds_imulog_json(page, server: str, real_drive_dir: Path
     page.wait_for_selector("text=withheld epochs, forward filter", timeout=60_000)
     body = page.locator("body").inner_text()
     assert "raised to the rest-phase floors" in body and "acc_noise_m_s2_sqrt_hz" in body
+    heading = _points(page, "heading")
+    assert [k for k in heading if k.startswith("GPS")] in ([], ["GPS course (single antenna)"])
+    assert failed == [], failed
     assert not page.errors  # type: ignore[attr-defined]
 
 
@@ -383,3 +401,181 @@ def test_sweep_and_autotune(page, server: str, recording_url: str) -> None:  # t
     assert page.locator("#autotune-values tbody tr").count() == 4  # paper_lkf default params
     assert "log-likelihood before → after" in page.locator("#autotune-result").inner_text()
     assert not page.errors  # type: ignore[attr-defined]
+
+
+# --- the comparison tells the truth; IMU-log pages; narrow screens ---------------------------
+
+def _wait_solutions(server: str, ids: list[str], timeout_s: float = 600) -> None:
+    import time
+
+    import httpx
+
+    deadline = time.monotonic() + timeout_s
+    for sid in ids:
+        url = f"{server}/api/v1/solutions/{sid}"
+        while (st := httpx.get(url, timeout=30).json()["status"]) in ("queued", "running"):
+            assert time.monotonic() < deadline, f"solution {sid} still {st}"
+            time.sleep(1)
+        assert st == "succeeded", (sid, st)
+
+
+@pytest.fixture(scope="module")
+def solved(server: str, recording_url: str) -> dict[str, str]:
+    """Carrier phase every 1 s, pseudorange every 1 s and augmented + RTS every 4 s, by the API."""
+    import httpx
+
+    rec_id = recording_url.rsplit("/", 1)[1]
+    configs = {"cp": {"update": {"every_s": 1}},
+               "pr": {"gps_solution": "pseudorange", "update": {"every_s": 1}},
+               "aug": {"model": "augmented", "smoother": True, "update": {"every_s": 4}}}
+    r = httpx.post(f"{server}/api/v1/recordings/{rec_id}/solutions:batch", timeout=60, json={
+        "configs": [{"name": f"truth {k}", "config": c} for k, c in configs.items()]})
+    assert r.status_code == 202, r.text
+    ids = dict(zip(configs, (s["id"] for s in r.json()["items"]), strict=True))
+    _wait_solutions(server, list(ids.values()))
+    return ids
+
+
+def _trace_values(page, plot: str, axis: str = "y") -> list[list[float]]:  # type: ignore[no-untyped-def]
+    _points(page, plot)
+    return page.evaluate(  # type: ignore[no-any-return]
+        f"""() => document.querySelector('[data-plot="{plot}"]').data
+            .filter((t) => !String(t.name).startsWith('_'))
+            .map((t) => Array.from(t.{axis})
+              .filter((v) => typeof v === 'number' && isFinite(v)))""")
+
+
+def test_compare_heading_difference_wrapped(page, solved: dict[str, str]) -> None:  # type: ignore[no-untyped-def]
+    """Pseudorange minus carrier phase heading: the short way round, no 360 deg spikes."""
+    cp, pr = solved["cp"], solved["pr"]
+    page.goto(f"/#/compare?ids={cp},{pr}&baseline={cp}")
+    (absolute,) = _trace_values(page, "compare_heading")[:1]
+    assert min(absolute) < 20 and max(absolute) > 340  # the drive crosses north: headings wrap
+    page.goto(f"/#/compare?ids={cp},{pr}&baseline={cp}&rel=1")
+    page.wait_for_function("() => document.querySelector('[data-plot=\"compare_heading\"]')"
+                           "?.layout?.title?.text?.includes('baseline')")
+    (diff,) = _trace_values(page, "compare_heading")
+    assert len(diff) > 500
+    assert all(-180 < v <= 180 for v in diff)
+    diff_sorted = sorted(abs(v) for v in diff)
+    assert diff_sorted[len(diff) // 2] < 5  # the two headings agree to degrees, not 360
+    assert not page.errors  # type: ignore[attr-defined]
+
+
+def test_compare_nis_coloured_by_closeness_to_one(page, solved: dict[str, str]) -> None:  # type: ignore[no-untyped-def]
+    cp, pr, aug = solved["cp"], solved["pr"], solved["aug"]
+    page.goto(f"/#/compare?ids={cp},{pr},{aug}&baseline={cp}")
+    row = page.locator('#metrics-table tr[data-key="diagnostics.nis.mean_nis_over_dof"]')
+    row.wait_for()
+    cells = row.locator("td")
+    base = float(cells.nth(0).get_attribute("data-value"))
+    for i in (1, 2):
+        v = float(cells.nth(i).get_attribute("data-value"))
+        verdict = cells.nth(i).locator(".delta").get_attribute("data-verdict")
+        expected = "better" if abs(v - 1) < abs(base - 1) else "worse"
+        assert verdict == expected, (v, base, verdict)
+    # errors stay lower-is-better
+    rms = page.locator('#metrics-table tr[data-key="horizontal_rms_m"] td')
+    b, v = (float(rms.nth(i).get_attribute("data-value")) for i in (0, 1))
+    assert rms.nth(1).locator(".delta").get_attribute("data-verdict") == (
+        "better" if v < b else "worse")
+    # counts are counts, keys have labels
+    upd = page.locator('#metrics-table tr[data-key="n_updates"] td').nth(1).inner_text()
+    assert re.fullmatch(r"[\d,]+ \(([+−][\d,]+|±0)\)", upd), upd
+    table = page.locator("#metrics-table").inner_text()
+    assert "n_scored" not in table and "nis_mean" not in table
+    assert "while driving" in table
+    assert not page.errors  # type: ignore[attr-defined]
+
+
+def test_compare_differences_only(page, solved: dict[str, str]) -> None:  # type: ignore[no-untyped-def]
+    """Paper LKF vs augmented: the real differences, not the augmented defaults."""
+    cp, aug = solved["cp"], solved["aug"]
+    page.goto(f"/#/compare?ids={cp},{aug}&baseline={cp}")
+    page.wait_for_selector("#config-table")
+    keys = page.eval_on_selector_all("#config-table tbody tr", "rs => rs.map(r => r.dataset.key)")
+    assert {"model", "smoother", "update.every_s"} <= set(keys)
+    assert not any(k.startswith("augmented.") for k in keys), keys
+    page.check("#config-all")
+    page.wait_for_function("() => document.querySelector('#config-table')"
+                           "?.innerText.includes('augmented.acc_bias_tau_s')")
+    assert not page.errors  # type: ignore[attr-defined]
+
+
+def test_cross_recording_comparison(page, server: str, solved: dict[str, str],  # type: ignore[no-untyped-def]
+                                    tmp_path: Path) -> None:
+    """A simulated recording against the sample: one GPS time axis, deltas not comparable."""
+    import subprocess
+    import sys
+
+    import httpx
+
+    run = tmp_path / "sim"
+    subprocess.run([sys.executable, "-m", "fusion.simulate", str(run), "--seed", "5",
+                    "--minutes", "4"], check=True, capture_output=True, timeout=300)
+    files = [("files", (p.name, p.read_bytes())) for p in sorted(run.iterdir()) if p.is_file()]
+    r = httpx.post(f"{server}/api/v1/recordings", files=files, data={"name": "sim e2e"},
+                   timeout=120)
+    assert r.status_code in (201, 202), r.text
+    rec_id = r.json()["id"]
+    import time
+
+    deadline = time.monotonic() + 300
+    while (rec := httpx.get(f"{server}/api/v1/recordings/{rec_id}", timeout=30).json())[
+            "status"] in ("pending", "processing"):
+        assert time.monotonic() < deadline
+        time.sleep(1)
+    assert rec["status"] == "ready", rec.get("error")
+    s = httpx.post(f"{server}/api/v1/recordings/{rec_id}/solutions", timeout=60,
+                   json={"name": "sim cp", "config": {}})
+    assert s.status_code == 202, s.text
+    sim = s.json()["id"]
+    _wait_solutions(server, [sim])
+    sample = httpx.get(f"{server}/api/v1/recordings/"
+                       + httpx.get(f"{server}/api/v1/solutions/{solved['cp']}").json()[
+                           "recording_id"]).json()
+
+    page.goto(f"/#/compare?ids={solved['cp']},{sim}&baseline={solved['cp']}")
+    page.wait_for_selector("#cross-recording-note")
+    cell = page.locator('#metrics-table tr[data-key="horizontal_rms_m"] td').nth(1)
+    assert "other recording" in cell.inner_text()
+    assert cell.locator(".better, .worse").count() == 0
+    # both on one GPS time axis: each trace starts at its recording's own GPS time
+    t0 = min(sample["start_t_gps_s"], rec["start_t_gps_s"])
+    xs = _trace_values(page, "compare_error", "x")
+    starts = sorted(x[0] for x in xs)
+    expected = sorted([sample["start_t_gps_s"] - t0, rec["start_t_gps_s"] - t0])
+    for got, want in zip(starts, expected, strict=True):
+        assert abs(got - want) < 120, (starts, expected)
+    title = page.evaluate("() => document.querySelector('[data-plot=\"compare_error\"]')"
+                          ".layout.xaxis.title.text")
+    assert "GPS time" in title
+    assert not page.errors  # type: ignore[attr-defined]
+
+
+def test_narrow_screen_360px(browser, server: str, recording_url: str,  # type: ignore[no-untyped-def]
+                             solved: dict[str, str]) -> None:
+    """At 360 px no page is wider than the screen (wide tables scroll inside their card)."""
+    from tests.e2e.conftest import page_of
+
+    rec_path = "/#" + recording_url.split("#", 1)[1]
+    with page_of(browser, server, 360, 780) as pg:
+        for url in ("/#/", rec_path, f"/#/solutions/{solved['cp']}",
+                    f"/#/compare?ids={solved['cp']},{solved['aug']}&baseline={solved['cp']}"):
+            pg.goto(url)
+            pg.wait_for_selector(".view[data-ready='1']", timeout=120_000)
+            pg.wait_for_function("() => [...document.querySelectorAll('[data-plot]')]"
+                                 ".every((g) => g._fullLayout)", timeout=60_000)
+            width = pg.evaluate("() => document.documentElement.scrollWidth")
+            assert width <= 361, (url, width)
+        # the recording's data before its actions; no sharing UI in the single-user mode
+        pg.goto(rec_path)
+        pg.wait_for_selector("#configure-form", timeout=120_000)
+        y = pg.evaluate("""() => {
+          const top = (id) => document.getElementById(id)?.closest('section')
+            ?.getBoundingClientRect().top ?? null;
+          return {gps: top('sec-gps-quality'), cfg: top('sec-configure-new-solutions')};
+        }""")
+        assert y["gps"] is not None and y["cfg"] is not None and y["gps"] < y["cfg"], y
+        assert pg.locator("#sharing *").count() == 0
+        assert not pg.errors  # type: ignore[attr-defined]

@@ -147,6 +147,10 @@ export const api = {
   solutionSeries: async (id: string, table: 'series' | 'gps' | 'innovations', q?: SeriesQuery) =>
     seriesToColumns(await request<SeriesResponse>('GET', `/solutions/${id}/${table}`, undefined, seriesQuery(q))),
   trajectoryCsvUrl: (id: string, which: 'fused' | 'ins') => url(`/solutions/${id}/trajectory.csv`, { which }),
+  trajectoryExportUrl: (id: string, format: 'geojson' | 'kml') => url(`/solutions/${id}/trajectory.${format}`),
+  solutionReportUrl: (id: string) => url(`/solutions/${id}/report.html`),
+  comparisonReportUrl: (ids: string[], baseline?: string | null) =>
+    url('/comparisons/report.html', { solution_ids: ids.join(','), baseline_id: baseline ?? undefined }),
 
   job: (id: string) => request<Job>('GET', `/jobs/${id}`),
   cancelJob: (id: string) => request<Job>('POST', `/jobs/${id}/cancel`),

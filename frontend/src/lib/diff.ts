@@ -18,9 +18,32 @@ function same(a: unknown, b: unknown): boolean {
   return JSON.stringify(a) === JSON.stringify(b);
 }
 
-/** Rows of a side-by-side configuration table; differs = not every configuration has the same value. */
-export function configDiff(configs: ReadonlyArray<unknown>): DiffRow[] {
-  const flat = configs.map((c) => flatten(c));
+/** Keys whose value is one of several shapes (a schedule): never filled in from the defaults. */
+const UNION_KEYS = new Set(['update']);
+
+/**
+ * A configuration with the defaults filled in where a key is absent (a paper-LKF solution stores
+ * no `augmented` block; the augmented model runs with its defaults), so that comparing it with a
+ * configuration that spells the defaults out shows no difference.
+ */
+export function withDefaults(config: unknown, defaults: unknown): unknown {
+  const isObj = (v: unknown): v is Record<string, unknown> => v !== null && typeof v === 'object' && !Array.isArray(v);
+  if (!isObj(defaults) || !isObj(config)) return config === undefined ? defaults : config;
+  const out: Record<string, unknown> = { ...config };
+  for (const [k, d] of Object.entries(defaults)) {
+    if (!(k in out)) out[k] = d;
+    else if (isObj(d) && isObj(out[k]) && !UNION_KEYS.has(k)) out[k] = withDefaults(out[k], d);
+  }
+  return out;
+}
+
+/**
+ * Rows of a side-by-side configuration table; differs = not every configuration has the same
+ * value. With `defaults`, absent keys count as their default (defaults equal to each other are
+ * not differences).
+ */
+export function configDiff(configs: ReadonlyArray<unknown>, defaults?: unknown): DiffRow[] {
+  const flat = configs.map((c) => flatten(defaults === undefined ? c : withDefaults(c, defaults)));
   const keys = [...new Set(flat.flatMap((f) => Object.keys(f)))].sort();
   return keys.map((key) => {
     const values = flat.map((f) => f[key]);
@@ -32,5 +55,8 @@ export function configDiff(configs: ReadonlyArray<unknown>): DiffRow[] {
 export function formatValue(v: unknown): string {
   if (v === undefined) return '—';
   if (typeof v === 'string') return v;
+  if (typeof v === 'boolean') return v ? 'yes' : 'no';
+  if (typeof v === 'number') return Number.isInteger(v) ? String(v) : String(Number(v.toPrecision(6)));
+  if (Array.isArray(v) && v.length === 0) return 'none';
   return JSON.stringify(v);
 }

@@ -74,3 +74,29 @@ export function calibrationRows(cal: Json | undefined): [string, string][] {
       : 'not enough straight driving to check']);
   return rows;
 }
+
+const int = (v: Json | undefined): string => (typeof v === 'number' && Number.isFinite(v) ? String(Math.round(v)) : '–');
+
+/** One GPS solution's quality as labelled rows with units (not raw keys). */
+export function gpsQualityRows(info: Json | undefined, t0_gps_s: number): [string, string][] {
+  const g = obj(info);
+  const n = typeof g.epochs === 'number' ? g.epochs : null;
+  const share = (v: Json | undefined) => (typeof v === 'number' && n ? `${int(v)} (${((100 * v) / n).toFixed(1)} %)` : int(v));
+  const rows: [string, string][] = [];
+  rows.push(['epochs', `${int(g.epochs)}${typeof g.nominal_interval_s === 'number' ? ` every ${num(g.nominal_interval_s, 2)} s` : ''}`]);
+  if (typeof g.start_t_gps_s === 'number' && typeof g.end_t_gps_s === 'number')
+    rows.push(['span (t − t₀)', `${num(g.start_t_gps_s - t0_gps_s, 1)} … ${num(g.end_t_gps_s - t0_gps_s, 1)} s`]);
+  rows.push(['fixed / float / other epochs', `${share(g.n_fixed)} / ${share(g.n_float)} / ${share(g.n_other)}`]);
+  if (typeof g.two_antennas === 'boolean')
+    rows.push(['heading', g.two_antennas ? `from the two-antenna baseline (${int(g.n_heading)} epochs)` : 'single antenna: no baseline heading (course over ground from the velocities)']);
+  const outs = Array.isArray(g.outages) ? g.outages : [];
+  rows.push(['outages', outs.length ? `${outs.length}: ` + outs.slice(0, 8).map((o) => (Array.isArray(o) && typeof o[0] === 'number' && typeof o[1] === 'number' ? `${num(o[0] - t0_gps_s, 1)} s for ${num(o[1] - o[0], 1)} s` : '?')).join(', ') + (outs.length > 8 ? ', …' : '') : 'none']);
+  if (typeof g.velocity_method === 'string') rows.push(['velocities', g.velocity_method.replace(/_/g, ' ')]);
+  if (typeof g.nominal_baseline_m === 'number') {
+    rows.push(['nominal antenna baseline', `${num(g.nominal_baseline_m, 3)} m`]);
+    const mm = (v: Json | undefined) => (typeof v === 'number' ? `${(1000 * v).toFixed(1)} mm` : '–');
+    rows.push(['baseline length error RMS / max (all epochs)', `${mm(g.baseline_error_rms_m)} / ${mm(g.baseline_error_max_abs_m)}`]);
+    rows.push(['baseline length error RMS / max (fixed epochs)', `${mm(g.baseline_error_fixed_rms_m)} / ${mm(g.baseline_error_fixed_max_abs_m)}`]);
+  }
+  return rows;
+}

@@ -6,7 +6,7 @@ import type { Data } from 'plotly.js';
 import { baseLayout, ROLE_COLORS, TIME_AXIS_TITLE } from './theme';
 import { col, glTrace } from './traces';
 import type { Columns, PlotSpec, ThemeName } from './types';
-import { hasFinite, interpMany, relTime } from './util';
+import { gapAtWraps, hasFinite, interpMany, relTime, unwrapDeg, wrapDiffDeg } from './util';
 
 export interface CompareEntry {
   id: string;
@@ -24,7 +24,7 @@ export function compareTrajectorySpec(entries: CompareEntry[], theme: ThemeName)
       { color: ROLE_COLORS.reference, mode: 'markers', size: 3, unit: 'm' }));
   for (const e of entries)
     data.push(glTrace(e.label, col(e.series, 'fused_east_m'), col(e.series, 'fused_north_m'), { color: e.color, unit: 'm' }));
-  const layout = baseLayout('x/y trajectories (fused)', 'east (m)', 'north (m)', theme);
+  const layout = baseLayout('x/y trajectories (each solution\'s estimate: smoothed when RTS is on, else forward)', 'east (m)', 'north (m)', theme);
   layout.yaxis = { ...layout.yaxis, scaleanchor: 'x', scaleratio: 1 };
   layout.height = 520;
   return { data, layout, name: 'compare_trajectory', timeAxis: false };
@@ -37,7 +37,15 @@ export function compareTrajectorySpec(entries: CompareEntry[], theme: ThemeName)
 export function compareColumnSpec(
   entries: CompareEntry[],
   key: string,
-  opts: { title: string; unit: string; name: string; t0_gps_s: number; baselineId?: string | null },
+  opts: {
+    title: string; unit: string; name: string; t0_gps_s: number; baselineId?: string | null;
+    /** an angle in degrees: differences wrapped to (-180, 180], the absolute plot broken at wraps */
+    angular?: boolean;
+    /** what the figure covers, shown under its title (e.g. "every IMU sample, smoothed estimate") */
+    covers?: string;
+    /** x axis title (default: t − t₀) */
+    timeTitle?: string;
+  },
   theme: ThemeName,
 ): PlotSpec | null {
   const base = opts.baselineId != null ? entries.find((e) => e.id === opts.baselineId) : undefined;
@@ -46,17 +54,22 @@ export function compareColumnSpec(
     let y = col(e.series, key);
     if (!hasFinite(y)) continue;
     const tAbs = col(e.series, 't_gps_s');
+    let x = relTime(tAbs, opts.t0_gps_s);
     if (base) {
       if (e.id === base.id) continue;
-      const yb = interpMany(col(base.series, 't_gps_s'), col(base.series, key), tAbs);
-      y = y.map((v, i) => v - (yb[i] as number));
+      // an angle's baseline is interpolated unwrapped (359 -> 1 passes 0, not 180)
+      const yBase = opts.angular ? unwrapDeg(col(base.series, key)) : col(base.series, key);
+      const yb = interpMany(col(base.series, 't_gps_s'), yBase, tAbs);
+      y = y.map((v, i) => (opts.angular ? wrapDiffDeg(v - (yb[i] as number)) : v - (yb[i] as number)));
     }
-    data.push(glTrace(e.label, relTime(tAbs, opts.t0_gps_s), y, { color: e.color, unit: opts.unit }));
+    if (opts.angular) ({ x, y } = gapAtWraps(x, y));
+    data.push(glTrace(e.label, x, y, { color: e.color, unit: opts.unit }));
   }
   if (data.length === 0) return null;
-  const title = base ? `${opts.title} − baseline (${base.label})` : opts.title;
+  const head = base ? `${opts.title} − baseline (${base.label})` : opts.title;
+  const title = opts.covers ? `${head}<br><sub>${opts.covers}</sub>` : head;
   const yTitle = base ? `Δ ${opts.title} (${opts.unit})` : `${opts.title} (${opts.unit})`;
-  return { data, layout: baseLayout(title, TIME_AXIS_TITLE, yTitle, theme), name: opts.name, timeAxis: true };
+  return { data, layout: baseLayout(title, opts.timeTitle ?? TIME_AXIS_TITLE, yTitle, theme), name: opts.name, timeAxis: true };
 }
 
 /** Horizontal distance of each fused trajectory from the baseline's fused trajectory. */
@@ -83,7 +96,7 @@ export function distanceToBaselineSpec(
   if (data.length === 0) return null;
   return {
     data,
-    layout: baseLayout(`horizontal distance to baseline (${base.label})`, TIME_AXIS_TITLE, 'distance (m)', theme),
+    layout: baseLayout(`horizontal distance to baseline (${base.label})<br><sub>every IMU sample, each solution's estimate</sub>`, TIME_AXIS_TITLE, 'distance (m)', theme),
     name: 'distance_to_baseline',
     timeAxis: true,
   };

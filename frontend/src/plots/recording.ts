@@ -68,10 +68,12 @@ export function clockResidualSpec(pps_t_gps_s: number[], residuals_s: number[], 
   };
 }
 
-export function channelsSpec(c: Columns, keys: string[], title: string, yTitle: string, unit: string, name: string, t0_gps_s: number, theme: ThemeName): PlotSpec {
+/** Channels over time; null when none of them has data (the plot is then not shown). */
+export function channelsSpec(c: Columns, keys: string[], title: string, yTitle: string, unit: string, name: string, t0_gps_s: number, theme: ThemeName): PlotSpec | null {
   const t = relTime(col(c, 't_gps_s'), t0_gps_s);
   const palette = [ROLE_COLORS.fused, ROLE_COLORS.ins, ROLE_COLORS.gps, ROLE_COLORS.ant1, ROLE_COLORS.ant2, ROLE_COLORS.pps, ROLE_COLORS.marker];
   const data = keys.filter((k) => hasFinite(col(c, k))).map((k, i) => glTrace(k, t, col(c, k), { color: palette[i % palette.length] ?? ROLE_COLORS.fused, unit, width: 1 }));
+  if (data.length === 0) return null;
   return { data, layout: baseLayout(title, TIME_AXIS_TITLE, yTitle, theme), name, timeAxis: true };
 }
 
@@ -90,7 +92,7 @@ export function countQ(q: number[]): Map<number, number> {
 }
 
 /** GPS epochs by fix quality over time: one marker trace per Q value. */
-export function gpsQualitySpec(c: Columns, kind: string, t0_gps_s: number, theme: ThemeName): PlotSpec {
+export function gpsQualitySpec(c: Columns, kind: string, t0_gps_s: number, theme: ThemeName): PlotSpec | null {
   const t = relTime(col(c, 't_gps_s'), t0_gps_s);
   const q = col(c, 'q');
   const data: Data[] = [];
@@ -101,6 +103,7 @@ export function gpsQualitySpec(c: Columns, kind: string, t0_gps_s: number, theme
     q.forEach((v, i) => { if (v === qv) { x.push(t[i] as number); y.push(v); } });
     data.push(glTrace(`${meta.label}: ${n} epochs`, x, y, { color: meta.color, mode: 'markers', size: 4 }));
   }
+  if (data.length === 0) return null;
   const layout = baseLayout(`${kind.replace('_', ' ')}: solution quality per epoch`, TIME_AXIS_TITLE, 'Q (1 fixed, 2 float, 4 DGPS)', theme);
   layout.height = 240;
   return { data, layout, name: `gps_quality_${kind}`, timeAxis: true };

@@ -27,7 +27,17 @@ export const FORWARD_COLOR = '#17becf';
 
 /** True when the series hold the forward filter next to the smoothed estimate. */
 export function isSmoothed(d: SolutionData): boolean {
-  return hasFinite(col(d.series, 'forward_north_m'));
+  return ['forward_north_m', 'forward_east_m', 'forward_heading_deg'].some((k) => hasFinite(col(d.series, k)));
+}
+
+/** Two antennas give a heading from their baseline; a single antenna gives none of its own. */
+export function hasTwoAntennas(gps: Columns | null | undefined): boolean {
+  return hasFinite(col(gps, 'ant2_east_m'));
+}
+
+/** Legend name of the GPS heading: the antenna baseline, or the course over ground of one antenna. */
+export function gpsHeadingLabel(gps: Columns | null | undefined): string {
+  return hasTwoAntennas(gps) ? 'GPS baseline' : 'GPS course (single antenna)';
 }
 
 /** Legend name of the solution's estimate: smoothed, augmented or the paper's LKF. */
@@ -96,7 +106,7 @@ export function headingSpec(d: SolutionData, theme: ThemeName): PlotSpec {
   const data: Data[] = [glTrace('INS', ins.x, ins.y, { color: ROLE_COLORS.ins, unit: '°' })];
   if (d.gps) {
     const g = gapAtWraps(relTime(col(d.gps, 't_gps_s'), d.t0_gps_s), col(d.gps, 'heading_deg'));
-    data.push(glTrace('GPS baseline', g.x, g.y, { color: ROLE_COLORS.gps, mode: 'markers', size: 4, unit: '°' }));
+    if (hasFinite(g.y)) data.push(glTrace(gpsHeadingLabel(d.gps), g.x, g.y, { color: ROLE_COLORS.gps, mode: 'markers', size: 4, unit: '°' }));
   }
   if (isSmoothed(d)) {
     const fw = gapAtWraps(t, col(s, 'forward_heading_deg'));
@@ -199,19 +209,25 @@ export function errorSpec(
     glTrace('north', t, col(s, 'err_north_m'), { color: ROLE_COLORS.ant1, unit: 'm', visible: 'legendonly' }),
     glTrace('east', t, col(s, 'err_east_m'), { color: ROLE_COLORS.ant2, unit: 'm', visible: 'legendonly' }),
   ];
-  const title = `error vs reference: RMS ${fmt(rms)} m, 95 % ${fmt(p95)} m, max ${fmt(max)} m`;
+  // the metrics' figures score driving only; a zoomed window's figures are over what is shown
+  const covers = summary?.rms !== undefined ? 'while driving (the metrics)' : 'in this window, every sample shown';
+  const title = `horizontal error vs reference: RMS ${fmt(rms)} m, 95 % ${fmt(p95)} m, max ${fmt(max)} m<br><sub>${covers}; the plot shows every sample, standstill included</sub>`;
   const layout = baseLayout(title, TIME_AXIS_TITLE, 'error (m)', theme);
   return { data, layout, name: 'error', timeAxis: true };
 }
 
 /** Heading error against the reference (deg). */
-export function headingErrorSpec(d: SolutionData, theme: ThemeName): PlotSpec | null {
+export function headingErrorSpec(d: SolutionData, theme: ThemeName, driving?: { rms?: number }): PlotSpec | null {
   const s = d.series;
   const e = col(s, 'err_heading_deg');
   if (!hasFinite(e)) return null;
   const t = relTime(col(s, 't_gps_s'), d.t0_gps_s);
   const st = errorStats(e);
-  const layout = baseLayout(`heading error: RMS ${fmt(st.rms)}°, max ${fmt(st.max)}°`, TIME_AXIS_TITLE, 'ψ error (deg)', theme);
+  // two different RMS figures: the metrics' (driving only) and the one of the samples shown
+  const head = driving?.rms !== undefined
+    ? `heading error vs reference: RMS ${fmt(driving.rms)}° while driving (the metrics)`
+    : 'heading error vs reference';
+  const layout = baseLayout(`${head}<br><sub>in the plot (every sample shown, standstill included): RMS ${fmt(st.rms)}°, max ${fmt(st.max)}°</sub>`, TIME_AXIS_TITLE, 'ψ error (deg)', theme);
   layout.yaxis = axis('ψ error (deg)', theme);
   return { data: [glTrace('heading error', t, e, { color: ROLE_COLORS.fused, unit: '°' })], layout, name: 'heading_error', timeAxis: true };
 }

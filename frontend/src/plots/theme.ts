@@ -54,7 +54,7 @@ export function baseLayout(
     font: { color: c.text, family: 'system-ui, sans-serif', size: 12 },
     xaxis: axis(xTitle, theme),
     yaxis: axis(yTitle, theme),
-    margin: { l: 60, r: 20, t: 40, b: 50 },
+    margin: { l: 60, r: 20, t: title.includes('<br>') ? 62 : 40, b: 50 },
     legend: { orientation: 'h', y: -0.25 },
     hovermode: 'closest',
     uirevision: 'keep',

@@ -79,6 +79,31 @@ export function gapAtWraps(
   return { x: ox, y: oy };
 }
 
+/** Wrap degrees to (-180, 180]: the difference of two headings (a - b) as the short way round. */
+export function wrapDiffDeg(d: number): number {
+  if (!Number.isFinite(d)) return Number.NaN;
+  const w = d - 360 * Math.floor((d + 180) / 360); // [-180, 180)
+  return w === -180 ? 180 : w;
+}
+
+/** Remove the 360 deg jumps of a heading series (NaN kept, unwrapping continues after it). */
+export function unwrapDeg(y: ReadonlyArray<number>): number[] {
+  const out: number[] = [];
+  let offset = 0;
+  let prev = Number.NaN;
+  for (const v of y) {
+    if (!Number.isFinite(v)) { out.push(Number.NaN); continue; }
+    if (Number.isFinite(prev)) {
+      const d = v + offset - prev;
+      offset -= 360 * Math.round(d / 360);
+    }
+    const u = v + offset;
+    out.push(u);
+    prev = u;
+  }
+  return out;
+}
+
 /** Wrap degrees to [-180, 180). */
 export function wrapDeg(d: number): number {
   return ((((d + 180) % 360) + 360) % 360) - 180;
@@ -105,9 +130,38 @@ export function errorStats(values: ReadonlyArray<number>): ErrorStats {
   return { n, rms, p95, max: a[n - 1] as number };
 }
 
+/** A measured value with `digits` decimals; very small or huge ones in scientific notation. */
 export function fmt(v: number | null | undefined, digits = 3): string {
   if (!isFiniteNum(v)) return '–';
   const abs = Math.abs(v);
   if (abs !== 0 && (abs < 1e-3 || abs >= 1e6)) return v.toExponential(2);
   return v.toFixed(digits);
+}
+
+/** A count: "415", "12,345" (never "415.000"). */
+export function fmtCount(v: number | null | undefined): string {
+  if (!isFiniteNum(v)) return '–';
+  return Math.round(v).toLocaleString('en-US');
+}
+
+/** A signed difference: "+0.012", "−389" (count), "±0". */
+export function fmtDelta(v: number, digits = 3, count = false): string {
+  if (v === 0) return '±0';
+  return (v > 0 ? '+' : '−') + (count ? fmtCount(Math.abs(v)) : fmt(Math.abs(v), digits));
+}
+
+/** Width in CSS pixels a plot in `el` gets (at least 300). */
+export function plotWidth(el: Element | null | undefined): number {
+  const w = el instanceof HTMLElement ? el.clientWidth : 0;
+  const fallback = typeof window === 'undefined' ? 1000 : window.innerWidth;
+  return Math.max(300, Math.round(w || fallback));
+}
+
+/**
+ * max_points for a min/max-decimated request of `nFields` columns drawn `widthPx` wide: the
+ * server makes max_points / (2 fields) buckets, so this gives every trace one min and one max
+ * per pixel column. Capped (and at least 200).
+ */
+export function pointsFor(widthPx: number, nFields: number, cap = 20000): number {
+  return Math.max(200, Math.min(cap, 2 * Math.max(1, nFields) * Math.round(widthPx)));
 }

@@ -56,5 +56,6 @@ export class PlotPanel {
 
 function titleOf(spec: PlotSpec): string {
   const t = spec.layout.title;
-  return typeof t === 'string' ? t : (t?.text ?? spec.name);
+  const text = typeof t === 'string' ? t : (t?.text ?? spec.name);
+  return text.replace(/<br\s*\/?>/g, ' — ').replace(/<[^>]+>/g, '');
 }

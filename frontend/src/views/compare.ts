@@ -6,11 +6,11 @@
 import { api } from '../api/client';
 import type { Recording, Solution } from '../api/types';
 import { configDiff, formatValue } from '../lib/diff';
-import { metricsMatrix } from '../lib/metrics_table';
+import { deltaClass, metricsMatrix } from '../lib/metrics_table';
 import { assignColors } from '../plots/colors';
 import { compareColumnSpec, compareTrajectorySpec, distanceToBaselineSpec, type CompareEntry } from '../plots/compare';
 import type { PlotSpec } from '../plots/types';
-import { fmt } from '../plots/util';
+import { fmt, fmtCount, fmtDelta } from '../plots/util';
 import { href, idsParam } from '../router';
 import { h } from '../ui/dom';
 import { PlotPanel } from '../ui/plot';
@@ -20,14 +20,15 @@ import { section, showError } from './common';
 
 const MAX_POINTS = 3000;
 
-const COLUMNS: { key: string; title: string; unit: string; name: string }[] = [
-  { key: 'err_horizontal_m', title: 'horizontal error', unit: 'm', name: 'compare_error' },
-  { key: 'err_heading_deg', title: 'heading error', unit: 'deg', name: 'compare_heading_error' },
-  { key: 'fused_heading_deg', title: 'fused heading', unit: 'deg', name: 'compare_heading' },
-  { key: 'sd_north_m', title: 'σ north', unit: 'm', name: 'compare_sd_north' },
-  { key: 'sd_east_m', title: 'σ east', unit: 'm', name: 'compare_sd_east' },
-  { key: 'sd_v_north_m_s', title: 'σ v north', unit: 'm/s', name: 'compare_sd_v_north' },
-  { key: 'sd_heading_deg', title: 'σ heading', unit: 'deg', name: 'compare_sd_heading' },
+const EVERY = 'every IMU sample, standstill included (the metrics table scores driving only)';
+const COLUMNS: { key: string; title: string; unit: string; name: string; angular?: boolean; covers: string }[] = [
+  { key: 'err_horizontal_m', title: 'horizontal error vs reference', unit: 'm', name: 'compare_error', covers: EVERY },
+  { key: 'err_heading_deg', title: 'heading error vs reference', unit: 'deg', name: 'compare_heading_error', angular: true, covers: EVERY },
+  { key: 'fused_heading_deg', title: 'heading estimate', unit: 'deg', name: 'compare_heading', angular: true, covers: "every IMU sample, each solution's estimate" },
+  { key: 'sd_north_m', title: 'σ north', unit: 'm', name: 'compare_sd_north', covers: "the filter's own σ, every IMU sample" },
+  { key: 'sd_east_m', title: 'σ east', unit: 'm', name: 'compare_sd_east', covers: "the filter's own σ, every IMU sample" },
+  { key: 'sd_v_north_m_s', title: 'σ v north', unit: 'm/s', name: 'compare_sd_v_north', covers: "the filter's own σ, every IMU sample" },
+  { key: 'sd_heading_deg', title: 'σ heading', unit: 'deg', name: 'compare_sd_heading', covers: "the filter's own σ, every IMU sample" },
 ];
 
 const FIELDS = ['fused_north_m', 'fused_east_m', ...COLUMNS.map((c) => c.key)];
@@ -49,9 +50,16 @@ export async function compareView(root: HTMLElement, query: URLSearchParams, sig
     const r = await api.recording(rid).catch(() => null);
     if (r) recs.set(rid, r);
   }
-  const t0 = recs.get(sols[0]?.recording_id ?? '')?.start_t_gps_s ?? 0;
+  // one GPS time axis for all: t0 = the earliest recording start (solutions of different
+  // recordings are placed at their own GPS times, not each on its own start)
+  const starts = [...recs.values()].map((r) => r.start_t_gps_s).filter((v): v is number => typeof v === 'number');
+  const t0 = starts.length ? Math.min(...starts) : 0;
+  const crossRecording = new Set(sols.map((s) => s.recording_id)).size > 1;
+  const baseRec = sols.find((s) => s.id === baselineId)?.recording_id;
+  const comparable = (s: Solution) => !crossRecording || s.recording_id === baseRec;
   const colors = assignColors(ids);
   const label = (s: Solution) => s.name || s.id.slice(0, 8);
+  const recName = (s: Solution) => recs.get(s.recording_id)?.name ?? s.recording_id.slice(0, 8);
 
   // controls
   const baseSel = h('select', { id: 'baseline-select' }, sols.map((s) => h('option', { value: s.id, selected: s.id === baselineId }, label(s))));
@@ -61,34 +69,53 @@ export async function compareView(root: HTMLElement, query: URLSearchParams, sig
   root.append(h('div', { class: 'toolbar' },
     h('label', { for: 'baseline-select' }, 'Baseline'), baseSel,
     h('label', { class: 'check', for: 'relative-toggle' }, relCb, ' plots relative to the baseline'),
-    h('span', { class: 'legend' }, sols.map((s) => h('span', { class: 'swatch-item' }, h('span', { class: 'swatch', style: `background:${colors.get(s.id)}` }), label(s), s.id === baselineId ? ' (baseline)' : '')))));
+    h('span', { class: 'legend' }, sols.map((s) => h('span', { class: 'swatch-item' }, h('span', { class: 'swatch', style: `background:${colors.get(s.id)}` }), label(s), s.id === baselineId ? ' (baseline)' : '')))),
+    h('p', {}, h('a', { href: api.comparisonReportUrl(ids, baselineId), id: 'compare-report', download: 'comparison_report.html' }, 'Download the comparison report (HTML, opens offline)')));
+  if (crossRecording)
+    root.append(h('div', { class: 'note', id: 'cross-recording-note', role: 'note' },
+      h('strong', {}, 'Solutions of different recordings. '),
+      `Plots share one GPS time axis (t₀ = the earliest start, GPS week ${Math.floor(t0 / 604800)} ${fmt(t0 - 604800 * Math.floor(t0 / 604800), 1)} s); `,
+      'differences are shown only where the recordings overlap in time; metric deltas across recordings are not comparable (different drives, references and durations) and are not coloured. Recordings: ',
+      [...recs.values()].map((r) => r.name).join(', '), '.'));
 
   // metrics table
   const mm = metricsMatrix(sols, baselineId);
-  root.append(section('Metrics', h('table', { class: 'data', id: 'metrics-table' },
+  const baseIdx = sols.findIndex((s) => s.id === baselineId);
+  root.append(section('Metrics', h('div', { class: 'table-scroll' }, h('table', { class: 'data', id: 'metrics-table' },
     h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'metric'), sols.map((s) => h('th', { scope: 'col', style: `border-bottom: 3px solid ${colors.get(s.id)}` }, h('a', { href: `#/solutions/${s.id}` }, label(s)))))),
     h('tbody', {},
+      crossRecording ? h('tr', { 'data-key': 'recording' }, h('th', { scope: 'row' }, 'recording'), sols.map((s) => h('td', {}, recName(s)))) : null,
       h('tr', { 'data-key': 'model' }, h('th', { scope: 'row' }, 'model / estimate'),
         sols.map((s) => h('td', {}, `${String(s.config.model ?? 'paper_lkf')} / ${String(s.metrics?.estimate ?? (s.config.smoother === true ? 'smoothed' : 'forward'))}`))),
       mm.map((row) => h('tr', { 'data-key': row.key }, h('th', { scope: 'row' }, `${row.label}${row.unit ? ` (${row.unit})` : ''}`),
-        row.cells.map((c, i) => h('td', {}, fmt(c.value), sols[i]?.id !== baselineId && c.delta !== null ? h('span', { class: !row.lowerIsBetter ? 'delta' : c.delta > 0 ? 'delta worse' : c.delta < 0 ? 'delta better' : 'delta' }, ` (${c.delta > 0 ? '+' : ''}${fmt(c.delta)})`) : null))))))));
+        row.cells.map((c, i) => {
+          const s = sols[i] as Solution;
+          const b = baseIdx >= 0 ? (row.cells[baseIdx]?.value ?? null) : null;
+          const verdict = deltaClass(row, c.value, b);
+          const delta = s.id === baselineId || c.delta === null ? null
+            : !comparable(s) ? h('span', { class: 'delta not-comparable', title: 'another recording: not comparable with the baseline' }, ' (other recording)')
+            : h('span', { class: `delta${verdict ? ' ' + verdict : ''}`, 'data-verdict': verdict || 'neutral' }, ` (${fmtDelta(c.delta, 3, row.count)})`);
+          return h('td', { 'data-value': c.value ?? '' }, row.count ? fmtCount(c.value) : fmt(c.value), delta);
+        })))))),
+    h('p', { class: 'muted' }, 'Green: better than the baseline, red: worse. Errors: lower is better; NIS/dof and the σ coverage: closer to their expected value (1, 68.3 %, 95.4 %, 5 %) is better. Errors are scored while driving, against the reference named on each solution page.')));
 
-  // configuration differences
-  const rows = configDiff(sols.map((s) => s.config));
+  // configuration differences (absent keys count as their defaults)
+  const defaults = await api.configDefaults().then((d) => d.config as unknown).catch(() => undefined);
+  const rows = configDiff(sols.map((s) => s.config), defaults);
   const shown = showAll ? rows : rows.filter((r) => r.differs);
   const allCb = h('input', { type: 'checkbox', id: 'config-all', checked: showAll });
   allCb.addEventListener('change', () => go({ all: allCb.checked ? '1' : undefined }));
   root.append(section('Configuration', h('label', { class: 'check', for: 'config-all' }, allCb, ' show all keys (default: differences only)'),
     shown.length === 0 ? h('p', {}, 'The configurations are identical.') :
-      h('table', { class: 'data', id: 'config-table' },
+      h('div', { class: 'table-scroll' }, h('table', { class: 'data', id: 'config-table' },
         h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'key'), sols.map((s) => h('th', { scope: 'col' }, label(s))))),
-        h('tbody', {}, shown.map((r) => h('tr', { class: r.differs ? 'differs' : '' }, h('th', { scope: 'row' }, r.key), r.values.map((v) => h('td', {}, formatValue(v)))))))));
+        h('tbody', {}, shown.map((r) => h('tr', { class: r.differs ? 'differs' : '', 'data-key': r.key }, h('th', { scope: 'row' }, r.key), r.values.map((v) => h('td', {}, formatValue(v))))))))));
 
   // plots
   const load = async (r: Range): Promise<CompareEntry[]> => Promise.all(sols.map(async (s, i) => ({
     id: s.id, label: label(s), color: colors.get(s.id) ?? '#000',
     series: await api.solutionSeries(s.id, 'series', { max_points: MAX_POINTS, fields: FIELDS, ...(r ? { t0: r[0] + t0, t1: r[1] + t0 } : {}) }),
-    gps: i === 0 && !r ? await api.solutionSeries(s.id, 'gps', { max_points: MAX_POINTS, fields: ['north_m', 'east_m'] }).catch(() => null) : null,
+    gps: i === 0 && !r && !crossRecording ? await api.solutionSeries(s.id, 'gps', { max_points: MAX_POINTS, fields: ['north_m', 'east_m'] }).catch(() => null) : null,
   })));
   let entries: CompareEntry[];
   try { entries = await load(null); } catch (e) { showError(root, e); return; }
@@ -103,7 +130,7 @@ export async function compareView(root: HTMLElement, query: URLSearchParams, sig
   const base = relative ? baselineId : null;
   const builders: ((e: CompareEntry[]) => PlotSpec | null)[] = [
     ...(base ? [(e: CompareEntry[]) => distanceToBaselineSpec(e, base, t0, theme())] : []),
-    ...COLUMNS.map((c) => (e: CompareEntry[]) => compareColumnSpec(e, c.key, { ...c, t0_gps_s: t0, baselineId: base }, theme())),
+    ...COLUMNS.map((c) => (e: CompareEntry[]) => compareColumnSpec(e, c.key, { ...c, t0_gps_s: t0, baselineId: base, timeTitle: crossRecording ? 'GPS time − t₀ of the earliest recording (s)' : undefined }, theme())),
   ];
   const panels: { p: PlotPanel; build: (e: CompareEntry[]) => PlotSpec | null }[] = [];
   let seq = 0;

@@ -3,8 +3,23 @@ import { API, api, FINISHED } from '../api/client';
 import type { Job } from '../api/types';
 import { clear, errorBox, progressBar } from '../ui/dom';
 
-export function watchJob(jobId: string, host: HTMLElement, signal: AbortSignal, onDone: (j: Job) => void): void {
+/** A recording's status while its processing job is in a given state (one source for badge and bar). */
+export function recordingStatusOfJob(jobStatus: string): string {
+  return ({ queued: 'pending', running: 'processing', succeeded: 'ready' } as Record<string, string>)[jobStatus] ?? jobStatus;
+}
+
+/**
+ * Show a job's progress in `host`; with `badge`, the page's status badge follows the same job
+ * state (mapped by `statusOf`), so badge and bar never disagree.
+ */
+export function watchJob(jobId: string, host: HTMLElement, signal: AbortSignal, onDone: (j: Job) => void,
+  badge?: { el: HTMLElement; statusOf: (jobStatus: string) => string }): void {
   const show = (j: Job) => {
+    if (badge) {
+      const st = badge.statusOf(j.status);
+      badge.el.textContent = st;
+      badge.el.className = `badge status-${st}`;
+    }
     clear(host);
     host.append(progressBar(j.progress ?? 0, `${j.kind} ${j.status}${j.phase ? ' · ' + j.phase : ''}`));
     if (j.error) host.append(errorBox(j.error.message, j.error.details));

@@ -7,7 +7,7 @@ import { api } from '../api/client';
 import type { Json, JsonObject, Recording, Solution } from '../api/types';
 import { channelsSpec, clockResidualSpec, baselineErrorSpec, gpsQualitySpec, timeReferenceSpec, type SyncInfo } from '../plots/recording';
 import type { Columns, PlotSpec } from '../plots/types';
-import { fmt } from '../plots/util';
+import { fmt, plotWidth, pointsFor } from '../plots/util';
 import { href } from '../router';
 import { clear, errorBox, fmtDate, fmtDuration, h } from '../ui/dom';
 import { PlotPanel } from '../ui/plot';
@@ -15,26 +15,15 @@ import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme, onThemeChange } from '../ui/theme';
 import { kvTable, section, showError, statusBadge } from './common';
 import { sharingSection } from './sharing';
-import { calibrationRows, imuLogSyncRows, isImuLogReport, reportNotes } from '../lib/report';
+import { calibrationRows, gpsQualityRows, imuLogSyncRows, isImuLogReport, reportNotes } from '../lib/report';
 import { configureForm } from './configure';
-import { watchJob } from './jobwatch';
+import { recordingStatusOfJob, watchJob } from './jobwatch';
 import { sweepForm, sweepList } from './sweep';
 
 const MAX_POINTS = 3000;
 
 function obj(j: Json | undefined): JsonObject {
   return j && typeof j === 'object' && !Array.isArray(j) ? j : {};
-}
-
-function scalarRows(o: JsonObject, prefix = ''): [string, string][] {
-  const rows: [string, string][] = [];
-  for (const [k, v] of Object.entries(o)) {
-    const key = prefix + k;
-    if (v && typeof v === 'object' && !Array.isArray(v)) rows.push(...scalarRows(v, key + '.'));
-    else if (Array.isArray(v)) rows.push([key, v.length > 8 ? `${v.length} items` : JSON.stringify(v)]);
-    else rows.push([key, typeof v === 'number' ? fmt(v, 6) : String(v)]);
-  }
-  return rows;
 }
 
 /** Options of a recording page opened through a share link: nothing that writes, links stay in the link. */
@@ -80,11 +69,12 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
   const head = h('div', {});
   const status = h('div', { id: 'rec-status' });
   root.append(head, status);
-  head.append(h('h1', {}, rec.name, ' ', statusBadge(rec.status)),
+  const badge = statusBadge(rec.status);
+  head.append(h('h1', {}, rec.name, ' ', badge),
     h('p', { class: 'muted' }, `created ${fmtDate(rec.created_at)} · duration ${fmtDuration(rec.duration_s)} · tags: ${rec.tags.join(', ') || '–'} · files: `,
       ...(opts.readOnly ? [h('span', {}, rec.files.map((f) => f.name).join(', '))] : rec.files.map((f) => h('a', { class: 'tag', href: `api/v1/recordings/${rec.id}/files/${encodeURIComponent(f.name)}` }, `${f.name} (${f.role})`)))));
   if (rec.status === 'pending' || rec.status === 'processing') {
-    if (rec.job) watchJob(rec.job.id, status, signal, () => { if (!signal.aborted) { clear(root); void recordingView(root, id, signal, opts); } });
+    if (rec.job) watchJob(rec.job.id, status, signal, () => { if (!signal.aborted) { clear(root); void recordingView(root, id, signal, opts); } }, { el: badge, statusOf: recordingStatusOfJob });
     else status.append(h('p', {}, 'Waiting for processing…'));
     return;
   }
@@ -114,11 +104,15 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
   const cfgHost = h('div', {});
   const sweepHost = h('div', { id: 'sweeps' });
   root.append(section('Solutions', solHost));
-  if (!opts.readOnly) root.append(section('Configure new solutions', cfgHost), section('Sweeps and autotuning', sweepHost));
+  // the recording's own data first; its actions (configure, sweeps, sharing) after it
+  const actions = h('div', { id: 'recording-actions' });
+  if (!opts.readOnly) actions.append(section('Configure new solutions', cfgHost), section('Sweeps and autotuning', sweepHost));
+  root.append(actions);
+  const put = (el: HTMLElement) => { root.insertBefore(el, actions); };
   void loadSolutions();
   if (!opts.readOnly) {
     const shareHost = h('div', { id: 'sharing' });
-    root.append(shareHost);
+    actions.append(shareHost);
     void sharingSection('recordings', id).then((el) => { if (el && !signal.aborted) shareHost.append(el); });
   }
   if (!opts.readOnly) {
@@ -135,11 +129,25 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
   type PlotSpecPanel = { p: PlotPanel; build: (c: Columns) => PlotSpec | null };
   const link = new TimeLink((r) => void refetch(r));
   const cache = new Map<string, Columns>();
+  const columnsOf = new Map<string, Promise<string[]>>();
+  const seriesColumns = (name: string) => {
+    let p = columnsOf.get(name);
+    if (!p) { p = api.recordingSeriesColumns(id, name).then((c) => c.columns); columnsOf.set(name, p); }
+    return p;
+  };
+  const width = () => plotWidth(root);
   const fetchSeries = async (name: string, fields: string[] | undefined, r: Range) =>
-    api.recordingSeries(id, name, { max_points: MAX_POINTS, fields, ...(r ? { t0: r[0] + t0, t1: r[1] + t0 } : {}) });
-  const addPlot = async (host: HTMLElement, series: string, fields: string[] | undefined, build: (c: Columns) => PlotSpec | null) => {
+    api.recordingSeries(id, name, { max_points: pointsFor(width(), fields?.length ?? 4, MAX_POINTS), fields, ...(r ? { t0: r[0] + t0, t1: r[1] + t0 } : {}) });
+  const addPlot = async (host: HTMLElement, series: string, wanted: string[] | undefined, build: (c: Columns) => PlotSpec | null) => {
     if (!rec.series.includes(series)) return;
     try {
+      // ask only for columns this recording's format has (an IMU log has no baseline, no volts)
+      let fields = wanted;
+      if (wanted) {
+        const have = new Set(await seriesColumns(series));
+        fields = wanted.filter((f) => have.has(f));
+        if (fields.length === 0) return;
+      }
       const key = `${series}:${fields?.join(',') ?? '*'}`;
       const c = cache.get(key) ?? (await fetchSeries(series, fields, null));
       cache.set(key, c);
@@ -165,16 +173,16 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
 
   const notes = reportNotes(rec.report as Json | undefined);
   if (notes.length)
-    root.append(section('Notes from the processing', h('ul', { id: 'report-notes' }, notes.map((n) => h('li', {}, n)))));
+    put(section('Notes from the processing', h('ul', { id: 'report-notes' }, notes.map((n) => h('li', {}, n)))));
   const syncHost = h('div', {});
   if (isImuLogReport(rec.report as Json | undefined))
-    root.append(section('Time base of the IMU log', kvTable(imuLogSyncRows(rec.report as Json | undefined))));
+    put(section('Time base of the IMU log', kvTable(imuLogSyncRows(rec.report as Json | undefined))));
   const syncInfo: SyncInfo = {
     first_pps_t_gps_s: sync.first_pps_t_gps_s as number | undefined,
     last_pps_t_gps_s: sync.last_pps_t_gps_s as number | undefined,
     marker_t_gps_s: sync.marker_t_gps_s as number | undefined,
   };
-  if (!isImuLogReport(rec.report as Json | undefined)) root.append(section('Time synchronisation', kvTable([
+  if (!isImuLogReport(rec.report as Json | undefined)) put(section('Time synchronisation', kvTable([
     ['first DAQ sample (GPS week / SoW)', `${sync.daq_first_sample_gps_week ?? '–'} / ${fmt(sync.daq_first_sample_gps_sow as number, 4)} s`],
     ['leap seconds (GPS − UTC)', `${sync.gps_minus_utc_s ?? '–'} s`],
     ['DAQ clock error', `${fmt(sync.daq_clock_ppm as number, 2)} ppm (rate ${fmt(sync.rate_hz as number, 6)} Hz, nominal ${sync.nominal_rate_hz ?? '–'} Hz)`],
@@ -197,32 +205,32 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
   const temp = obj(cal.temperature_degC);
   if (typeof temp.min === 'number')
     biasRows.push(['temperature', `${fmt(temp.min as number, 2)} … ${fmt(temp.max as number, 2)} °C (mean ${fmt(temp.mean as number, 2)} °C)`]);
-  root.append(section('Calibration', kvTable(biasRows, 'Turn-on biases estimated in the rest phase'), calHost));
+  put(section('Calibration', kvTable(biasRows, 'Turn-on biases estimated in the rest phase'), calHost));
   await addPlot(calHost, 'imu', ['temperature_degC'], (c) => channelsSpec(c, ['temperature_degC'], 'temperature', 'T (°C)', '°C', 'temperature', t0, theme()));
 
   const gpsHost = h('div', {});
-  root.append(section('GPS quality', gpsHost));
+  put(section('GPS quality', gpsHost));
   for (const [kind, info] of Object.entries(gps)) {
-    gpsHost.append(kvTable(scalarRows(obj(info)).slice(0, 30), kind.replace('_', ' ')));
-    const outages = obj(info).outages;
-    if (Array.isArray(outages) && outages.length) gpsHost.append(h('p', {}, `outages: ${outages.map((o) => JSON.stringify(o)).join('; ')}`));
+    gpsHost.append(kvTable(gpsQualityRows(info, t0), kind.replace(/_/g, ' ')));
     await addPlot(gpsHost, `gps_${kind}`, ['q'], (c) => gpsQualitySpec(c, kind, t0, theme()));
-    await addPlot(gpsHost, `gps_${kind}`, ['baseline_error_m'], (c) => baselineErrorSpec(c, kind, t0, theme()));
+    if (obj(info).two_antennas !== false)
+      await addPlot(gpsHost, `gps_${kind}`, ['baseline_error_m'], (c) => baselineErrorSpec(c, kind, t0, theme()));
   }
 
   const imuHost = h('div', {});
-  root.append(section('Raw IMU channels', imuHost));
+  put(section('Raw IMU channels', imuHost));
   try {
     const cols = (await api.recordingSeriesColumns(id, 'imu')).columns;
     const volts = cols.filter((c) => c.endsWith('_V') && c !== 'temperature_V');
     const acc2 = cols.filter((c) => /^f_[xyz]_m_s2$/.test(c));
     const rates = cols.filter((c) => /^omega_[xyz]_deg_s$/.test(c));
-    await addPlot(imuHost, 'imu', volts, (c) => channelsSpec(c, volts, 'raw sensor outputs', 'u (V)', 'V', 'imu_volts', t0, theme()));
-    await addPlot(imuHost, 'imu', acc2, (c) => channelsSpec(c, acc2, 'specific force (calibrated)', 'f (m/s²)', 'm/s²', 'imu_specific_force', t0, theme()));
-    await addPlot(imuHost, 'imu', rates, (c) => channelsSpec(c, rates, 'angular rate (calibrated)', 'ω (deg/s)', 'deg/s', 'imu_rates', t0, theme()));
+    if (volts.length) await addPlot(imuHost, 'imu', volts, (c) => channelsSpec(c, volts, 'raw sensor outputs', 'u (V)', 'V', 'imu_volts', t0, theme()));
+    if (acc2.length) await addPlot(imuHost, 'imu', acc2, (c) => channelsSpec(c, acc2, 'specific force (calibrated)', 'f (m/s²)', 'm/s²', 'imu_specific_force', t0, theme()));
+    if (rates.length) await addPlot(imuHost, 'imu', rates, (c) => channelsSpec(c, rates, 'angular rate (calibrated)', 'ω (deg/s)', 'deg/s', 'imu_rates', t0, theme()));
     const attitude = cols.filter((c) => c === 'roll_deg' || c === 'pitch_deg');
     if (attitude.length) {
       await addPlot(imuHost, 'imu', attitude, (c) => channelsSpec(c, attitude, 'roll and pitch (gyros, held to the road grade): the specific force is levelled with them', 'angle (deg)', 'deg', 'imu_attitude', t0, theme()));
     }
   } catch (e) { showError(imuHost, e); }
+  if (!imuHost.childElementCount) imuHost.closest('section')?.remove();
 }

@@ -13,7 +13,16 @@ export function sharedLinkUrl(token: string, base: string = location.href): stri
   return `${base.split('#')[0]}#/shared/${encodeURIComponent(token)}`;
 }
 
+let accountsMode: Promise<boolean> | null = null;
+
+/** Sharing exists only with accounts; the single-user mode shows no sharing UI at all. */
+export function isAccountsMode(): Promise<boolean> {
+  accountsMode ??= api.info().then((i) => i.mode === 'accounts').catch(() => false);
+  return accountsMode;
+}
+
 export async function sharingSection(kind: ShareKind, id: string): Promise<HTMLElement | null> {
+  if (!(await isAccountsMode())) return null;
   let shares: ShareList;
   try { shares = await api.shares(kind, id); } catch { return null; } // not the owner / local mode
   const teamsHost = h('div', { id: 'share-teams' });

@@ -13,7 +13,7 @@ import {
   positionAt, sigmaSpec, trajectorySpec, type SolutionData,
 } from '../plots/solution';
 import type { PlotSpec } from '../plots/types';
-import { fmt } from '../plots/util';
+import { fmt, fmtCount } from '../plots/util';
 import { clear, errorBox, fmtDate, h } from '../ui/dom';
 import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
@@ -38,12 +38,13 @@ export function metricsRows(sol: Solution): [string, string][] {
   const m = sol.metrics ?? {};
   const n = (k: string, unit: string, d = 3) => { const v = m[k]; return typeof v === 'number' ? `${fmt(v, d)} ${unit}` : '–'; };
   return [
-    ['horizontal error RMS / 95 % / max', `${n('horizontal_rms_m', 'm')} / ${n('horizontal_p95_m', 'm')} / ${n('horizontal_max_m', 'm')}`],
-    ['heading RMS', n('heading_rms_deg', 'deg')],
-    ['velocity RMS', n('velocity_rms_m_s', 'm/s')],
-    ['INS alone horizontal RMS', n('ins_horizontal_rms_m', 'm')],
-    ['updates', String(m.n_updates ?? '–')],
-    ['reference', String(m.reference ?? '–')],
+    ['horizontal error RMS / 95 % / max, while driving', `${n('horizontal_rms_m', 'm')} / ${n('horizontal_p95_m', 'm')} / ${n('horizontal_max_m', 'm')}`],
+    ['heading error RMS, while driving', n('heading_rms_deg', 'deg')],
+    ['velocity error RMS, while driving', n('velocity_rms_m_s', 'm/s')],
+    ['INS alone horizontal RMS, while driving', n('ins_horizontal_rms_m', 'm')],
+    ['GPS updates used', fmtCount(m.n_updates as number | undefined)],
+    ['samples scored (while driving)', fmtCount(m.n_scored as number | undefined)],
+    ['reference', String(m.reference ?? '–').replace(/_/g, ' ')],
     ['model', String(m.model ?? sol.config.model ?? 'paper_lkf')],
     ['estimate', String(m.estimate ?? 'forward')],
     ['outages', Array.isArray(m.outages) ? (m.outages.length ? `${m.outages.length} (table below)` : 'none') : '–'],
@@ -122,7 +123,8 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   let sol: Solution;
   try { sol = await api.solution(id); } catch (e) { showError(root, e); return; }
   const rec = await api.recording(sol.recording_id).catch(() => null);
-  root.append(h('h1', {}, sol.name || sol.id.slice(0, 8), ' ', statusBadge(sol.status)),
+  const badge = statusBadge(sol.status);
+  root.append(h('h1', {}, sol.name || sol.id.slice(0, 8), ' ', badge),
     h('p', { class: 'muted' }, 'recording ', rec ? h('a', { href: (opts.recordingHref ?? ((rid: string) => `#/recordings/${rid}`))(rec.id) }, rec.name) : sol.recording_id,
       ` · created ${fmtDate(sol.created_at)} · code ${sol.code_version}`));
   if (sol.status !== 'succeeded') {
@@ -130,7 +132,7 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     root.append(st);
     if (sol.error) st.append(errorBox(sol.error.message, sol.error.details));
     if (sol.job && (sol.status === 'queued' || sol.status === 'running'))
-      watchJob(sol.job.id, st, signal, () => { if (!signal.aborted) { clear(root); void solutionView(root, id, signal, opts); } });
+      watchJob(sol.job.id, st, signal, () => { if (!signal.aborted) { clear(root); void solutionView(root, id, signal, opts); } }, { el: badge, statusOf: (s) => s });
     return;
   }
   const t0 = rec?.start_t_gps_s ?? 0;
@@ -190,7 +192,7 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     (d) => sigmaSpec(d, 'velocity', theme()),
     (d) => sigmaSpec(d, 'heading', theme()),
     (d) => errorSpec(d, theme(), r ? undefined : { rms: sol.metrics?.horizontal_rms_m ?? undefined, p95: sol.metrics?.horizontal_p95_m ?? undefined, max: sol.metrics?.horizontal_max_m ?? undefined }),
-    (d) => headingErrorSpec(d, theme()),
+    (d) => headingErrorSpec(d, theme(), r ? undefined : { rms: sol.metrics?.heading_rms_deg ?? undefined }),
     (d) => forwardMinusSmoothedSpec(d, theme()),
     (d) => biasSpec(d, 'acc', theme()),
     (d) => biasSpec(d, 'gyro', theme()),
