@@ -303,9 +303,15 @@ def authenticate(request: Request) -> Principal:
         return cached  # type: ignore[no-any-return]
     endpoint = getattr(request.scope.get("route"), "endpoint", None)
     is_public = getattr(endpoint, PUBLIC_ATTR, False)
-    # public routes change no user data (sign-in makes a new session): no CSRF check there
-    p = resolve(request, request.app.state.db, request.app.state.settings,
-                check_csrf=not is_public)
+    settings: Settings = request.app.state.settings
+    if is_public and settings.AUTH_MODE != "local":
+        # public routes (health, info, defaults, sign-in, link viewer) use no principal: any
+        # credential sent along (a revoked token, an expired link, garbage) is ignored, and
+        # they do not depend on the database to look it up
+        p = Principal(mode="accounts")
+        request.state.principal = p
+        return p
+    p = resolve(request, request.app.state.db, settings, check_csrf=not is_public)
     if p.read_only and request.method not in SAFE_METHODS and not is_public:
         raise _forbidden("this credential is read-only")
     if p.user_id is None and p.link is None and not is_public:

@@ -17,6 +17,8 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 SQLITE_BUSY_TIMEOUT_MS = 30_000
+PG_CONNECT_TIMEOUT_S = 5
+PG_POOL_TIMEOUT_S = 10.0
 MIGRATIONS_DIR = Path(__file__).resolve().parent.parent / "migrations"
 
 
@@ -47,7 +49,12 @@ def make_engine(url: str) -> Engine:
         )
         _sqlite_setup(engine)
         return engine
-    return create_engine(url, pool_pre_ping=True)
+    # a server that does not answer fails the request after PG_CONNECT_TIMEOUT_S (503) instead
+    # of holding it for the operating system's TCP timeout
+    args = ({"connect_timeout": PG_CONNECT_TIMEOUT_S}
+            if u.get_backend_name() == "postgresql" else {})
+    return create_engine(url, pool_pre_ping=True, pool_timeout=PG_POOL_TIMEOUT_S,
+                         connect_args=args)
 
 
 class Database:

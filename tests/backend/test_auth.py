@@ -259,6 +259,25 @@ def test_password_change_failures_are_counted_apart_from_sign_in(ac: TestClient)
     assert r.status_code == 200, r.text
 
 
+def test_stale_credentials_are_ignored_on_public_endpoints(ac: TestClient) -> None:
+    a = new_token(ac, "a@example.org", PW)
+    tok_id = ac.get(f"{API}/auth/tokens", headers=bearer(a)).json()["items"][0]["id"]
+    assert ac.delete(f"{API}/auth/tokens/{tok_id}", headers=bearer(a)).status_code == 204
+    stale = [bearer(a), bearer("garbage"), {"Authorization": "Basic abc"},
+             {auth.SHARE_HEADER: "revoked-or-never-issued"}]
+    for h in stale:
+        for path in ("/health", "/info", "/config/defaults"):
+            r = ac.get(f"{API}{path}", headers=h)
+            assert r.status_code == 200, (path, h, r.text)
+        # sign-in works with a stale credential sent along
+        r = ac.post(f"{API}/auth/login", json={"email": "b@example.org", "password": PW},
+                    headers=h)
+        assert r.status_code == 200, (h, r.text)
+        ac.cookies.clear()
+        # a protected endpoint still refuses them
+        assert ac.get(f"{API}/recordings", headers=h).status_code in (401, 404)
+
+
 # --- users, tokens -------------------------------------------------------------------------------
 
 def test_users_admin_only_and_bootstrap_once(ac: TestClient, acc: Settings,
