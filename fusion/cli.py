@@ -6,15 +6,18 @@ import argparse
 import csv
 import json
 import math
+import os
+import shutil
 import sys
+import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from fusion.errors import FusionError
 from fusion.io import read_truth_csv
+from fusion.jsonout import write_json
 from fusion.pipeline import (
     TRAJECTORY_COLUMNS,
     Solution,
@@ -42,18 +45,61 @@ def write_trajectory_csv(path: Path, sol: Solution, which: str) -> None:
             w.writerow(out)
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return None if not np.isfinite(o) else float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
 def _dump(path: Path, doc: Any) -> None:
-    path.write_text(json.dumps(doc, indent=2, default=_json_default, allow_nan=False) + "\n")
+    write_json(path, doc)  # strict: no NaN / Infinity (null with a reason beside it)
+
+
+OUTPUT_FILES = ("fused.csv", "ins.csv", "sync.json", "calibration.json", "gps.json",
+                "metrics.json")
+
+
+def _write_outputs(out: Path, write: Callable[[Path], None]) -> None:
+    """All outputs or none: ``write`` fills a temp folder beside ``out``; the files then
+    replace those of ``out`` (created when absent). A failure leaves ``out`` as it was."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    try:
+        write(tmp)
+        if not out.exists():
+            os.replace(tmp, out)
+            return
+        if not out.is_dir():
+            raise NotADirectoryError(f"--out {out} exists and is not a folder")
+        for f in sorted(tmp.iterdir()):
+            os.replace(f, out / f.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _not_scored(cov: dict[str, Any] | None) -> str:
+    """'; 65 s of outages, 12 s of float epochs not scored (no reference)' or ''."""
+    un = (cov or {}).get("unscored_s") or {}
+    parts = [f"{v:,.0f} s of {k.replace('_', ' ')}" for k, v in un.items()
+             if isinstance(v, int | float) and v >= 0.5]
+    return f"; {', '.join(parts)} not scored (no reference)" if parts else ""
+
+
+def _summary_lines(m: dict[str, Any]) -> list[str]:
+    lines = []
+    cov = m.get("coverage") or {}
+    if m.get("horizontal_rms_m") is not None:
+        at = (f" at {cov['scored_epochs']:,} {cov['reference'].replace('_', '-')}"
+              if cov.get("scored_epochs") is not None else f" vs {m['reference']}")
+        lines.append(f"{m['horizontal_rms_m']:.3f} m RMS{at} while moving (95% "
+                     f"{m['horizontal_p95_m']:.3f} m, max {m['horizontal_max_m']:.3f} m; "
+                     f"INS alone RMS {m['ins_horizontal_rms_m']:.1f} m){_not_scored(cov)}")
+    elif m.get("reference") == "none":
+        lines.append("no reference (no truth, no carrier-phase solution): nothing scored")
+    for est, label in (("fused", "smoothed" if m.get("estimate") == "smoothed" else "filter"),
+                       ("forward", "forward filter")):
+        w = (m.get("withheld") or {}).get(est)
+        if est == "forward" and m.get("estimate") != "smoothed":
+            continue
+        if w and w.get("n_epochs"):
+            lines.append(f"{label}: {w['rms_m']:.3f} m RMS at {w['n_epochs']:,} "
+                         f"{w['reference']} (95% {w['p95_m']:.3f} m, max {w['max_m']:.3f} m)"
+                         f"{_not_scored(w.get('coverage'))}")
+    return lines
 
 
 def cmd_process(args: argparse.Namespace) -> int:
@@ -61,35 +107,26 @@ def cmd_process(args: argparse.Namespace) -> int:
     cfg_doc = json.loads(Path(args.config).read_text()) if args.config else None
     cfg = parse_config(cfg_doc)
     rec = load_recording(Path(args.run_dir))
-    pre = preprocess(rec)
     truth = read_truth_csv(Path(args.truth)) if args.truth else None
+    pre = preprocess(rec)
     sol = solve(pre, cfg, truth=truth)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_trajectory_csv(out / "fused.csv", sol, "fused")
-    write_trajectory_csv(out / "ins.csv", sol, "ins")
-    _dump(out / "sync.json", pre.report["sync"])
-    _dump(out / "calibration.json", pre.report["calibration"])
-    _dump(out / "gps.json", pre.report["gps"])
     metrics = dict(sol.metrics)
     metrics["config"] = sol.config
-    metrics["elapsed_s"] = time.perf_counter() - t_start
-    _dump(out / "metrics.json", metrics)
-    m = sol.metrics
-    print(f"wrote {out}/fused.csv, ins.csv, sync.json, metrics.json")
-    if m.get("horizontal_rms_m") is not None:
-        print(f"horizontal error vs {m['reference']} while driving: "
-              f"RMS {m['horizontal_rms_m']:.3f} m, 95% {m['horizontal_p95_m']:.3f} m, "
-              f"max {m['horizontal_max_m']:.3f} m; INS alone RMS "
-              f"{m['ins_horizontal_rms_m']:.1f} m")
-    for est, label in (("fused", "smoothed" if m.get("estimate") == "smoothed" else "filter"),
-                       ("forward", "forward filter")):
-        w = (m.get("withheld") or {}).get(est)
-        if est == "forward" and m.get("estimate") != "smoothed":
-            continue
-        if w and w.get("n_epochs"):
-            print(f"{label} at the {w['n_epochs']} {w['reference']}: RMS {w['rms_m']:.3f} m, "
-                  f"95% {w['p95_m']:.3f} m, max {w['max_m']:.3f} m")
+
+    def write(d: Path) -> None:
+        write_trajectory_csv(d / "fused.csv", sol, "fused")
+        write_trajectory_csv(d / "ins.csv", sol, "ins")
+        _dump(d / "sync.json", pre.report["sync"])
+        _dump(d / "calibration.json", pre.report["calibration"])
+        _dump(d / "gps.json", pre.report["gps"])
+        metrics["elapsed_s"] = time.perf_counter() - t_start
+        _dump(d / "metrics.json", metrics)
+
+    _write_outputs(out, write)
+    print(f"wrote {out}/{', '.join(OUTPUT_FILES)}")
+    for line in _summary_lines(sol.metrics):
+        print(line)
     return 0
 
 

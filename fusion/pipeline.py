@@ -23,7 +23,9 @@ from fusion import __version__
 from fusion.config import FilterConfig
 from fusion.config import default_config_dict as default_config_dict  # re-export
 from fusion.config import parse_config as parse_config  # re-export
+from fusion.errors import ConfigError
 from fusion.evaluation.metrics import (
+    coverage,
     error_metrics,
     nis_diagnostics,
     sigma_honesty,
@@ -63,8 +65,11 @@ def load_truth(path: Path | str) -> Truth:
 def _withheld(pre: Preprocessed, cfg: FilterConfig, tr: GpsTrack,
               k_ep: npt.NDArray[np.int64], series: dict[str, FloatArray],
               start_t_gps_s: float) -> dict[str, Any]:
-    """Errors at the carrier-phase epochs the filter did not use (``fusion.evaluation.withheld``)."""
+    """Errors at the carrier-phase epochs the filter did not use
+    (``fusion.evaluation.withheld``)."""
     ref_tr = pre.tracks["carrier_phase"]
+    # the reference epochs the filter used: none when another solution aids it (pseudorange):
+    # then every carrier-phase epoch is withheld
     used = tr.t_gps_s[k_ep] if cfg.gps_solution == "carrier_phase" else np.zeros(0)
     out: dict[str, Any] = {}
     for est in ("fused", "forward"):
@@ -73,7 +78,9 @@ def _withheld(pre: Preprocessed, cfg: FilterConfig, tr: GpsTrack,
         out[est] = withheld_errors(ref_tr, used, series["t_gps_s"], series[f"{est}_north_m"],
                                    series[f"{est}_east_m"], start_t_gps_s,
                                    ins_north_m=series["ins_north_m"],
-                                   ins_east_m=series["ins_east_m"])
+                                   ins_east_m=series["ins_east_m"],
+                                   update_t_gps_s=tr.t_gps_s[k_ep])
+        out[est]["aiding"] = cfg.gps_solution
     return out
 
 
@@ -85,6 +92,9 @@ def solve(
 ) -> Solution:
     """Run the paper's LKF (section V) on a preprocessed recording."""
     progress = progress or noop_progress
+    if cfg.gps_solution not in pre.tracks:
+        raise ConfigError("gps_solution", f"{cfg.gps_solution!r}: the recording has no such "
+                          f"solution (it has: {', '.join(sorted(pre.tracks))})")
     progress("align", 0.05)
     inp = prepare(pre, cfg)
     tr, align = inp.track, inp.align
@@ -172,10 +182,23 @@ def solve(
                             t_gps_s=t, outages=all_outages)
     for j, o in enumerate(metrics["outages"]):
         o["kind"] = "configured" if j < len(outages) else "gps_gap"
+        o["scored"] = o["max_error_m"] is not None
+        if not o["scored"]:
+            o["why_not_scored"] = f"no reference inside ({ref_kind} has no sample there)"
+    moving = np.hypot(best[:, 2], best[:, 3]) > 1.0
+    scored_ok = scored & np.isfinite(series["err_horizontal_m"])
+    ref_tr = pre.tracks.get("carrier_phase") if ref_kind == "carrier_phase" else None
+    cov = coverage(t_gps_s=t, scored=scored_ok, unscored_candidates=after & (moving | driving),
+                   ref_kind=ref_kind,
+                   epoch_t_gps_s=ref_tr.t_gps_s if ref_tr is not None else None,
+                   epoch_fixed=((ref_tr.q == 1) & np.isfinite(ref_tr.p_ned_m[:, 0]))
+                   if ref_tr is not None else None)
+    metrics["coverage"] = cov
     if out.nav_smoothed is not None:
         metrics["estimate"] = "smoothed"
         metrics["forward"] = error_metrics(fused=out.nav, ins=ins, ref=ref, ref_psi=ref_psi,
                                            mask=scored, t_gps_s=t, outages=all_outages)
+        metrics["forward"]["coverage"] = cov
     else:
         metrics["estimate"] = "forward"
     err_ne = np.column_stack([series["err_north_m"], series["err_east_m"]])
@@ -191,6 +214,9 @@ def solve(
         metrics["rest_floors"] = floors
     if ref_kind == "carrier_phase":
         metrics["withheld"] = _withheld(pre, cfg, tr, k_ep, series, float(t[i0]))
+        for w in metrics["withheld"].values():
+            w["coverage"] = {"scored_epochs": w["n_epochs"], "reference": w["reference"],
+                             "unscored_s": cov["unscored_s"]}
     metrics.update({
         "reference": ref_kind,
         "while_driving": True,

@@ -137,3 +137,68 @@ def sigma_honesty(err: FloatArray, sd: FloatArray, mask: npt.NDArray[np.bool_]) 
                                             [np.all(m, axis=1)])) if np.any(np.all(m, axis=1))
         else None,
     }
+
+
+def coverage(
+    *,
+    t_gps_s: FloatArray,
+    scored: npt.NDArray[np.bool_],
+    unscored_candidates: npt.NDArray[np.bool_],
+    ref_kind: str,
+    epoch_t_gps_s: FloatArray | None = None,
+    epoch_fixed: npt.NDArray[np.bool_] | None = None,
+) -> dict[str, Any]:
+    """What a score covers: the samples (and reference epochs) scored and the time not scored.
+
+    ``scored`` marks the IMU samples scored (reference present, moving, after the filter
+    start); ``unscored_candidates`` the samples that would be scored if there were a
+    reference there (moving by the estimate, after the filter start). Without truth the
+    reference is the carrier-phase solution (``epoch_t_gps_s`` with ``epoch_fixed``): a
+    sample without reference lies in a gap of that solution ("outages") or among its float
+    epochs ("float_epochs"). Returns {"reference", "scored_samples", "scored_s",
+    "scored_epochs", "unscored_s": {...}}.
+    """
+    dt = np.empty(t_gps_s.size)
+    if t_gps_s.size > 1:
+        dt[:-1] = np.diff(t_gps_s)
+        dt[-1] = dt[-2]
+    else:
+        dt[:] = 0.0
+    missing = unscored_candidates & ~scored
+    out: dict[str, Any] = {
+        "reference": {"truth": "truth at every IMU sample",
+                      "carrier_phase": "carrier_phase fixed epochs",
+                      "none": "none"}.get(ref_kind, ref_kind),
+        "scored_samples": int(np.count_nonzero(scored)),
+        "scored_s": float(np.sum(dt[scored])),
+    }
+    if ref_kind == "truth" or epoch_t_gps_s is None or epoch_t_gps_s.size == 0:
+        out["scored_epochs"] = None
+        out["unscored_s"] = {"no_reference": float(np.sum(dt[missing]))}
+        return out
+    fixed = (np.ones(epoch_t_gps_s.size, bool) if epoch_fixed is None
+             else np.asarray(epoch_fixed, bool))
+    # the reference epochs inside the scored samples
+    k = np.clip(np.searchsorted(t_gps_s, epoch_t_gps_s), 0, t_gps_s.size - 1)
+    inside = (epoch_t_gps_s >= t_gps_s[0]) & (epoch_t_gps_s <= t_gps_s[-1])
+    out["scored_epochs"] = int(np.count_nonzero(fixed & inside & scored[k]))
+    # each sample without reference: nearest epoch within 0.75 of the epoch step?
+    step = float(np.median(np.diff(epoch_t_gps_s))) if epoch_t_gps_s.size > 1 else 1.0
+    t_m = t_gps_s[missing]
+    j = np.clip(np.searchsorted(epoch_t_gps_s, t_m), 1, max(epoch_t_gps_s.size - 1, 1))
+    if epoch_t_gps_s.size > 1:
+        prev, nxt = epoch_t_gps_s[j - 1], epoch_t_gps_s[j]
+        near = np.where(np.abs(t_m - prev) <= np.abs(nxt - t_m), j - 1, j)
+    else:
+        near = np.zeros(t_m.size, np.int64)
+    has_epoch = np.abs(epoch_t_gps_s[near] - t_m) <= 0.75 * step
+    is_float = has_epoch & ~fixed[near]
+    dt_m = dt[missing]
+    out["unscored_s"] = {
+        "outages": float(np.sum(dt_m[~has_epoch])),
+        "float_epochs": float(np.sum(dt_m[is_float])),
+    }
+    short = float(np.sum(dt_m[has_epoch & fixed[near]]))
+    if short > 0.0:  # fixed epochs too few in a row for the reference spline
+        out["unscored_s"]["short_fixed_segments"] = short
+    return out

@@ -29,8 +29,15 @@ def withheld_errors(
     ref_tr: GpsTrack, used_t_gps_s: FloatArray, t_imu_s: FloatArray, north_m: FloatArray,
     east_m: FloatArray, start_t_gps_s: float, *, ins_north_m: FloatArray | None = None,
     ins_east_m: FloatArray | None = None, min_speed_m_s: float = 1.0, fixed_only: bool = True,
+    update_t_gps_s: FloatArray | None = None,
 ) -> dict[str, Any]:
     """Horizontal error of a track (at the IMU times) at the reference epochs not used.
+
+    ``used_t_gps_s`` are the reference epochs the filter used (none when the aiding is
+    another solution than the reference, e.g. pseudorange aiding scored against the carrier
+    phase: then every reference epoch is withheld). ``update_t_gps_s`` are the times of the
+    filter's updates, whatever solution they came from (default: ``used_t_gps_s``), for the
+    time since the last update.
 
     The track is interpolated linearly to the epoch times (at 100 Hz and 16 m/s the
     interpolation error is below a millimetre). Returns n_epochs, rms/p95/max/mean in metres,
@@ -38,6 +45,8 @@ def withheld_errors(
     """
     t = ref_tr.t_gps_s
     used = np.sort(np.asarray(used_t_gps_s, np.float64))
+    updates = (used if update_t_gps_s is None
+               else np.sort(np.asarray(update_t_gps_s, np.float64)))
     was_used = np.isin(t, used)
     if ref_tr.v_ned_m_s is not None and np.any(np.isfinite(ref_tr.v_ned_m_s[:, 0])):
         speed = np.hypot(ref_tr.v_ned_m_s[:, 0], ref_tr.v_ned_m_s[:, 1])
@@ -52,16 +61,22 @@ def withheld_errors(
     reference = ("withheld epochs" + (" (Q=1)" if fixed_only else "")
                  + f", speed > {min_speed_m_s} m/s")
     if not np.any(m):
-        return {"n_epochs": 0, "n_updates": int(used.size), "rms_m": None, "p95_m": None,
-                "max_m": None, "reference": reference}
+        return {"n_epochs": 0, "n_updates": int(updates.size),
+                "n_reference_epochs_used": int(used.size), "rms_m": None, "p95_m": None,
+                "max_m": None, "reference": reference,
+                "why_none": "no reference epoch withheld while moving after the filter start"}
     tm = t[m]
     err = np.hypot(np.interp(tm, t_imu_s, north_m) - ref_tr.p_ned_m[m, 0],
                    np.interp(tm, t_imu_s, east_m) - ref_tr.p_ned_m[m, 1])
-    last = np.searchsorted(used, tm, side="right") - 1
-    since = np.where(last >= 0, tm - used[np.maximum(last, 0)], np.nan)
+    if updates.size:
+        last = np.searchsorted(updates, tm, side="right") - 1
+        since = np.where(last >= 0, tm - updates[np.maximum(last, 0)], np.nan)
+    else:  # no update at all (or none given): no time since one
+        since = np.full(tm.size, np.nan)
     out: dict[str, Any] = {
         "n_epochs": int(err.size),
-        "n_updates": int(used.size),
+        "n_updates": int(updates.size),
+        "n_reference_epochs_used": int(used.size),
         "rms_m": float(np.sqrt(np.mean(err**2))),
         "p95_m": float(np.percentile(err, 95)),
         "max_m": float(err.max()),

@@ -40,3 +40,22 @@ def test_standing_or_nothing_withheld_gives_no_figures() -> None:
     t_imu = np.arange(0.0, 20.0, 0.1)
     r = withheld_errors(tr, np.zeros(0), t_imu, np.zeros(t_imu.size), np.zeros(t_imu.size), 0.0)
     assert r["n_epochs"] == 0 and r["rms_m"] is None
+
+
+def test_no_reference_epoch_used_withholds_every_epoch() -> None:
+    """Pseudorange aiding scored against the carrier phase: no reference epoch was used, so
+    every moving fixed epoch is withheld; the time since the last update comes from the
+    aiding's own updates."""
+    t = np.arange(0.0, 60.0, 1.0)
+    tr = _track(t, np.ones(t.size, np.int64))
+    t_imu = np.arange(0.0, 60.0, 0.04)
+    north = 5.0 * t_imu
+    east = np.full(t_imu.size, 0.2)
+    r = withheld_errors(tr, np.zeros(0), t_imu, north, east, 5.0)
+    assert r["n_epochs"] == int(np.sum(t > 5.0)) and r["n_reference_epochs_used"] == 0
+    assert abs(r["rms_m"] - 0.2) < 1e-9
+    assert r["mean_time_since_update_s"] is None  # no update times given
+    r = withheld_errors(tr, np.zeros(0), t_imu, north, east, 5.0,
+                        update_t_gps_s=t[::4] + 0.5)
+    assert r["n_updates"] == 15 and r["n_epochs"] == int(np.sum(t > 5.0))
+    assert 1.0 < r["mean_time_since_update_s"] < 3.0
