@@ -75,15 +75,6 @@ def decode_text(raw: bytes, name: str) -> str:
     return text
 
 
-def strip_comment(line: str) -> str:
-    """Drop everything from the first '#' or '%' on (a whole-line or trailing comment)."""
-    for ch in "#%":
-        k = line.find(ch)
-        if k >= 0:
-            line = line[:k]
-    return line
-
-
 def blank_comments(text: str) -> str:
     """Blank every comment ('#' or '%' to the end of its line), keeping the line count.
 

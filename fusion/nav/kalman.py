@@ -47,7 +47,6 @@ __all__ = [
     "PAPER_R_DIAG",
     "STATE_FIELDS",
     "LkfResult",
-    "align_fixes",
     "discrete_q",
     "error_dynamics",
     "run_lkf",
@@ -438,27 +437,6 @@ def _prepare(nav0, start, f_b_m_s2, omega_z_rad_s, dt_s, P0_diag, qc_diag, meas_
             raise ValueError(f"measurement {j}, component {STATE_FIELDS[i]}: z={z[j, i]} needs "
                              f"a finite z and a finite variance > 0, got R={R[j, i]}")
     return nav0_a, start, f_b, omega, dt, P0, qc, idx, shift, z, R
-
-
-def align_fixes(t_sample_gps_s: NDArray, t_fix_gps_s: NDArray
-                ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
-    """Map fix times to ``(meas_idx, meas_shift_s, inside)`` for ``run_lkf``.
-
-    Each fix goes to the first IMU sample at or after it (``meas_shift_s = t_sample - t_fix``,
-    in [0, one sample interval)); ``inside`` marks the fixes within the sample span (apply
-    ``meas_idx[inside]`` etc.). Both time arrays must be increasing.
-    """
-    t = np.asarray(t_sample_gps_s, dtype=np.float64)
-    t_fix = np.asarray(t_fix_gps_s, dtype=np.float64)
-    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) <= 0.0):
-        raise ValueError("t_sample_gps_s must be 1-D, non-empty and strictly increasing")
-    if t_fix.ndim != 1 or np.any(np.diff(t_fix) < 0.0):
-        raise ValueError("t_fix_gps_s must be 1-D and increasing")
-    idx = np.searchsorted(t, t_fix, side="left").astype(np.int64)
-    inside = (t_fix >= t[0]) & (idx < t.size)
-    idx_c = np.minimum(idx, t.size - 1)
-    shift = np.where(inside, t[idx_c] - t_fix, np.nan)
-    return idx_c, shift, inside
 
 
 def _empty_result(n: int, m: int, start: int, closed_loop: bool, store: bool) -> LkfResult:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from numpy.typing import NDArray
 
 from fusion.config import FilterConfig
 from fusion.gnss.track import (
@@ -84,6 +85,28 @@ class Measurements:
         return np.sum(np.isfinite(self.z), axis=1).astype(np.float64)
 
 
+def align_fixes(t_sample_gps_s: NDArray, t_fix_gps_s: NDArray
+                ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
+    """Map fix times to ``(meas_idx, meas_shift_s, inside)`` for ``run_lkf`` (the GPS-fix trap: a fix applied at the next sample as is lags by up
+    to one sample; the filter shifts it by ``meas_shift_s``).
+
+    Each fix goes to the first IMU sample at or after it (``meas_shift_s = t_sample - t_fix``,
+    in [0, one sample interval)); ``inside`` marks the fixes within the sample span (apply
+    ``meas_idx[inside]`` etc.). Both time arrays must be increasing.
+    """
+    t = np.asarray(t_sample_gps_s, dtype=np.float64)
+    t_fix = np.asarray(t_fix_gps_s, dtype=np.float64)
+    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0.0):
+        raise ValueError("t_sample_gps_s must be 1-D, non-empty and increasing")
+    if t_fix.ndim != 1 or np.any(np.diff(t_fix) < 0.0):
+        raise ValueError("t_fix_gps_s must be 1-D and increasing")
+    idx = np.searchsorted(t, t_fix, side="left").astype(np.int64)
+    inside = (t_fix >= t[0]) & (idx < t.size)
+    idx_c = np.minimum(idx, t.size - 1)
+    shift = np.where(inside, t[idx_c] - t_fix, np.nan)
+    return idx_c, shift, inside
+
+
 def build_measurements(t_gps_s: FloatArray, tr: GpsTrack, cfg: FilterConfig, start_idx: int,
                        outages: list[tuple[float, float]]) -> Measurements:
     """Epochs after the filter start, outside the outages, thinned by the schedule; each fix is
@@ -93,8 +116,7 @@ def build_measurements(t_gps_s: FloatArray, tr: GpsTrack, cfg: FilterConfig, sta
     for a, b in outages:
         usable &= ~((tr.t_gps_s >= a) & (tr.t_gps_s <= b))
     k_ep = np.flatnonzero(select_update_epochs(tr.t_gps_s, usable, cfg.update))
-    idx = np.searchsorted(t, tr.t_gps_s[k_ep], side="left").astype(np.int64)
-    shift = t[idx] - tr.t_gps_s[k_ep]
+    idx, shift, _ = align_fixes(t, tr.t_gps_s[k_ep])  # all inside: usable is within t
     z = np.full((k_ep.size, 5), np.nan)
     if "position" in cfg.observations:
         z[:, 0:2] = tr.p_ned_m[k_ep, :2]

@@ -15,7 +15,6 @@ from fusion.nav.kalman import (
     PAPER_QC_DIAG,
     PAPER_R_DIAG,
     LkfResult,
-    align_fixes,
     discrete_q,
     error_dynamics,
     run_lkf,
@@ -23,6 +22,7 @@ from fusion.nav.kalman import (
     van_loan_q,
     wrap_pi,
 )
+from fusion.nav.measurements import align_fixes
 from fusion.nav.strapdown import integrate
 
 RATE_HZ = 25.0
