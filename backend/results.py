@@ -22,6 +22,7 @@ import pyarrow.parquet as pq
 
 from backend.decimate import minmax_indices, window
 from backend.errors import AppError
+from fusion.jsonout import finite_json
 
 T = "t_gps_s"
 TRAJECTORY_COLUMNS = ["gps_week", "gps_sow", "north_m", "east_m", "v_north_m_s", "v_east_m_s",
@@ -29,21 +30,9 @@ TRAJECTORY_COLUMNS = ["gps_week", "gps_sow", "north_m", "east_m", "v_north_m_s",
 
 
 def json_safe(x: Any) -> Any:
-    """NaN/inf -> None, numpy scalars/arrays -> Python, recursively."""
-    if isinstance(x, dict):
-        return {str(k): json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [json_safe(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return json_safe(x.tolist())
-    if isinstance(x, np.bool_):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, float | np.floating):
-        f = float(x)
-        return f if math.isfinite(f) else None
-    return x
+    """Strict JSON values (``fusion.jsonout.finite_json``): numpy -> Python, NaN/inf -> None
+    with ``<key>_null_reason`` beside it in objects, recursively."""
+    return finite_json(x)
 
 
 def table_from_columns(cols: Mapping[str, Any]) -> pa.Table:
