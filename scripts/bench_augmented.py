@@ -2,8 +2,8 @@
 
 Usage: .venv/bin/python scripts/bench_augmented.py [--run DIR] [--settings JSON]
 
-DIR defaults to the shared sample (/work/shared/field-data/samples/theresienwiese-1998 or
-$FIELD_DATA_DIR/samples/theresienwiese-1998); it needs truth.csv. Prints, per configuration
+DIR defaults to the shared sample ($FIELD_DATA_DIR/samples/theresienwiese-1998, FIELD_DATA_DIR
+being ../shared/field-data beside the repository by default); it needs truth.csv. Prints, per configuration
 (4 s carrier phase, 1 s carrier phase, 1 s pseudorange, 4 s carrier phase with 30 s and 45 s
 outages while driving): horizontal RMS / max and heading RMS while driving after the rest phase
 for the paper's LKF, the augmented forward filter and the RTS-smoothed result, the share of
@@ -33,7 +33,8 @@ from fusion.nav.models import AugmentedSettings, run_augmented  # noqa: E402
 from fusion.nav.strapdown import integrate  # noqa: E402
 from fusion.pipeline import load_recording, load_truth, parse_config, preprocess  # noqa: E402
 
-FIELD = Path(os.environ.get("FIELD_DATA_DIR", "/work/shared/field-data"))
+FIELD = Path(os.environ.get("FIELD_DATA_DIR",
+                          Path(__file__).resolve().parents[1].parent / "shared" / "field-data"))
 
 
 def _fmt(s: dict) -> str:

@@ -26,7 +26,8 @@ from pathlib import Path
 import httpx
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_SAMPLE = Path(os.environ.get("FIELD_DATA_DIR", "/work/shared/field-data")) / \
+DEFAULT_SAMPLE = Path(os.environ.get("FIELD_DATA_DIR",
+                          Path(__file__).resolve().parents[1].parent / "shared" / "field-data")) / \
     "samples" / "theresienwiese-1998"
 
 

@@ -35,7 +35,8 @@ from fusion.pipeline import (  # noqa: E402
 from fusion.simulate import SimParams, simulate_run  # noqa: E402
 from fusion.tuning import PreparedRecording, autotune, parse_sweep, sweep  # noqa: E402
 
-SAMPLE = Path(os.environ.get("FIELD_DATA_DIR", "/work/shared/field-data")) / "samples" / \
+SAMPLE = Path(os.environ.get("FIELD_DATA_DIR",
+                          Path(__file__).resolve().parents[1].parent / "shared" / "field-data")) / "samples" / \
     "theresienwiese-1998"
 
 AUG_SPACE = {

@@ -1,21 +1,12 @@
-"""Shared test fixtures: where the (optional) shared field data lives."""
+"""Shared test fixtures: the (optional) shared field data, found through ``FIELD_DATA_DIR``
+(``tests/field_data.py``)."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
-
-FIELD_DATA = Path(os.environ.get("FIELD_DATA_DIR", "/work/shared/field-data"))
-
-
-def field_data_path(*parts: str) -> Path:
-    """A path inside the shared field data, or skip the test with the reason."""
-    p = FIELD_DATA.joinpath(*parts)
-    if not p.exists():
-        pytest.skip(f"shared field data not found at {p} (set FIELD_DATA_DIR): test skipped")
-    return p
+from field_data import FIELD_DATA, field_data_path  # noqa: F401  (the one FIELD_DATA_DIR)
 
 
 @pytest.fixture(scope="session")

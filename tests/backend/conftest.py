@@ -11,13 +11,13 @@ from pathlib import Path
 import pytest
 import sqlalchemy as sa
 from fastapi.testclient import TestClient
+from field_data import field_data_path
 
 from backend.config import Settings
 from backend.db import Database, upgrade_to_head
 from backend.main import create_app
 from backend.models import Base
 
-SAMPLE = Path("/work/shared/field-data/samples/theresienwiese-1998")
 PG_SKIP = "TEST_POSTGRES_URL not set: PostgreSQL tests skipped"
 
 
@@ -108,9 +108,7 @@ def client(settings: Settings, db: Database) -> Iterator[TestClient]:
 
 @pytest.fixture(scope="session")
 def sample_dir() -> Path:
-    if not (SAMPLE / "run.json").exists():
-        pytest.skip(f"shared sample {SAMPLE} absent: test skipped")
-    return SAMPLE
+    return field_data_path("samples", "theresienwiese-1998", "run.json").parent
 
 
 @pytest.fixture(scope="session")

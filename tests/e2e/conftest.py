@@ -16,11 +16,10 @@ from pathlib import Path
 
 import httpx
 import pytest
+from field_data import field_data_path
 
 REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = Path("/usr/bin/chromium")
-FIELD_DATA = Path(os.environ.get("FIELD_DATA_DIR", "/work/shared/field-data"))
-SAMPLE = FIELD_DATA / "samples" / "theresienwiese-1998"
 DIST = REPO / "frontend" / "dist"
 CHROMIUM_ARGS = [
     # WebGL (scattergl traces) rendered in software: no GPU here
@@ -40,9 +39,7 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="session")
 def sample_dir() -> Path:
-    if not (SAMPLE / "run.json").is_file():
-        pytest.skip(f"sample recording not found at {SAMPLE} (shared field data absent)")
-    return SAMPLE
+    return field_data_path("samples", "theresienwiese-1998", "run.json").parent
 
 
 @pytest.fixture(scope="session")

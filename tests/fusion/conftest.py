@@ -2,34 +2,26 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
+from field_data import field_data_path
 
 from fusion.errors import InputFormatError
-
-FIELD_DATA = Path(os.environ.get("FIELD_DATA_DIR", "/work/shared/field-data"))
-SAMPLE_DIR = FIELD_DATA / "samples" / "theresienwiese-1998"
-REAL_DIR = FIELD_DATA / "real" / "drive_0708"
 
 
 @pytest.fixture(scope="session")
 def sample_dir() -> Path:
     """The simulated sample run (with truth), or skip."""
-    if not (SAMPLE_DIR / "run.json").is_file():
-        pytest.skip(f"shared sample run not available at {SAMPLE_DIR}")
-    return SAMPLE_DIR
+    return field_data_path("samples", "theresienwiese-1998", "run.json").parent
 
 
 @pytest.fixture(scope="session")
 def real_dir() -> Path:
     """The real car drive of 2025-07-08 (IMU CSV, .tag, RTKLIB .pos), or skip."""
-    if not (REAL_DIR / "gnss_1934_sf.pos").is_file():
-        pytest.skip(f"shared real drive not available at {REAL_DIR}")
-    return REAL_DIR
+    return field_data_path("real", "drive_0708", "gnss_1934_sf.pos").parent
 
 
 def _raises_at(

@@ -1,7 +1,7 @@
 """Timestamped IMU log + single-antenna RTK -> Preprocessed (fusion.formats.imu_log).
 
 Synthetic closed cases (mounting, tag mapping of a CRLF log, the upload spec) and the real
-drive_0708 (skipped when /work/shared is absent).
+drive_0708 (skipped when FIELD_DATA_DIR holds none).
 """
 
 from __future__ import annotations

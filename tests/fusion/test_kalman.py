@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pytest
+from field_data import field_data_path
 from filterpy.common import van_loan_discretization
 from scipy.integrate import cumulative_trapezoid
 
@@ -329,10 +329,9 @@ def test_bad_inputs_name_the_problem() -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# the shared simulated sample (skipped when /work/shared is absent)
+# the shared simulated sample (skipped when FIELD_DATA_DIR holds none)
 # ---------------------------------------------------------------------------------------------
 
-SAMPLE_DIR = Path("/work/shared/field-data/samples/theresienwiese-1998")
 
 
 def sample_drive(fix_every_s: float = 1.0, seed: int = 0, accel_noise: float = 0.05,
@@ -345,9 +344,7 @@ def sample_drive(fix_every_s: float = 1.0, seed: int = 0, accel_noise: float = 0
     steps, plus bias and white noise; fixes at whole GPS seconds, interpolated from the truth,
     plus noise. The filter starts 170 s into the 3-minute rest.
     """
-    path = SAMPLE_DIR / "truth.csv"
-    if not path.is_file():
-        pytest.skip(f"shared sample not available: {path}")
+    path = field_data_path("samples", "theresienwiese-1998", "truth.csv")
     a = np.genfromtxt(path, delimiter=",", names=True)
     t = a["gps_week"] * 604800.0 + a["gps_sow"]
     truth = np.column_stack([a["north_m"], a["east_m"], a["v_north_m_s"], a["v_east_m_s"],

@@ -1,4 +1,4 @@
-"""Bars of the real-data issue on drive_0708 (skipped when /work/shared is absent).
+"""Bars of the real-data issue on drive_0708 (skipped when FIELD_DATA_DIR holds none).
 
 Scored at every 4 Hz Q=1 RTK epoch not used for an update while driving (speed > 1 m/s),
 ``fusion.formats.imu_log.score_withheld``. Measured (scripts/eval_real_drive.py, docs/real-data.md),

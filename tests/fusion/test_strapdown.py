@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from field_data import field_data_path
 from scipy.integrate import solve_ivp
 
 from fusion.nav.strapdown import body_acceleration, integrate, mechanise_step
@@ -143,18 +142,15 @@ def test_shape_errors_name_the_argument() -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# the shared simulated sample (skipped when /work/shared is absent)
+# the shared simulated sample (skipped when FIELD_DATA_DIR holds none)
 # ---------------------------------------------------------------------------------------------
 
-SAMPLE_DIR = Path("/work/shared/field-data/samples/theresienwiese-1998")
 
 
 @pytest.fixture
 def sample_truth() -> np.ndarray:
     """truth.csv of the shared sample as (t_gps_s, p_n, p_e, v_n, v_e, psi_rad unwrapped)."""
-    path = SAMPLE_DIR / "truth.csv"
-    if not path.is_file():
-        pytest.skip(f"shared sample not available: {path}")
+    path = field_data_path("samples", "theresienwiese-1998", "truth.csv")
     a = np.genfromtxt(path, delimiter=",", names=True)
     t = a["gps_week"] * 604800.0 + a["gps_sow"]
     return np.column_stack([t, a["north_m"], a["east_m"], a["v_north_m_s"], a["v_east_m_s"],
