@@ -1,4 +1,4 @@
-"""RTKLIB ``.pos`` solution reader (README sections 4 and 6).
+"""RTKLIB ``.pos`` solution reader (docs/formats.md, docs/real-data.md).
 
 The header tells the layout: its column line (``%  GPST  latitude(deg) ...``) names the
 time system (GPST, UTC or JST) and the position columns: geodetic (``latitude(deg)``, or

@@ -1,4 +1,4 @@
-"""RTKLIB stream time-tag (``.tag``) reader (README section 6).
+"""RTKLIB stream time-tag (``.tag``) reader (docs/real-data.md).
 
 Layout (little-endian): a 60-byte ASCII header ``TIMETAG RTKLIB <version>`` zero padded,
 uint32 ``tick_f`` (the logger's millisecond tick at the start), uint32 start time (Unix

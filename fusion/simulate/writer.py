@@ -1,4 +1,4 @@
-"""Writers of the shared recording formats (field-data README sections 1-5) and of the truth."""
+"""Writers of the shared recording formats (docs/formats.md) and of the truth."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The timestamped IMU log: ``imulog.json`` + an IMU CSV in physical units + an RTKLIB ``.pos``
-of one antenna (+ optionally the RTKLIB ``.tag`` of the IMU log), README section 6.
+of one antenna (+ optionally the RTKLIB ``.tag`` of the IMU log), docs/real-data.md.
 
 ``bundle`` reads and validates the folder, ``spec`` holds the settings (``ImuLogSpec``),
 ``preprocess`` builds the ``fusion.results.Preprocessed`` (mounting, tick -> GPS time, rest
