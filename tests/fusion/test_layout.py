@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2] / "fusion"
 
 #: layers from the bottom up; a module belongs to the layer of its longest matching prefix
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("fusion", "fusion.errors", "fusion.validation"),
+    ("fusion", "fusion.errors", "fusion.validation", "fusion.jsonout"),
     ("fusion.io", "fusion.timing"),
     ("fusion.sensors", "fusion.gnss", "fusion.nav", "fusion.config"),
     ("fusion.results",),
