@@ -17,6 +17,7 @@ from backend.api import (
     auth_accounts,
     auth_sharing,
     comparisons,
+    formats,
     jobs,
     recordings,
     service,
@@ -61,8 +62,9 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
 
     # every route authenticates (auth.authenticate); anonymous only on @auth.public routes
     api = APIRouter(prefix=API, dependencies=[Depends(auth.authenticate)])
-    for r in (service.router, auth_accounts.router, auth_sharing.router, recordings.router,
-              solutions.router, jobs.router, comparisons.router, sweeps.router):
+    for r in (service.router, auth_accounts.router, auth_sharing.router, formats.router,
+              recordings.router, solutions.router, jobs.router, comparisons.router,
+              sweeps.router):
         api.include_router(r)
     app.include_router(api)
 

@@ -7,6 +7,8 @@ from typing import Any, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from backend.models import JobKind
+
 T = TypeVar("T")
 
 
@@ -61,7 +63,7 @@ class JobPublic(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
     id: str
-    kind: Literal["process", "solve", "sweep", "autotune"]
+    kind: JobKind
     target_id: str
     recording_id: str
     solution_id: str | None
@@ -85,7 +87,9 @@ class RecordingFilePublic(BaseModel):
     name: str
     sha256: str
     size_bytes: int
-    role: Literal["run_json", "daq", "calibration", "gps", "imulog_json", "imu", "tag", "other"]
+    role: str = Field(description="'metadata' (the format's metadata file), the metadata key "
+                      "that names the file (a role of GET /formats, e.g. 'imu_file'), or "
+                      "'other'")
 
 
 class RecordingPublic(BaseModel):
@@ -226,7 +230,7 @@ class SweepSolutionsCreate(BaseModel):
 class SweepPublic(BaseModel):
     id: str
     recording_id: str
-    kind: Literal["sweep", "autotune"]
+    kind: Literal[JobKind.sweep, JobKind.autotune]
     name: str
     spec: dict[str, Any]
     n_runs: int | None
@@ -238,3 +242,45 @@ class SweepPublic(BaseModel):
     created_at: datetime
     owner_id: str | None
     job: JobPublic | None
+
+
+# --- recording formats (backend/api/formats.py; fusion.formats) ----------------------------------
+
+class FileRoleInfo(BaseModel):
+    key: str = Field(description="the metadata key that names the file (dotted for nested keys)")
+    description: str
+    required: bool
+    extensions: list[str] = Field(description="typical file name endings, e.g. '.pos'")
+
+
+class MetadataFieldInfo(BaseModel):
+    name: str
+    type: str = Field(description="number | integer | string | boolean | choice | vector3 | "
+                      "list | columns | rotations | number_or_estimate | ... (a form shows "
+                      "unknown types as JSON)")
+    description: str
+    required: bool
+    default: Any = None
+    choices: list[Any] | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+    unit: str | None = None
+
+
+class FormatInfo(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    name: str
+    title: str
+    description: str
+    metadata_file: str = Field(description="the name of the metadata file among files[] "
+                               "(its presence selects the format)")
+    format: str = Field(description="the metadata's 'format' value")
+    upload_field: str = Field(description="form field of POST /recordings that may carry the "
+                              "metadata document instead of a file")
+    roles: list[FileRoleInfo]
+    fields: list[MetadataFieldInfo]
+
+
+class FormatList(BaseModel):
+    items: list[FormatInfo]

@@ -91,3 +91,10 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 def json_output_problems():
     """``output_json_problems(root)`` for tests of the check itself."""
     return output_json_problems
+
+
+@pytest.fixture(scope="session")
+def real_walk_dir() -> Path:
+    """The shared real handheld walk (walk_0827, BSD-3, see its LICENSE; files as the logger
+    wrote them: partial first and last lines, a 'TIMETAG RTKLIB EX' tag; skips when absent)."""
+    return field_data_path("real", "walk_0827")

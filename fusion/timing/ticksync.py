@@ -172,8 +172,8 @@ def line_end_adjustment(log: ImuLog, raw: bytes, tag: TimeTag, mode: str) -> tup
     """Line ends to add so positions match the tag's byte counts ('auto' | 'crlf' | 'none')."""
     # newlines up to and including each data line's end
     nl_upto = log.line.copy()
-    if raw and not raw.endswith(b"\n"):
-        nl_upto[-1] -= 1
+    if raw and not raw.endswith(b"\n") and int(log.line_end_offsets[-1]) == len(raw):
+        nl_upto[-1] -= 1  # the last line has no line end (a skipped partial line keeps its own)
     if mode == "none":
         return None, "none"
     if mode == "crlf":

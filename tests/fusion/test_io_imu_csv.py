@@ -94,3 +94,86 @@ def test_argument_errors(tmp_path: Path, raises_at, kwargs: dict, field: str) ->
     raises_at(
         lambda: read_imu_csv(p, display_name="imu.csv", **kwargs), file="imu.csv", field=field
     )
+
+
+def _rows(n: int, t0: int = 1000, step: int = 10) -> list[str]:
+    return [f"0.01,0.02,1.0,0.1,0.2,0.3,{t0 + step * i}" for i in range(n)]
+
+
+def test_partial_first_and_last_lines_skipped_with_byte_ranges(tmp_path: Path) -> None:
+    """A logger started and stopped mid-line (walk_0827): both partial lines are skipped with
+    their byte ranges, and the other lines keep the byte offsets of the file as it is."""
+    rows = _rows(5)
+    head = "1.0,0.1,0.2,0.3,990\n"  # the tail of a line: 5 fields
+    tail = "0.01,0.02,1.0,"  # the start of one: no line end, an empty last field
+    text = head + "\n".join(rows) + "\n" + tail
+    p = tmp_path / "imu.csv"
+    p.write_bytes(text.encode())
+    log = read_imu_csv(p, columns=COLS, display_name="imu.csv")
+    assert log.n_samples == 5
+    np.testing.assert_array_equal(log.line, [2, 3, 4, 5, 6])
+    assert [s["line"] for s in log.skipped_lines] == [1, 7]
+    assert (log.skipped_lines[0]["byte_start"], log.skipped_lines[0]["byte_end"]) == (0, len(head))
+    assert log.skipped_lines[1]["byte_start"] == len(text) - len(tail)
+    assert log.skipped_lines[1]["byte_end"] == len(text)
+    assert any("line 1 (bytes 0..20) skipped" in n for n in log.notes)
+    assert any("line 7" in n and "no line end" in n for n in log.notes)
+    # offsets of the original bytes: the end of line 2 is past the partial first line
+    assert int(log.line_end_offsets[0]) == len(head) + len(rows[0]) + 1
+    assert int(log.line_end_offsets[-1]) == len(text) - len(tail)
+
+
+def test_a_broken_line_inside_is_an_error_naming_it(tmp_path: Path, raises_at) -> None:
+    rows = _rows(6)
+    rows[3] = "0.01,0.02,1.0,0.1,0.2"
+    p = tmp_path / "imu.csv"
+    p.write_text("\n".join(rows) + "\n")
+    raises_at(lambda: read_imu_csv(p, columns=COLS, display_name="imu.csv"),
+              file="imu.csv", line=4, field="gz", match="found 5")
+
+
+def test_repeated_and_backward_ticks_dropped_and_gaps_reported(tmp_path: Path) -> None:
+    rows = _rows(40)
+    rows[10] = rows[9]  # a repeated sample (same tick)
+    rows[20] = rows[20].rsplit(",", 1)[0] + ",1005"  # stamped before its predecessor
+    later = [r.rsplit(",", 1)[0] + f",{int(r.rsplit(',', 1)[1]) + 500}" for r in rows[30:]]
+    p = tmp_path / "imu.csv"
+    p.write_text("\n".join(rows[:30] + later) + "\n")
+    log = read_imu_csv(p, columns=COLS, display_name="imu.csv")
+    assert log.n_samples == 38
+    assert log.tick_ms is not None and np.all(np.diff(log.tick_ms) > 0)
+    tm = log.timing
+    assert (tm["n_duplicate"], tm["n_backward"], tm["first_dropped_line"]) == (1, 1, 11)
+    assert tm["n_gaps"] == 1 and tm["longest_gap"] == 510 and tm["longest_gap_at_line"] == 31
+    assert any("2 samples dropped" in n for n in log.notes)
+    assert any("longest 510 ms before line 31" in n for n in log.notes)
+    # more than a tenth going back: the time column cannot be used
+    bad = _rows(20)
+    for i in range(1, 20, 2):
+        bad[i] = bad[i].rsplit(",", 1)[0] + ",0"
+    p.write_text("\n".join(bad) + "\n")
+    with pytest.raises(Exception, match="cannot be used"):
+        read_imu_csv(p, columns=COLS)
+
+
+def test_real_walk_log_as_published(real_walk_dir: Path) -> None:
+    """walk_0827's log begins and ends with a partial line (PROVENANCE.md): read as it is, and
+    its tag's byte counts (of the original CRLF file) still meet the kept lines."""
+    from fusion.io import read_timetag
+    from fusion.timing.ticksync import tag_arrival_t_gps_s
+
+    path = real_walk_dir / "imu_1730.csv"
+    raw = path.read_bytes()
+    log = read_imu_csv(path, columns=COLS, display_name="imu_1730.csv")
+    assert raw.count(b"\n") == 20_456 and not raw.endswith(b"\n")
+    assert log.n_samples == 20_455  # 20,457 lines minus the two partial ones
+    assert [s["line"] for s in log.skipped_lines] == [1, 20_457]
+    assert log.skipped_lines[-1]["byte_end"] == len(raw) == 981_527
+    tag = read_timetag(real_walk_dir / "imu_1730.csv.tag")
+    assert tag.header == "TIMETAG RTKLIB EX"
+    # CRLF position of the last kept line's end = LF offset + its line ends (= its line number)
+    crlf_end = log.line_end_offsets + log.line
+    assert int(crlf_end[-1]) <= int(tag.byte_offset[-1]) == 1_001_983
+    arrival = tag_arrival_t_gps_s(log.line_end_offsets, tag, log.line)
+    assert np.isfinite(arrival).all()
+    assert np.all(np.diff(arrival) >= 0)
