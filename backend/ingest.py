@@ -16,6 +16,7 @@ import os
 import shutil
 import threading
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -30,10 +31,10 @@ from backend.config import Settings
 from backend.db import Database
 from backend.errors import AppError
 from backend.models import Job, JobKind, Recording, RecordingFile, RecordingStatus
+from backend.security import bad_text, json_depth_exceeds
 
 log = logging.getLogger(__name__)
 
-RUN_JSON = "run.json"
 MAX_FIELD_BYTES = 1024 * 1024
 
 
@@ -71,7 +72,11 @@ def check_fields(fields: dict[str, str], settings: Settings) -> None:
 
 
 def check_name(name: str | None, settings: Settings) -> None:
-    """A recording name within MAX_NAME_CHARS (422 naming the field)."""
+    """A recording name within MAX_NAME_CHARS, without control characters (422 naming the
+    field)."""
+    if name is not None and (why := bad_text(name)):
+        raise AppError(422, "validation_error", f"name: {why}",
+                       [{"field": "name", "message": why}])
     if name is not None and len(name) > settings.MAX_NAME_CHARS:
         raise AppError(422, "validation_error",
                        f"name: {len(name)} characters, at most {settings.MAX_NAME_CHARS} allowed "
@@ -85,6 +90,9 @@ def check_tags(tags: list[str], settings: Settings) -> None:
                        f"tags: {len(tags)} tags, at most {settings.MAX_TAGS} allowed "
                        "(MAX_TAGS)", [{"field": "tags", "message": "too many tags"}])
     for i, t in enumerate(tags):
+        if why := bad_text(t):
+            raise AppError(422, "validation_error", f"tags[{i}]: {why}",
+                           [{"field": f"tags[{i}]", "message": why}])
         if len(t) > settings.MAX_TAG_CHARS:
             raise AppError(422, "validation_error",
                            f"tags[{i}]: {len(t)} characters, at most "
@@ -92,13 +100,37 @@ def check_tags(tags: list[str], settings: Settings) -> None:
                            [{"field": f"tags[{i}]", "message": "tag too long"}])
 
 
+MAX_FILE_NAME_BYTES = 255  # NAME_MAX of the file systems the staging folder lives on
+
+
 def safe_basename(raw: str) -> str:
-    """Only the base name of a client file name; refuse names that cannot be a plain file."""
+    """Only the base name of a client file name; refuse names that cannot be a plain file:
+    empty, ``.``/``..``, control characters (NUL ...), longer than 255 bytes in UTF-8."""
     name = raw.replace("\\", "/").rsplit("/", 1)[-1].strip()
-    if not name or name in (".", "..") or "\x00" in name or len(name) > 255:
-        raise AppError(422, "input_format", f"invalid file name {raw!r}",
-                       [{"file": raw, "message": "invalid file name"}])
+    why = bad_text(name)
+    if not name or name in (".", ".."):
+        why = "not a file name"
+    elif why is None and len(name.encode("utf-8")) > MAX_FILE_NAME_BYTES:
+        why = (f"{len(name.encode('utf-8'))} bytes in UTF-8, at most {MAX_FILE_NAME_BYTES} "
+               "allowed")
+    if why is not None:
+        raise AppError(422, "input_format", f"invalid file name {raw!r}: {why}",
+                       [{"file": raw, "field": "files", "message": f"invalid file name: {why}"}])
     return name
+
+
+def check_json_document(name: str, size: int, read: Callable[[], bytes], settings: Settings,
+                        what: str = "file") -> None:
+    """An uploaded JSON document (a ``.json`` file, a ``*_json`` form field) within
+    MAX_JSON_KB and MAX_JSON_DEPTH, so no reader meets a RecursionError (422 / 413 naming
+    it). ``read`` is called only when the size is within the limit."""
+    if size > settings.MAX_JSON_KB * 1024:
+        raise AppError(413, "payload_too_large",
+                       f"{name}: JSON documents are limited to {settings.MAX_JSON_KB} KiB "
+                       "(MAX_JSON_KB)", [{what: name, "message": "too large"}])
+    if json_depth_exceeds(read(), settings.MAX_JSON_DEPTH):
+        why = f"nested deeper than {settings.MAX_JSON_DEPTH} levels (MAX_JSON_DEPTH)"
+        raise AppError(422, "input_format", f"{name}: {why}", [{what: name, "message": why}])
 
 
 @dataclass
@@ -233,12 +265,19 @@ class _PartSink:
     def part_end(self) -> None:
         if self._fh is not None and self._fname is not None:
             self._fh.close()
+            if self._fname.lower().endswith(".json"):
+                check_json_document(self._fname, self._size,
+                                    (self.staged.run_dir / self._fname).read_bytes,
+                                    self.settings)
             self.staged.files[self._fname] = StagedFile(
                 self._fname, self.staged.run_dir / self._fname, self._hash.hexdigest(),
                 self._size)
             self._fh = None
         elif self._field:
             self.staged.fields[self._field] = self._buf.decode("utf-8", "replace")
+            if self._field.endswith("_json"):
+                buf = bytes(self._buf)
+                check_json_document(self._field, len(buf), lambda: buf, self.settings, "field")
             check_fields(self.staged.fields, self.settings)  # before the rest is read
 
     def close(self) -> None:
@@ -311,71 +350,100 @@ def bundle_hash(files: dict[str, StagedFile]) -> str:
     return h.hexdigest()
 
 
-IMULOG_JSON = "imulog.json"
+def upload_field(metadata_file: str) -> str:
+    """The form field that may carry a format's metadata document (run.json -> run_json)."""
+    return metadata_file.replace(".", "_")
 
 
-def file_roles(run_doc: dict[str, Any]) -> dict[str, str]:
-    if run_doc.get("format") == "imu-log/1":  # a timestamped IMU log (docs/real-data.md)
-        roles = {IMULOG_JSON: "imulog_json"}
-        for key, role in (("imu_file", "imu"), ("pos_file", "gps"), ("tag_file", "tag")):
-            if isinstance(run_doc.get(key), str):
-                roles[run_doc[key]] = role
-        return roles
-    roles = {RUN_JSON: "run_json"}
-    if isinstance(run_doc.get("daq_file"), str):
-        roles[run_doc["daq_file"]] = "daq"
-    if isinstance(run_doc.get("calibration_file"), str):
-        roles[run_doc["calibration_file"]] = "calibration"
-    gps = run_doc.get("gps_files")
-    if isinstance(gps, dict):
-        for per_kind in gps.values():
-            if isinstance(per_kind, dict):
-                for fname in per_kind.values():
-                    if isinstance(fname, str):
-                        roles[fname] = "gps"
+def describe_formats() -> list[dict[str, Any]]:
+    """The core's format registry as GET /formats returns it (+ the upload form field)."""
+    from fusion.formats import describe
+
+    return [{**d, "upload_field": upload_field(d["metadata_file"])} for d in describe()]
+
+
+def _dotted(doc: dict[str, Any], key: str) -> Any:
+    cur: Any = doc
+    for part in key.split("."):
+        if not isinstance(cur, dict):
+            return None
+        cur = cur.get(part)
+    return cur
+
+
+def file_roles(entry: Any, doc: dict[str, Any]) -> dict[str, str]:
+    """File name -> role: 'metadata' for the format's metadata file, else the metadata key that
+    names the file (the roles the registry declares)."""
+    roles = {entry.metadata_file: "metadata"}
+    for role in entry.roles:
+        named = _dotted(doc, role.key)
+        for fname in (named if isinstance(named, list) else [named]):
+            if isinstance(fname, str):
+                roles.setdefault(fname, role.key)
     return roles
 
 
-def validate_staged(staged: StagedUpload,
-                    preprocess_check: bool | None = None) -> dict[str, Any]:
-    """Check the bundle with fusion.pipeline.load_recording and (``preprocess_check``) the quick
-    preprocessing (time sync, rest phase, calibration, GPS overlap); return the run.json
-    document. Raises InputFormatError / ProcessingError (422) naming the file."""
-    from fusion.errors import InputFormatError
+@dataclass
+class Validated:
+    """A staged upload that passed the check: its format, metadata document and (with the
+    preprocessing check) the file holding the preprocessed recording."""
 
-    if "run_json" in staged.fields and staged.fields["run_json"].strip():
-        staged.add_bytes(RUN_JSON, staged.fields["run_json"].encode("utf-8"))
-    meta = IMULOG_JSON if IMULOG_JSON in staged.files and RUN_JSON not in staged.files \
-        else RUN_JSON
-    if meta not in staged.files:
-        raise InputFormatError("run.json is missing: add it to files[] or send the form field "
-                               "run_json (or add imulog.json for a timestamped IMU log)",
-                               file=RUN_JSON)
+    entry: Any
+    doc: dict[str, Any]
+    preprocessed: Path | None = None
+
+
+PREPROCESSED_FILE = "preprocessed.pkl"
+
+
+def validate_staged(staged: StagedUpload,
+                    preprocess_check: bool | None = None) -> Validated:
+    """Check the bundle with the format registry's reader (fusion.formats.load_recording) and
+    (``preprocess_check``) its preprocessing (time sync, rest phase, calibration, GPS overlap),
+    whose result is kept for the processing job. Raises InputFormatError / ProcessingError
+    (422) naming the file."""
+    from fusion.errors import InputFormatError
+    from fusion.formats import FORMATS, detect
+
+    for e in FORMATS.values():
+        text = staged.fields.get(upload_field(e.metadata_file))
+        if text is not None and text.strip():
+            staged.add_bytes(e.metadata_file, text.encode("utf-8"))
+    entry = detect(staged.run_dir)
+    meta = entry.metadata_file
     try:
-        run_doc = json.loads(staged.files[meta].path.read_text("utf-8"))
+        doc = json.loads(staged.files[meta].path.read_text("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         line = getattr(exc, "lineno", None)
         raise InputFormatError(f"not valid JSON: {exc}", file=meta, line=line) from exc
-    if not isinstance(run_doc, dict):
+    if not isinstance(doc, dict):
         raise InputFormatError("must be a JSON object", file=meta, line=1)
-    check_recording(staged.run_dir, sorted(staged.files),
-                    staged.preprocess_check if preprocess_check is None else preprocess_check)
-    return run_doc
+    with_pre = staged.preprocess_check if preprocess_check is None else preprocess_check
+    out = staged.root / PREPROCESSED_FILE if with_pre else None
+    check_recording(staged.run_dir, sorted(staged.files), with_pre,
+                    str(out) if out is not None else None)
+    return Validated(entry, doc, out if out is not None and out.is_file() else None)
 
 
-def _check_here(run_dir: str, names: list[str], with_preprocess: bool) -> dict[str, Any] | None:
-    """load_recording (+ preprocess): None when good, else the error as a plain dict (fusion's
-    exceptions carry keyword fields that do not survive pickling between processes)."""
+def _check_here(run_dir: str, names: list[str], with_preprocess: bool,
+                out: str | None = None) -> dict[str, Any] | None:
+    """load_recording (+ preprocess, kept in ``out`` as the solve jobs' cache): None when good,
+    else the error as a plain dict (fusion's exceptions carry keyword fields that do not
+    survive pickling between processes)."""
     from fusion.errors import InputFormatError, ProcessingError
-    from fusion.pipeline import load_recording, preprocess
+    from fusion.formats import load_recording, preprocess
 
     try:
         rec = load_recording(Path(run_dir), {n: n for n in names})
         if with_preprocess:
             # ~1 s for a 12-minute run: a recording that cannot be processed (no PPS, no
             # marker, marker outside, no rest phase, no GPS overlap) is refused now, and
-            # nothing is stored
-            preprocess(rec)
+            # nothing is stored; the result is the processing job's
+            pre = preprocess(rec)
+            if out is not None:
+                from backend.jobs.tasks import write_preprocessed
+
+                write_preprocessed(Path(out), pre)
     except InputFormatError as exc:
         return {"kind": "input_format", **exc.to_dict()}
     except ProcessingError as exc:
@@ -404,20 +472,23 @@ def _check_pool() -> Any:
         return _pool
 
 
-def check_recording(run_dir: Path, names: list[str], with_preprocess: bool) -> None:
-    """Raise InputFormatError / ProcessingError when the staged recording is not usable."""
+def check_recording(run_dir: Path, names: list[str], with_preprocess: bool,
+                    out: str | None = None) -> None:
+    """Raise InputFormatError / ProcessingError when the staged recording is not usable; with
+    ``out``, the preprocessed recording is written there."""
     from concurrent.futures.process import BrokenProcessPool
 
     from fusion.errors import InputFormatError, ProcessingError
 
     global _pool
     try:
-        err = _check_pool().submit(_check_here, str(run_dir), names, with_preprocess).result()
+        err = _check_pool().submit(_check_here, str(run_dir), names, with_preprocess,
+                                   out).result()
     except (BrokenProcessPool, OSError, RuntimeError):  # the check process died: run it here
         log.warning("upload check process failed; checking in the server", exc_info=True)
         with _pool_lock:
             _pool = None
-        err = _check_here(str(run_dir), names, with_preprocess)
+        err = _check_here(str(run_dir), names, with_preprocess, out)
     if err is None:
         return
     if err.pop("kind") == "input_format":
@@ -426,13 +497,17 @@ def check_recording(run_dir: Path, names: list[str], with_preprocess: bool) -> N
 
 
 def store_recording(db: Database, settings: Settings, staged: StagedUpload,
-                    run_doc: dict[str, Any], name: str | None,
+                    checked: Validated, name: str | None,
                     tags: list[str], owner_id: str | None = None) -> tuple[str, bool]:
-    """Move blobs into the store and create the rows + processing job in one transaction.
+    """Move blobs into the store and create the rows + processing job in one transaction; the
+    check's preprocessed recording goes where the jobs look for it before the job can run.
 
     Returns (recording id, created). A bundle the same owner uploaded before returns its
     existing id (another owner's upload of the same bundle is a new recording).
     """
+    from backend.jobs.tasks import cache_path
+
+    run_doc = checked.doc
     bhash = bundle_hash(staged.files)
     same = (Recording.bundle_sha256 == bhash,
             Recording.owner_id.is_(None) if owner_id is None else Recording.owner_id == owner_id)
@@ -440,27 +515,39 @@ def store_recording(db: Database, settings: Settings, staged: StagedUpload,
         existing = s.scalar(select(Recording.id).where(*same))
     if existing is not None:
         return existing, False
-    roles = file_roles(run_doc)
+    roles = file_roles(checked.entry, run_doc)
     created_blobs: list[str] = []
+    cache: Path | None = None
     try:
-        for f in staged.files.values():
-            if blobs.put(settings.blobs_dir, f.path, f.sha256):
-                created_blobs.append(f.sha256)
-        with db.session() as s:
-            rec = Recording(
-                name=(name or run_doc.get("name") or staged.fields.get("folder") or "recording"),
-                tags=tags, status=RecordingStatus.pending, bundle_sha256=bhash,
-                run_json=run_doc, series_names=[], owner_id=owner_id,
-            )
-            rec.files = [RecordingFile(name=f.name, sha256=f.sha256, size_bytes=f.size_bytes,
-                                       role=roles.get(f.name, "other"))
-                         for f in sorted(staged.files.values(), key=lambda f: f.name)]
-            s.add(rec)
-            s.flush()
-            s.add(Job(kind=JobKind.process, target_id=rec.id, recording_id=rec.id,
-                      timeout_s=settings.JOB_TIMEOUT_S))
-            rec_id = rec.id
-        return rec_id, True
+        try:
+            for f in staged.files.values():
+                if blobs.put(settings.blobs_dir, f.path, f.sha256):
+                    created_blobs.append(f.sha256)
+            with db.session() as s:
+                rec = Recording(
+                    name=(name or run_doc.get("name") or staged.fields.get("folder")
+                          or "recording"),
+                    tags=tags, status=RecordingStatus.pending, bundle_sha256=bhash,
+                    run_json=run_doc, series_names=[], owner_id=owner_id,
+                )
+                rec.files = [RecordingFile(name=f.name, sha256=f.sha256,
+                                           size_bytes=f.size_bytes,
+                                           role=roles.get(f.name, "other"))
+                             for f in sorted(staged.files.values(), key=lambda f: f.name)]
+                s.add(rec)
+                s.flush()
+                if checked.preprocessed is not None:  # in place before the job is committed
+                    cache = cache_path(settings.processed_dir, rec.id)
+                    cache.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.move(checked.preprocessed, cache)
+                s.add(Job(kind=JobKind.process, target_id=rec.id, recording_id=rec.id,
+                          timeout_s=settings.JOB_TIMEOUT_S))
+                rec_id = rec.id
+            return rec_id, True
+        except BaseException:
+            if cache is not None:  # the recording was not stored
+                shutil.rmtree(cache.parent, ignore_errors=True)
+            raise
     except IntegrityError:
         # the same bundle was stored concurrently: return that one
         _drop_unreferenced(db, settings, created_blobs)
@@ -506,8 +593,8 @@ def ingest_folder(db: Database, settings: Settings, folder: Path, name: str | No
         for p in sorted(folder.iterdir()):
             if p.is_file():
                 staged.add_bytes(p.name, p.read_bytes())
-        run_doc = validate_staged(staged)
-        return store_recording(db, settings, staged, run_doc, name or folder.name, tags or [],
+        checked = validate_staged(staged)
+        return store_recording(db, settings, staged, checked, name or folder.name, tags or [],
                                owner_id)
     finally:
         staged.cleanup()

@@ -82,10 +82,26 @@ FINISHED = (JobStatus.succeeded, JobStatus.failed, JobStatus.cancelled)
 
 
 class JobKind(enum.StrEnum):
+    """The one list of job kinds: the ORM column, the schemas, the jobs route's filter and the
+    task table (backend.jobs.tasks.TASKS) all use it."""
+
     process = "process"
     solve = "solve"
     sweep = "sweep"
     autotune = "autotune"
+
+
+class JobKindType(TypeDecorator[JobKind]):
+    """A job kind stored as its name (VARCHAR(16), unchanged), read back as a JobKind."""
+
+    impl = String(16)
+    cache_ok = True
+
+    def process_bind_param(self, value: JobKind | str | None, dialect: Any) -> str | None:
+        return None if value is None else JobKind(value).value
+
+    def process_result_value(self, value: str | None, dialect: Any) -> JobKind | None:
+        return None if value is None else JobKind(value)
 
 
 class Recording(Base):
@@ -157,7 +173,7 @@ class Sweep(Base):
     recording_id: Mapped[str] = mapped_column(
         ForeignKey("recordings.id", ondelete="CASCADE"), index=True
     )
-    kind: Mapped[str] = mapped_column(String(16))  # JobKind.sweep | JobKind.autotune
+    kind: Mapped[JobKind] = mapped_column(JobKindType())  # JobKind.sweep | JobKind.autotune
     name: Mapped[str] = mapped_column(String(200))
     # the sweep document (fusion.tuning.space) or the autotune request, as validated
     spec: Mapped[dict[str, Any]] = mapped_column(JSON)
@@ -175,7 +191,7 @@ class Job(Base):
     __table_args__ = (Index("ix_jobs_status_created_at", "status", "created_at"),)
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
-    kind: Mapped[str] = mapped_column(String(16))
+    kind: Mapped[JobKind] = mapped_column(JobKindType())
     target_id: Mapped[str] = mapped_column(String(32), index=True)
     recording_id: Mapped[str] = mapped_column(
         ForeignKey("recordings.id", ondelete="CASCADE"), index=True

@@ -16,7 +16,7 @@ from backend.api.deps import DbDep, Limit, Offset, SettingsDep, err
 from backend.auth import CurrentUser, Viewer
 from backend.jobs import state
 from backend.jobs.dispatch import notify
-from backend.models import FINISHED
+from backend.models import FINISHED, JobKind
 from backend.schemas import JobPublic, Page
 from backend.store import jobs as store
 
@@ -29,7 +29,7 @@ def list_jobs(
     p: Viewer, db: DbDep, limit: Limit = 50, offset: Offset = 0,
     status: Annotated[str | None,
                       Query(pattern="^(queued|running|succeeded|failed|cancelled)$")] = None,
-    kind: Annotated[str | None, Query(pattern="^(process|solve|sweep|autotune)$")] = None,
+    kind: JobKind | None = None,
     recording_id: str | None = None,
 ) -> Page[JobPublic]:
     return store.list_(db, limit, offset, status, kind, recording_id, auth.job_clause(p))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
@@ -31,22 +31,30 @@ from backend.store import recordings as store
 
 router = APIRouter(prefix="/recordings", tags=["recordings"])
 
-UPLOAD_BODY = {
-    "requestBody": {
+
+def _upload_body() -> dict[str, Any]:
+    """The multipart body: the files, name, tags, and per registered format the field that may
+    carry its metadata document (GET /formats: upload_field)."""
+    meta = {f["upload_field"]: {"type": "string",
+                                "description": f"{f['metadata_file']} when not in files"}
+            for f in ingest.describe_formats()}
+    return {"requestBody": {
         "required": True,
         "content": {"multipart/form-data": {"schema": {
             "type": "object",
             "properties": {
                 "files": {"type": "array", "items": {"type": "string", "format": "binary"},
-                          "description": "every file of the run folder"},
-                "run_json": {"type": "string", "description": "run.json when not in files"},
+                          "description": "every file of the recording folder"},
+                **meta,
                 "name": {"type": "string"},
                 "tags": {"type": "string", "description": "comma separated or a JSON list"},
             },
             "required": ["files"],
         }}},
-    }
-}
+    }}
+
+
+UPLOAD_BODY = _upload_body()
 
 
 @router.post("", response_model=RecordingPublic, status_code=201, openapi_extra=UPLOAD_BODY,
@@ -58,9 +66,9 @@ async def upload(request: Request, p: CurrentUser, db: DbDep,
     staged = await ingest.receive_multipart(request, settings)
     try:
         tags = ingest.parse_tags(staged.fields.get("tags"))
-        run_doc = await run_in_threadpool(ingest.validate_staged, staged)
+        checked = await run_in_threadpool(ingest.validate_staged, staged)
         rec_id, created = await run_in_threadpool(
-            ingest.store_recording, db, settings, staged, run_doc,
+            ingest.store_recording, db, settings, staged, checked,
             staged.fields.get("name") or None, tags, p.user_id)
     finally:
         staged.cleanup()

@@ -4,9 +4,9 @@ recording (backend.jobs.tasks._sweep)."""
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Any, Literal
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Response
 
 from backend import auth
 from backend.api.deps import DbDep, Limit, Offset, SettingsDep, err
@@ -47,42 +47,21 @@ def validate_sweep(doc: dict[str, Any]) -> int:
 
 
 def validate_autotune(body: AutotuneCreate) -> dict[str, Any]:
-    """The autotune request as stored (base normalised); 422 config_error naming the key.
-    The checks of ``fusion.tuning.autotune`` that need no recording run here."""
+    """The autotune request as stored (base normalised); 422 config_error naming the key. The
+    core's checks that need no recording (fusion.tuning.check_autotune) are the judge."""
+    from fusion.config import parse_config
     from fusion.errors import ConfigError
-    from fusion.pipeline import parse_config
-    from fusion.tuning import DEFAULT_TUNE_PARAMS
-    from fusion.tuning.space import check_key, config_value
+    from fusion.tuning import check_autotune
 
     try:
         cfg = parse_config(body.base or {})
     except ConfigError as exc:
         raise _config_error(exc, "base.") from exc
-    base_doc = cfg.to_dict()
-    params = list(body.params) if body.params else list(DEFAULT_TUNE_PARAMS[cfg.model])
-    unused = {"augmented": ("noise.q_position_m", "noise.q_velocity_m_s",
-                            "noise.q_heading_rad")}.get(cfg.model, ())
     try:
-        if len(set(params)) != len(params):
-            raise ConfigError("params", "names a parameter twice")
-        for k in params:
-            check_key(k, "params")
-            if k in unused:
-                raise ConfigError(f"params.{k}", f"not used by the {cfg.model} model (its "
-                                  "process noise is in augmented.*)")
-            v = config_value(base_doc, k)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
-                raise ConfigError(f"params.{k}", f"must name a positive numeric setting of the "
-                                  f"{cfg.model} configuration, its value is {v!r}")
-        for k, (lo, hi) in (body.bounds or {}).items():
-            if k not in params:
-                raise ConfigError(f"bounds.{k}", "bounds given for a parameter that is not "
-                                  "tuned")
-            if not 0 < lo < hi:
-                raise ConfigError(f"bounds.{k}", f"needs 0 < lo < hi, got [{lo:g}, {hi:g}]")
+        _, x0, _ = check_autotune(cfg, body.params, body.bounds, method=body.method)
     except ConfigError as exc:
         raise _config_error(exc, "") from exc
-    return {"base": base_doc, "params": params,
+    return {"base": cfg.to_dict(), "params": list(x0),
             "bounds": {k: [float(lo), float(hi)] for k, (lo, hi) in (body.bounds or {}).items()}
             or None,
             "method": body.method, "max_evaluations": body.max_evaluations}
@@ -115,7 +94,7 @@ def create_autotune(rec_id: str, body: AutotuneCreate, p: CurrentUser, db: DbDep
 @router.get("/sweeps", response_model=Page[SweepPublic], responses=err(422))
 def list_sweeps(p: Viewer, db: DbDep, limit: Limit = 50, offset: Offset = 0,
                 recording_id: str | None = None,
-                kind: Annotated[str | None, Query(pattern="^(sweep|autotune)$")] = None,
+                kind: Literal[JobKind.sweep, JobKind.autotune] | None = None,
                 ) -> Page[SweepPublic]:
     """Newest first; the items carry the summary, not the result."""
     return store.list_(db, limit, offset, recording_id, kind, store.sweep_clause(p))
@@ -180,7 +159,7 @@ def create_sweep_solutions(sweep_id: str, body: SweepSolutionsCreate, p: Current
 
 
 def _base_config(db: DbDep, sweep_id: str) -> dict[str, Any]:
-    from fusion.pipeline import parse_config
+    from fusion.config import parse_config
 
     with db.session() as s:
         spec = store._get(s, sweep_id).spec

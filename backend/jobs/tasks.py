@@ -129,7 +129,7 @@ def materialise(db: Database, settings: Settings, recording_id: str,
 
 
 def _load_and_preprocess(run_dir: Path, progress: Callable[[str, float], None]) -> Any:
-    from fusion.pipeline import load_recording, preprocess
+    from fusion.formats import load_recording, preprocess
 
     progress("load", 0.0)
     names = {p.name: p.name for p in run_dir.iterdir()}
@@ -140,18 +140,19 @@ def _load_and_preprocess(run_dir: Path, progress: Callable[[str, float], None]) 
 PREPROCESSED_CACHE = "preprocessed.pkl"
 
 
-def _cache_path(settings: Settings, recording_id: str) -> Path:
-    return settings.processed_dir / recording_id / PREPROCESSED_CACHE
+def cache_path(processed_dir: Path, recording_id: str) -> Path:
+    """Where a recording's preprocessed inputs are kept (the upload check writes them there,
+    the processing job keeps them, the solve / sweep jobs read them)."""
+    return processed_dir / recording_id / PREPROCESSED_CACHE
 
 
-def _write_cache(settings: Settings, recording_id: str, pre: Any) -> None:
-    """Keep the preprocessed recording for the solve jobs (written by the service only, under
-    DATA_DIR; tagged with the fusion version so that a new core recomputes it)."""
+def write_preprocessed(path: Path, pre: Any) -> None:
+    """Keep a preprocessed recording (written by the service only, under DATA_DIR; tagged with
+    the fusion version so that a new core recomputes it); atomic."""
     import pickle
 
     from fusion import __version__
 
-    path = _cache_path(settings, recording_id)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp-{uuid.uuid4().hex}")
     with tmp.open("wb") as fh:
@@ -160,12 +161,16 @@ def _write_cache(settings: Settings, recording_id: str, pre: Any) -> None:
     os.replace(tmp, path)
 
 
+def _write_cache(settings: Settings, recording_id: str, pre: Any) -> None:
+    write_preprocessed(cache_path(settings.processed_dir, recording_id), pre)
+
+
 def _read_cache(settings: Settings, recording_id: str) -> Any | None:
     import pickle
 
     from fusion import __version__
 
-    path = _cache_path(settings, recording_id)
+    path = cache_path(settings.processed_dir, recording_id)
     try:
         with path.open("rb") as fh:
             doc = pickle.load(fh)  # noqa: S301 - our own file under DATA_DIR
@@ -177,11 +182,16 @@ def _read_cache(settings: Settings, recording_id: str) -> Any | None:
 
 
 def _process(db: Database, settings: Settings, job: Job, progress: Progress) -> None:
-    run_dir = materialise(db, settings, job.recording_id, job.id)
-    try:
-        pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.9))
-    finally:
-        shutil.rmtree(run_dir, ignore_errors=True)
+    """The recording's series and report. The upload check's preprocessing is the result when
+    it is there (same core version); else the files are preprocessed now (a retry after the
+    cache was removed, an upload with UPLOAD_PREPROCESS_CHECK=0, a newer core)."""
+    pre = _read_cache(settings, job.recording_id)
+    if pre is None:
+        run_dir = materialise(db, settings, job.recording_id, job.id)
+        try:
+            pre = _load_and_preprocess(run_dir, progress.scaled(0.0, 0.9))
+        finally:
+            shutil.rmtree(run_dir, ignore_errors=True)
     progress("write", 0.92)
     series = {name: cols for name, cols in pre.series.items() if cols}
     out = settings.processed_dir / job.recording_id
@@ -225,15 +235,24 @@ def _solve(db: Database, settings: Settings, job: Job, progress: Progress) -> No
 
 def _preprocessed_inputs(db: Database, settings: Settings, job: Job, progress: Progress,
                          share: float = 0.2) -> tuple[Any, Any]:
-    """The cached preprocessed recording (recomputed when absent, reporting progress up to
-    ``share``) and its truth (or None)."""
+    """The cached preprocessed recording (recomputed from the files when absent, reporting
+    progress up to ``share``) and its truth (or None). A cached recording is not laid out
+    again: the truth is read from its blob."""
+    from fusion.io.truth import read_truth_csv
     from fusion.pipeline import load_truth
 
+    pre = _read_cache(settings, job.recording_id)
+    if pre is not None:
+        with db.session() as s:
+            sha = s.scalar(select(RecordingFile.sha256).where(
+                RecordingFile.recording_id == job.recording_id,
+                RecordingFile.name == TRUTH_FILE))
+        truth = (read_truth_csv(blobs.blob_path(settings.blobs_dir, sha), TRUTH_FILE)
+                 if sha else None)
+        return pre, truth
     run_dir = materialise(db, settings, job.recording_id, job.id)
-    try:
-        pre = _read_cache(settings, job.recording_id)
-        if pre is None:  # processed by an older core, or the cache was removed
-            pre = _load_and_preprocess(run_dir, progress.scaled(0.0, share))
+    try:  # processed by an older core, or the cache was removed
+        pre = _load_and_preprocess(run_dir, progress.scaled(0.0, share))
         truth = load_truth(run_dir / TRUTH_FILE) if (run_dir / TRUTH_FILE).exists() else None
     finally:
         shutil.rmtree(run_dir, ignore_errors=True)
@@ -299,8 +318,10 @@ def _sweep(db: Database, settings: Settings, job: Job, progress: Progress) -> No
             result=result, summary=summary))
 
 
-TASKS = {JobKind.process: _process, JobKind.solve: _solve, JobKind.sweep: _sweep,
-         JobKind.autotune: _sweep}
+TASKS: dict[JobKind, Callable[[Database, Settings, Job, Progress], None]] = {
+    JobKind.process: _process, JobKind.solve: _solve, JobKind.sweep: _sweep,
+    JobKind.autotune: _sweep}
+assert set(TASKS) == set(JobKind), "every job kind has a task"
 
 
 def run_claimed(db: Database, settings: Settings, job_id: str, worker_id: str) -> str:

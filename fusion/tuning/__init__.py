@@ -14,6 +14,7 @@ from fusion.tuning.autotune import (
     SweepRow,
     TuneResult,
     autotune,
+    check_autotune,
     sweep,
 )
 from fusion.tuning.evaluate import METRICS, PreparedRecording, innovation_log_likelihood
@@ -21,5 +22,6 @@ from fusion.tuning.space import SweepSpace, parse_sweep
 
 __all__ = [
     "DEFAULT_TUNE_PARAMS", "MAX_RUNS", "METRICS", "PreparedRecording", "SweepResult", "SweepRow",
-    "SweepSpace", "TuneResult", "autotune", "innovation_log_likelihood", "parse_sweep", "sweep",
+    "SweepSpace", "TuneResult", "autotune", "check_autotune", "innovation_log_likelihood",
+    "parse_sweep", "sweep",
 ]

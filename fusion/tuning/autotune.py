@@ -279,6 +279,58 @@ def _with_values(base_doc: dict[str, Any], values: dict[str, float]) -> FilterCo
     return parse_config(d)
 
 
+def check_autotune(
+    base: FilterConfig,
+    params: Sequence[str] | None = None,
+    bounds: dict[str, tuple[float, float]] | None = None,
+    *,
+    method: str = "Nelder-Mead",
+    likelihood: str = "auto",
+) -> tuple[bool, dict[str, float], dict[str, tuple[float, float]]]:
+    """The checks of an autotune request that need no recording (the service runs them before
+    it queues the job): (full likelihood?, start values of the tuned keys, their bounds), or
+    ConfigError naming the key (``params.noise.q_foo``, ``bounds.noise.r_position_m``)."""
+    if method not in ("Nelder-Mead", "L-BFGS-B"):
+        raise ConfigError("method", f"must be 'Nelder-Mead' or 'L-BFGS-B', got {method!r}")
+    if likelihood not in ("auto", "full", "diagonal"):
+        raise ConfigError("likelihood", f"must be auto, full or diagonal, got {likelihood!r}")
+    if likelihood == "full" and base.model != "paper_lkf":
+        raise ConfigError("likelihood", "the full log det S needs model paper_lkf")
+    full = base.model == "paper_lkf" if likelihood == "auto" else likelihood == "full"
+    if params is None:
+        params = DEFAULT_TUNE_PARAMS[base.model]
+    if not params:
+        raise ConfigError("params", "name at least one parameter to tune")
+    if len(set(params)) != len(params):
+        raise ConfigError("params", "names a parameter twice")
+    for k in params:
+        if k in UNUSED_BY_MODEL.get(base.model, ()):
+            raise ConfigError(f"params.{k}", f"not used by the {base.model} model (its process "
+                              "noise is in augmented.*)")
+    base_doc = base.to_dict()
+    x0: dict[str, float] = {}
+    for k in params:
+        check_key(k, "params")
+        v = config_value(base_doc, k)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
+            raise ConfigError(f"params.{k}", f"must name a positive numeric setting of the "
+                              f"{base.model} configuration, its value is {v!r}")
+        x0[k] = float(v)
+    for k in bounds or {}:
+        if k not in params:
+            raise ConfigError(f"bounds.{k}", "bounds given for a parameter that is not tuned")
+    bnd: dict[str, tuple[float, float]] = {}
+    for k in params:
+        lo, hi = (bounds or {}).get(k, (x0[k] / 1e5, x0[k] * 1e3))
+        if k in (bounds or {}) and not 0 < float(lo) < float(hi):
+            raise ConfigError(f"bounds.{k}", f"needs 0 < lo < hi, got [{lo:g}, {hi:g}]")
+        lo, hi = max(float(lo), 1e-9), min(float(hi), 1e4)
+        if not 0 < lo < hi:
+            raise ConfigError(f"bounds.{k}", f"needs 0 < lo < hi, got [{lo:g}, {hi:g}]")
+        bnd[k] = (lo, hi)
+    return full, x0, bnd
+
+
 def autotune(
     pre: Preprocessed | PreparedRecording,
     base: FilterConfig,
@@ -303,40 +355,9 @@ def autotune(
 
     t_start = time.perf_counter()
     progress = progress or (lambda phase, fraction: None)
-    if method not in ("Nelder-Mead", "L-BFGS-B"):
-        raise ConfigError("method", f"must be 'Nelder-Mead' or 'L-BFGS-B', got {method!r}")
-    if likelihood not in ("auto", "full", "diagonal"):
-        raise ConfigError("likelihood", f"must be auto, full or diagonal, got {likelihood!r}")
-    if likelihood == "full" and base.model != "paper_lkf":
-        raise ConfigError("likelihood", "the full log det S needs model paper_lkf")
-    full = base.model == "paper_lkf" if likelihood == "auto" else likelihood == "full"
-    if params is None:
-        params = DEFAULT_TUNE_PARAMS[base.model]
-    if not params:
-        raise ConfigError("params", "name at least one parameter to tune")
-    for k in params:
-        if k in UNUSED_BY_MODEL.get(base.model, ()):
-            raise ConfigError(f"params.{k}", f"not used by the {base.model} model (its process "
-                              "noise is in augmented.*)")
+    full, x0, bnd = check_autotune(base, params, bounds, method=method, likelihood=likelihood)
+    params = tuple(x0)
     base_doc = base.to_dict()
-    x0: dict[str, float] = {}
-    for k in params:
-        check_key(k, "params")
-        v = config_value(base_doc, k)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not v > 0:
-            raise ConfigError(f"params.{k}", f"must name a positive numeric setting of the "
-                              f"{base.model} configuration, its value is {v!r}")
-        x0[k] = float(v)
-    bnd: dict[str, tuple[float, float]] = {}
-    for k in params:
-        lo, hi = (bounds or {}).get(k, (x0[k] / 1e5, x0[k] * 1e3))
-        lo, hi = max(float(lo), 1e-9), min(float(hi), 1e4)
-        if not 0 < lo < hi:
-            raise ConfigError(f"bounds.{k}", f"needs 0 < lo < hi, got [{lo:g}, {hi:g}]")
-        bnd[k] = (lo, hi)
-    for k in bounds or {}:
-        if k not in params:
-            raise ConfigError(f"bounds.{k}", "bounds given for a parameter that is not tuned")
     prep = pre if isinstance(pre, PreparedRecording) else PreparedRecording(pre, truth)
     keys = tuple(params)
     lb = np.log10([bnd[k][0] for k in keys])

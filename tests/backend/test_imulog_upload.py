@@ -24,8 +24,8 @@ def test_real_drive_bundle_uploads_processes_and_solves(
     assert r.status_code == 201, r.text
     rec = r.json()
     roles = {f["name"]: f["role"] for f in rec["files"]}
-    assert roles == {"imulog.json": "imulog_json", "imu_1934.csv": "imu",
-                     "gnss_1934_sf.pos": "gps", "imu_1934.csv.tag": "tag"}
+    assert roles == {"imulog.json": "metadata", "imu_1934.csv": "imu_file",
+                     "gnss_1934_sf.pos": "pos_file", "imu_1934.csv.tag": "tag_file"}
     assert execute(db, settings, rec["job"]["id"]) == "succeeded"
     rec = client.get(f"/api/v1/recordings/{rec['id']}").json()
     assert rec["status"] == "ready", rec["error"]

@@ -34,8 +34,11 @@ def test_upload_sample_and_reupload(client: TestClient, settings: Settings, db: 
     assert rec["status"] == "pending" and rec["job"]["kind"] == "process"
     assert rec["job"]["status"] == "queued"
     by_name = {f["name"]: f for f in rec["files"]}
-    assert by_name["run.json"]["role"] == "run_json" and by_name["daq.txt"]["role"] == "daq"
-    assert by_name["rover2_pr.pos"]["role"] == "gps" and by_name["truth.csv"]["role"] == "other"
+    # roles are the registry's (GET /formats): the metadata file and the keys naming the files
+    assert by_name["run.json"]["role"] == "metadata"
+    assert by_name["daq.txt"]["role"] == "daq_file"
+    assert by_name["rover2_pr.pos"]["role"] == "gps_files.pseudorange.antenna_2"
+    assert by_name["truth.csv"]["role"] == "other"
     for p in sample_dir.iterdir():
         sha = hashlib.sha256(p.read_bytes()).hexdigest()
         assert by_name[p.name]["sha256"] == sha
