@@ -26,6 +26,9 @@ class Settings(BaseSettings):
     MAX_NAME_CHARS: int = Field(default=200, ge=1)
     MAX_TAGS: int = Field(default=32, ge=0)
     MAX_TAG_CHARS: int = Field(default=64, ge=1)
+    # JSON request bodies and uploaded JSON documents (run.json ...): size and nesting depth
+    MAX_JSON_KB: int = Field(default=4096, ge=1)
+    MAX_JSON_DEPTH: int = Field(default=64, ge=4)
     # run fusion.pipeline.preprocess at upload (about 1 s for a 12-minute run) so that a
     # recording without PPS, marker, rest phase or GPS overlap is refused with a 422 at once
     UPLOAD_PREPROCESS_CHECK: bool = True

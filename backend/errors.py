@@ -24,6 +24,7 @@ DB_RETRY_AFTER_S = 5
 # connection reset; a larger one is not read and the connection is closed after the answer
 DRAIN_SLACK_BYTES = 1 << 20
 BODY_DONE = "fieldrun.body_done"
+BODY_PARSE_ERROR = "There was an error parsing the body"
 
 
 class AppError(Exception):
@@ -184,6 +185,12 @@ def register(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400 and str(exc.detail) == BODY_PARSE_ERROR:
+            # FastAPI's body that cannot be read (not UTF-8, a broken form): a 422 naming the
+            # body, as documented on every operation that takes one
+            why = "could not be parsed" + (f" ({exc.__cause__})" if exc.__cause__ else "")
+            return envelope(422, body("validation_error", f"body: {why}",
+                                      [{"field": "body", "message": why}]))
         return JSONResponse(status_code=exc.status_code,
                             content={"error": body(_http_code(exc.status_code), str(exc.detail))},
                             headers=getattr(exc, "headers", None))

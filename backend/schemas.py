@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Generic, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from backend.models import JobKind
 
@@ -117,11 +117,42 @@ class RecordingUpdate(BaseModel):
     tags: list[str] | None = None
 
 
+# bounds of a filter configuration checked at the API (docs/reliability.md "Limits"); the
+# numerical core checks types, signs and the rest
+MAX_OUTAGE_INTERVALS = 1000
+MIN_UPDATE_INTERVAL_S = 0.01
+
+
+def check_config_bounds(config: dict[str, Any] | None) -> dict[str, Any] | None:
+    """Refuse configurations whose size or schedule no run can use (ValueError naming the
+    key): more than MAX_OUTAGE_INTERVALS outages, updates more often than every
+    MIN_UPDATE_INTERVAL_S."""
+    if not config:
+        return config
+    outages = config.get("outages_gps_sow")
+    if isinstance(outages, list) and len(outages) > MAX_OUTAGE_INTERVALS:
+        raise ValueError(f"outages_gps_sow: {len(outages)} intervals, at most "
+                         f"{MAX_OUTAGE_INTERVALS} allowed")
+    update = config.get("update")
+    if isinstance(update, dict):
+        for key in ("every_s", "random_sigma_s"):
+            v = update.get(key)
+            if isinstance(v, int | float) and not isinstance(v, bool) \
+                    and 0 < v < MIN_UPDATE_INTERVAL_S:
+                raise ValueError(f"update.{key}: {v:g} s, at least {MIN_UPDATE_INTERVAL_S:g} s")
+    return config
+
+
 class SolutionCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str | None = Field(default=None, max_length=200)
     config: dict[str, Any] | None = None
+
+    @field_validator("config")
+    @classmethod
+    def _bounded(cls, v: dict[str, Any] | None) -> dict[str, Any] | None:
+        return check_config_bounds(v)
 
 
 class SolutionBatchCreate(BaseModel):

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import case, func, select, update
 from sqlalchemy.orm import Session
 
 from backend.config import Settings
@@ -15,6 +16,19 @@ from backend.models import Job, JobKind, JobStatus, Recording, RecordingStatus, 
 from backend.schemas import Page, SolutionPublic
 from backend.store.convert import solution_public
 from backend.store.shares import forget_shares
+
+METRIC_KEY = re.compile(r"\w+")  # as the documented sort pattern
+
+
+def _metric_number(db: Database, key: str) -> Any:
+    """metrics[key] as a number for sorting; NULL (sorted last) where it is not a number (an
+    object such as metrics.reference, a string, missing), on SQLite and PostgreSQL alike."""
+    value = Solution.metrics[key]
+    if db.engine.dialect.name == "postgresql":
+        is_number = func.json_typeof(value) == "number"
+    else:
+        is_number = func.json_type(Solution.metrics, f'$."{key}"').in_(("real", "integer"))
+    return case((is_number, value.as_float()), else_=None)
 
 
 def _get(s: Session, sol_id: str) -> Solution:
@@ -66,8 +80,8 @@ def list_(db: Database, limit: int, offset: int, sort: str, recording_id: str | 
         col: Any = Solution.created_at
     elif key == "name":
         col = Solution.name
-    elif key.startswith("metrics.") and len(key) > 8:
-        col = Solution.metrics[key[8:]].as_float()
+    elif key.startswith("metrics.") and METRIC_KEY.fullmatch(key[8:]):
+        col = _metric_number(db, key[8:])
     else:
         raise AppError(422, "validation_error",
                        f"sort: unknown value {sort!r} (allowed: created_at, name, "

@@ -34,10 +34,17 @@ from fusion.io import (
     read_pos,
     read_run,
 )
-from fusion.io.daq import DAQ_ENCODINGS, STANDARD_CHANNELS
+from fusion.io.daq import (
+    DAQ_ENCODINGS,
+    DAQ_RANGE_V,
+    STANDARD_CHANNELS,
+    check_daq_range,
+    check_range,
+)
 from fusion.io.run import FORMAT, check_relative_name
 from fusion.results import Preprocessed, noop_progress, track_series
 from fusion.sensors.calibration import calibrate_imu
+from fusion.sensors.calibration import temperature_degC as sensor_temperature_degC
 from fusion.timing.timebase import t_gps_s_to_week_sow
 from fusion.timing.timesync import synchronise
 
@@ -48,6 +55,47 @@ METADATA_FILE = "run.json"
 IMU_CHANNELS = ("acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z", "temperature")
 
 
+
+
+# an electronic temperature sensor's usual range (military / automotive grade parts); a
+# narrower one is declared in calibration.json "ranges.temperature_degC"
+TEMPERATURE_RANGE_DEGC: tuple[float, float] = (-55.0, 125.0)
+# calibrated values may exceed a declared full scale by this fraction (scale-factor and
+# turn-on bias errors of the calibration) before they are refused
+SENSOR_RANGE_MARGIN = 0.05
+
+
+def check_temperature_range(daq: DaqRecord, cal: Calibration) -> None:
+    """The temperature channel, through its calibration, within what the sensor can read."""
+    if "temperature" not in daq.channels:
+        return
+    lo, hi = cal.ranges.get("temperature_degC", TEMPERATURE_RANGE_DEGC)
+    key = ("calibration.json ranges.temperature_degC" if "temperature_degC" in cal.ranges
+           else "the default range of a temperature sensor; declare another in "
+           "calibration.json ranges.temperature_degC")
+    check_range(daq, daq.source, sensor_temperature_degC(daq.channel("temperature"), cal), lo, hi,
+                channel="temperature", unit="degC", what="what the sensor can read", key=key)
+
+
+def check_sensor_ranges(daq: DaqRecord, cal: Calibration, f_g: FloatArray,
+                        omega_deg_s: FloatArray) -> None:
+    """Calibrated accelerometer (g) and gyro (deg/s) samples within the sensors' full scales
+    declared in calibration.json ``ranges`` (+ ``SENSOR_RANGE_MARGIN``); not checked when
+    not declared (the DAQ range still is)."""
+    for key, values, prefix, unit in (("accelerometer_g", f_g, "acc", "g"),
+                                      ("gyroscope_deg_s", omega_deg_s, "gyro", "deg/s")):
+        if key not in cal.ranges:
+            continue
+        fs = float(cal.ranges[key]) * (1.0 + SENSOR_RANGE_MARGIN)
+        for j, ax in enumerate("xyz"):
+            ch = f"{prefix}_{ax}"
+            if ch not in daq.channels:
+                continue
+            v = np.nan_to_num(values[:, j], nan=0.0)
+            check_range(daq, daq.source, v, -fs, fs, channel=ch, unit=unit,
+                        what="what the sensor can output",
+                        key=f"calibration.json ranges.{key} {cal.ranges[key]:g} "
+                        f"+ {SENSOR_RANGE_MARGIN:.0%}")
 
 
 @dataclass(frozen=True)
@@ -82,8 +130,10 @@ def load_run(run_dir: Path | str, display_names: dict[str, str] | None = None) -
     run = read_run(run_path, display_name=names.get("run.json", "run.json"))
     p, shown = _named(run_dir, run.daq_file, names, "daq_file")
     daq = read_daq(p, encoding=run.daq_encoding, channels=run.daq_channels, display_name=shown)
+    check_daq_range(daq, run.daq_range_v, shown)
     p, shown = _named(run_dir, run.calibration_file, names, "calibration_file")
     cal = read_calibration(p, display_name=shown)
+    check_temperature_range(daq, cal)
     gps: dict[str, dict[str, PosSolution]] = {}
     for kind, ants in run.gps_files.items():
         gps[kind] = {}
@@ -112,6 +162,8 @@ def preprocess_run(rec: Recording, progress: Progress | None = None) -> Preproce
                             run.base_llh[0])
     except ProcessingError as exc:
         raise ProcessingError(exc.message, file=daq_name) from exc
+    check_sensor_ranges(rec.daq, rec.calibration, imu.f_b_m_s2 / rec.calibration.g_m_s2,
+                        imu.omega_b_deg_s)
     progress("gps", 0.6)
     tracks: dict[str, GpsTrack] = {}
     for kind, ants in rec.gps.items():
@@ -189,6 +241,9 @@ RUN_FIELDS: tuple[MetadataField, ...] = (
                   "azimuth of the antenna 1 -> 2 baseline in the body frame", 0.0, unit="deg"),
     MetadataField("imu_at_baseline_centre", "boolean",
                   "the IMU sits at the centre of the antenna baseline", True),
+    MetadataField("daq_range_v", "vector2", "the DAQ's input range [low, high]: a sample "
+                  "outside is refused naming its line and channel", list(DAQ_RANGE_V),
+                  minimum=-1000.0, maximum=1000.0, unit="V"),
 )
 
 ENTRY = register(FormatEntry(

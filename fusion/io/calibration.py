@@ -9,7 +9,7 @@ Gyroscope: ``u = k0 + k1 w + k41 T + k42 T^2`` (w in deg/s). Temperature:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from fusion.io._common import PathLike
@@ -57,6 +57,9 @@ class Calibration:
     gyroscope: dict[str, GyroCoeffs]
     temperature: TempCoeffs
     source: str = ""
+    # what the sensors can output (optional "ranges"): accelerometer_g and gyroscope_deg_s
+    # full scales (+-), temperature_degC [low, high]; absent keys are not checked
+    ranges: dict[str, Any] = field(default_factory=dict)
 
 
 _ACCEL_SCALARS = (
@@ -119,7 +122,23 @@ def parse_calibration(doc: dict[str, Any], source: str) -> Calibration:
         scale_degC_per_V=temp_doc.number("scale_degC_per_V", required=True, nonzero=True),
         offset_V=temp_doc.number("offset_V", 0.0),
     )
+    ranges: dict[str, Any] = {}
+    rng = top.child("ranges", required=False)
+    if rng is not None:
+        rng.refuse_unknown(("accelerometer_g", "gyroscope_deg_s", "temperature_degC"))
+        for key in ("accelerometer_g", "gyroscope_deg_s"):
+            if rng.has(key):
+                v = rng.number(key, required=True)
+                if v <= 0.0:
+                    raise rng.fail(key, f"{v:g}: a full scale must be > 0")
+                ranges[key] = v
+        if rng.has("temperature_degC"):
+            lo, hi = rng.numbers("temperature_degC", 2, (0.0, 0.0))
+            if not lo < hi:
+                raise rng.fail("temperature_degC", f"[{lo:g}, {hi:g}]: low must be below high")
+            ranges["temperature_degC"] = (lo, hi)
     return Calibration(
+        ranges=ranges,
         g_m_s2=g_m_s2,
         accelerometer=accelerometer,
         gyroscope=gyroscope,

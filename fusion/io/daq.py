@@ -7,14 +7,23 @@ lines are ignored. Binary: little-endian float32/float64, channels interleaved, 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
 from fusion.errors import InputFormatError
-from fusion.io._common import PathLike, decode_text, display, parse_table, read_bytes
+from fusion.io._common import (
+    PathLike,
+    blank_comments,
+    decode_text,
+    display,
+    parse_table,
+    read_bytes,
+)
 
 STANDARD_CHANNELS: tuple[str, ...] = (
     "acc_x",
@@ -37,12 +46,33 @@ REQUIRED_CHANNELS: tuple[str, ...] = (
 DAQ_ENCODINGS: tuple[str, ...] = ("text", "float32", "float64")
 
 
+DAQ_RANGE_V: tuple[float, float] = (-10.0, 10.0)  # the paper's DAQ: 16 bit over +-10 V
+
+
 @dataclass(frozen=True)
 class DaqRecord:
-    """Scans in volts: ``volts[i, k]`` is scan i of channel ``channels[k]``."""
+    """Scans in volts: ``volts[i, k]`` is scan i of channel ``channels[k]``.
+
+    ``where(i)`` / ``scan_name(i)`` locate scan i for an error: its 1-based line in a text
+    file (found again in ``path`` only when asked: errors are rare, reads are not), or its
+    0-based index and byte offset in a binary file.
+    """
 
     volts: npt.NDArray[np.float64]
     channels: tuple[str, ...]
+    encoding: str = "text"
+    source: str = ""
+    path: str | None = None
+
+    def _line(self, scan: int) -> int | None:
+        if self.encoding != "text" or self.path is None:
+            return None
+        try:
+            text = decode_text(Path(self.path).read_bytes(), self.source)
+        except (OSError, InputFormatError):  # pragma: no cover - read a moment ago
+            return None
+        lines = _scan_lines(text, self.n_scans, self.source)
+        return int(lines[scan])
 
     @property
     def n_scans(self) -> int:
@@ -54,6 +84,53 @@ class DaqRecord:
         except ValueError:
             raise KeyError(f"no DAQ channel {name!r}; channels are {self.channels}") from None
         return self.volts[:, k]
+
+    def where(self, scan: int) -> dict[str, int | None]:
+        """``InputFormatError`` location of a scan: {"line": n} (text) or {"epoch": i}."""
+        line = self._line(scan)
+        if line is not None:
+            return {"line": line, "epoch": None}
+        return {"line": None, "epoch": int(scan)}
+
+    def scan_name(self, scan: int) -> str:
+        """'line 2001' (text) or 'scan 2000 (0-based, byte offset 64000)' (binary)."""
+        line = self._line(scan)
+        if line is not None:
+            return f"line {line}"
+        item = 4 if self.encoding == "float32" else 8
+        return (f"scan {scan} (0-based, byte offset {scan * item * len(self.channels)})")
+
+
+def check_range(
+    daq: DaqRecord, name: str, values: npt.NDArray[np.float64], lo: float, hi: float, *,
+    channel: str, unit: str, what: str, key: str,
+) -> None:
+    """Refuse the first sample of ``values`` (one per scan) outside [lo, hi], naming the
+    file, its line (or scan), the channel, the limit and where the limit is declared
+    (``key``), with the count and the span of the samples outside."""
+    bad = (values < lo) | (values > hi)
+    if not np.any(bad):
+        return
+    idx = np.flatnonzero(bad)
+    i = int(idx[0])
+    more = (f"; {idx.size} samples outside, the last at {daq.scan_name(int(idx[-1]))}"
+            if idx.size > 1 else "")
+    raise InputFormatError(
+        f"{channel} = {values[i]:g} {unit} is outside {what} [{lo:g}, {hi:g}] {unit} "
+        f"({key}){more}",
+        file=name, field=channel, **daq.where(i),
+    )
+
+
+def check_daq_range(daq: DaqRecord, range_v: tuple[float, float], name: str,
+                    key: str = "run.json daq_range_v") -> None:
+    """Every channel within the DAQ's input range: a value outside cannot have been converted
+    (a DAQ clips at its range), so the file is not what the DAQ wrote (or the range is
+    declared wrong): refused naming the line (or scan) and the channel."""
+    lo, hi = range_v
+    for k, ch in enumerate(daq.channels):
+        check_range(daq, name, daq.volts[:, k], lo, hi, channel=ch, unit="V",
+                    what="the DAQ's range", key=key)
 
 
 def check_channels(channels: Sequence[str], name: str) -> tuple[str, ...]:
@@ -141,4 +218,15 @@ def read_daq(
     else:
         volts = _read_binary(raw, encoding, chans, name)
     volts.setflags(write=False)
-    return DaqRecord(volts=volts, channels=chans)
+    return DaqRecord(volts=volts, channels=chans, encoding=encoding, source=name,
+                     path=os.fspath(path))
+
+
+def _scan_lines(text: str, n_scans: int, name: str) -> npt.NDArray[np.int64]:
+    """1-based line of each scan: the lines with data once comments are blanked."""
+    body = blank_comments(text) if ("#" in text or "%" in text) else text
+    lines = np.array([i + 1 for i, s in enumerate(body.split("\n")) if s.strip()],
+                     dtype=np.int64)
+    if lines.size != n_scans:  # pragma: no cover - parse_table reads exactly these lines
+        raise InputFormatError(f"{n_scans} scans but {lines.size} data lines", file=name)
+    return lines

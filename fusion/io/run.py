@@ -18,7 +18,7 @@ from typing import Any
 from fusion.errors import InputFormatError
 from fusion.io._common import PathLike
 from fusion.io._json import Doc, load_json_object
-from fusion.io.daq import DAQ_ENCODINGS, STANDARD_CHANNELS, check_channels
+from fusion.io.daq import DAQ_ENCODINGS, DAQ_RANGE_V, STANDARD_CHANNELS, check_channels
 from fusion.timing.timebase import GPS_EPOCH
 
 FORMAT = "field-run/1"
@@ -37,6 +37,7 @@ _KEYS = (
     "antenna_baseline_m",
     "antenna_1_to_2_azimuth_in_body_deg",
     "imu_at_baseline_centre",
+    "daq_range_v",
 )
 _FREE_KEYS = ("note", "comment", "description")
 _MARKER_RE = re.compile(r"\d{4}-\d{2}-\d{2}T\d{2}:\d{2}:\d{2}(Z|\+00:00)")
@@ -78,6 +79,7 @@ class RunMeta:
     root: Path
     source: str = "run.json"
     extra: dict[str, Any] = field(default_factory=dict)
+    daq_range_v: tuple[float, float] = DAQ_RANGE_V  # the DAQ's input range [lo, hi] V
 
     @property
     def two_antennas(self) -> bool:
@@ -111,6 +113,7 @@ class RunMeta:
             "antenna_baseline_m": self.antenna_baseline_m,
             "antenna_1_to_2_azimuth_in_body_deg": self.antenna_1_to_2_azimuth_in_body_deg,
             "imu_at_baseline_centre": self.imu_at_baseline_centre,
+            "daq_range_v": list(self.daq_range_v),
             "root": str(self.root),
             **self.extra,
         }
@@ -147,6 +150,18 @@ def _base_llh(d: Doc) -> tuple[float, float, float]:
         if not lo <= v <= hi:
             raise d.fail(f"base_llh[{i}]", f"{what} {v} outside [{lo}, {hi}]")
     return lat, lon, h
+
+
+def _daq_range(d: Doc) -> tuple[float, float]:
+    value = d.obj.get("daq_range_v", list(DAQ_RANGE_V))
+    if not isinstance(value, list) or len(value) != 2:
+        raise d.fail("daq_range_v", f"expected [low_V, high_V], found {value!r}")
+    lo, hi = (d.check_number(f"daq_range_v[{i}]", v) for i, v in enumerate(value))
+    if not lo < hi:
+        raise d.fail("daq_range_v", f"low {lo:g} V must be below high {hi:g} V")
+    if max(abs(lo), abs(hi)) > 1000.0:
+        raise d.fail("daq_range_v", f"[{lo:g}, {hi:g}] V: not a DAQ input range (|V| <= 1000)")
+    return lo, hi
 
 
 def _gps_files(d: Doc) -> dict[str, dict[str, str]]:
@@ -215,6 +230,7 @@ def parse_run(doc: dict[str, Any], source: str, root: Path) -> RunMeta:
         root=Path(root),
         source=source,
         extra=extra,
+        daq_range_v=_daq_range(d),
     )
 
 

@@ -208,3 +208,150 @@ def test_unknown_encoding_and_missing_file(tmp_path: Path, raises_at) -> None:
         file="n",
         match="not found",
     )
+
+
+# --------------------------------------------------------------------------- physical ranges
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A short simulated run folder (text DAQ), written once."""
+    from fusion.simulate import SimParams, simulate_run
+
+    out = tmp_path_factory.mktemp("range") / "run"
+    simulate_run(out, SimParams(seed=4, duration_s=200.0, rest0_s=120.0, rest1_s=10.0,
+                                sample_rate_hz=25.0, daq_lead_s=30.0, gps_lag_s=5.0,
+                                float_s=10.0, marker_after_s=20.0, stops=0))
+    return out
+
+
+def _copy_run(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+def _set_value(path: Path, line: int, channel_index: int, value: str) -> None:
+    lines = path.read_text().split("\n")
+    tokens = lines[line - 1].split()
+    tokens[channel_index] = value
+    lines[line - 1] = " ".join(tokens)
+    path.write_text("\n".join(lines))
+
+
+def test_57_volts_on_acc_x_is_refused_naming_line_and_channel(
+        small_run: Path, tmp_path: Path, raises_at) -> None:
+    from fusion.formats import load_recording
+
+    run = _copy_run(small_run, tmp_path / "run")
+    _set_value(run / "daq.txt", 2001, 0, "57.0")
+    err = raises_at(lambda: load_recording(run), file="daq.txt", line=2001, field="acc_x",
+                    match="outside the DAQ's range [-10, 10] V")
+    assert "57" in err.message and "daq_range_v" in err.message
+
+
+def test_declared_daq_range_and_binary_scans(small_run: Path, tmp_path: Path,
+                                             raises_at) -> None:
+    import json
+
+    from fusion.formats import load_recording
+    from fusion.io import read_daq
+
+    run = _copy_run(small_run, tmp_path / "run")
+    doc = json.loads((run / "run.json").read_text())
+    # a DAQ of +-5 V: the PPS at about 5 V plus noise reaches above it
+    doc["daq_range_v"] = [-5.0, 5.0]
+    (run / "run.json").write_text(json.dumps(doc))
+    err = raises_at(lambda: load_recording(run), file="daq.txt",
+                    line=_first_line_above(run / "daq.txt", 7, 5.0), field="time_reference")
+    assert "samples outside" in err.message  # the count and the last line
+    doc["daq_range_v"] = [-10.0, 10.0]
+    (run / "run.json").write_text(json.dumps(doc))
+    assert load_recording(run).run.daq_range_v == (-10.0, 10.0)
+    # binary: the scan's 0-based index and byte offset
+    volts = read_daq(run / "daq.txt", encoding="text").volts.copy()
+    volts[1234, 5] = -11.0
+    (run / "daq.bin").write_bytes(volts.astype("<f4").tobytes())
+    doc.update(daq_file="daq.bin", daq_encoding="float32")
+    (run / "run.json").write_text(json.dumps(doc))
+    err = raises_at(lambda: load_recording(run), file="daq.bin", epoch=1234, field="gyro_z")
+    for bad, key in (([5.0, -5.0], "daq_range_v"), ([0, "x"], "daq_range_v[1]"),
+                     ([-10.0], "daq_range_v")):
+        doc["daq_range_v"] = bad
+        (run / "run.json").write_text(json.dumps(doc))
+        raises_at(lambda: load_recording(run), file="run.json", field=key)
+
+
+def _first_line_above(path: Path, column: int, limit_v: float) -> int:
+    for i, s in enumerate(path.read_text().split("\n")):
+        tok = s.split()
+        if tok and not s.startswith("#") and abs(float(tok[column])) > limit_v:
+            return i + 1
+    raise AssertionError("no sample above the limit")
+
+
+def test_temperature_and_sensor_ranges(small_run: Path, tmp_path: Path, raises_at) -> None:
+    import json
+
+    from fusion.formats import load_recording, preprocess
+
+    run = _copy_run(small_run, tmp_path / "run")
+    # 5 V on the temperature channel is within the DAQ's range but 500 degC
+    _set_value(run / "daq.txt", 301, 6, "5.0")
+    err = raises_at(lambda: load_recording(run), file="daq.txt", line=301, field="temperature",
+                    match="what the sensor can read [-55, 125] degC")
+    assert "500" in err.message
+    # a declared temperature range is the one checked
+    _set_value(run / "daq.txt", 301, 6, "0.3")  # 30 degC
+    cal = json.loads((run / "calibration.json").read_text())
+    cal["ranges"] = {"temperature_degC": [-10.0, 25.0]}
+    (run / "calibration.json").write_text(json.dumps(cal))
+    raises_at(lambda: load_recording(run), file="daq.txt", line=301, field="temperature",
+              match="ranges.temperature_degC")
+    # the accelerometers' full scale: 1 g on z is beyond a declared 0.5 g
+    cal["ranges"] = {"accelerometer_g": 0.5, "gyroscope_deg_s": 300.0}
+    (run / "calibration.json").write_text(json.dumps(cal))
+    rec = load_recording(run)
+    raises_at(lambda: preprocess(rec), file="daq.txt", line=2, field="acc_z",
+              match="what the sensor can output")
+    cal["ranges"] = {"accelerometer_g": 2.0, "gyroscope_deg_s": 300.0}
+    (run / "calibration.json").write_text(json.dumps(cal))
+    pre = preprocess(load_recording(run))
+    assert pre.t_gps_s.size > 0
+    cal["ranges"] = {"accelerometer_g": -2.0}
+    (run / "calibration.json").write_text(json.dumps(cal))
+    raises_at(lambda: load_recording(run), file="calibration.json",
+              field="ranges.accelerometer_g")
+
+
+def test_imu_log_in_physical_units_beyond_its_full_scale(tmp_path: Path, raises_at) -> None:
+    from fusion.errors import ConfigError
+    from fusion.formats.imu_log import ImuLogSpec
+    from fusion.io import read_imu_csv
+    from fusion.io.imu_csv import check_imu_range
+
+    cols = {"ax": 0, "ay": 1, "az": 2, "gx": 3, "gy": 4, "gz": 5, "tick_ms": 6}
+    rows = [f"0.01,-0.02,1.0,0.5,-0.3,0.1,{10 * k}" for k in range(400)]
+    rows[150] = "0.01,-0.02,1.0,0.5,-2500.0,0.1,1500"  # a gyro beyond 2000 deg/s
+    rows[300] = "17.5,-0.02,1.0,0.5,-0.3,0.1,3000"  # 17.5 g
+    p = tmp_path / "imu.csv"
+    p.write_text("\n".join(rows) + "\n")
+    log = read_imu_csv(p, columns=cols, display_name="imu.csv")
+    raises_at(lambda: check_imu_range(log), file="imu.csv", line=301, field="ax",
+              match="17.5 g is beyond what the IMU can output (+-16 g")
+    raises_at(lambda: check_imu_range(log, accelerometer_g=20.0), file="imu.csv", line=151,
+              field="gy", match="-2500 deg/s")
+    check_imu_range(log, accelerometer_g=20.0, gyroscope_deg_s=4000.0)
+    # a 2 g / 250 deg/s IMU declared: 1 g at rest is fine, 2.5 g is not
+    raises_at(lambda: check_imu_range(log, accelerometer_g=2.0, gyroscope_deg_s=4000.0),
+              file="imu.csv", line=301, field="ax")
+    spec = ImuLogSpec.from_dict({"columns": cols, "sensor_range": {"accelerometer_g": 2.0}})
+    assert spec.sensor_range == (2.0, 2000.0)
+    assert ImuLogSpec.from_dict(spec.to_dict()) == spec
+    for bad, key in (({"acc": 2}, "sensor_range.acc"),
+                     ({"gyroscope_deg_s": -1}, "sensor_range.gyroscope_deg_s"),
+                     (5, "sensor_range")):
+        with pytest.raises(ConfigError) as info:
+            ImuLogSpec.from_dict({"columns": cols, "sensor_range": bad})
+        assert info.value.key == key

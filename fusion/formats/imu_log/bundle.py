@@ -34,6 +34,7 @@ from fusion.formats.imu_log.preprocess import load_imu_log_spec
 from fusion.formats.imu_log.spec import ImuLogSpec
 from fusion.io import ImuLog, PosSolution, TimeTag, read_imu_csv, read_pos, read_timetag
 from fusion.io._json import load_json_object
+from fusion.io.imu_csv import check_imu_range
 from fusion.io.run import check_relative_name
 from fusion.results import Preprocessed
 
@@ -120,6 +121,8 @@ def read_imulog_bundle(folder: Path | str,
     imu = read_imu_csv(imu_path, columns=spec.columns, acc_unit=spec.acc_unit,
                        gyro_unit=spec.gyro_unit, delimiter=spec.delimiter,
                        has_header=spec.has_header, display_name=names.get(imu_file, imu_file))
+    check_imu_range(imu, accelerometer_g=spec.sensor_range[0],
+                    gyroscope_deg_s=spec.sensor_range[1], key=f"{shown_json} sensor_range")
     pos = read_pos(folder / pos_file, display_name=names.get(pos_file, pos_file))
     tag = None if tag_file is None else read_timetag(
         folder / tag_file, display_name=names.get(tag_file, tag_file))

@@ -13,7 +13,7 @@ import numpy.typing as npt
 
 from fusion.errors import ConfigError
 from fusion.formats.registry import MetadataField
-from fusion.io.imu_csv import COLUMN_KEYS
+from fusion.io.imu_csv import COLUMN_KEYS, IMU_RANGE_ACC_G, IMU_RANGE_GYRO_DEG_S
 from fusion.sensors.slopes import (
     PITCH_COMPENSATIONS,
 )
@@ -29,6 +29,7 @@ _SPEC_KEYS = {
     "time_source", "time_offset_s", "logger_delay_s", "residual_offset", "offset_course_from",
     "tag_line_ends", "base_llh", "lever_arm_imu_m", "lever_arm_antenna_m", "gps_velocity",
     "pitch_compensation", "grade_every_s", "attitude_tau_s", "grade_causal",
+    "sensor_range",
 }
 
 
@@ -72,6 +73,8 @@ class ImuLogSpec:
     grade_every_s: float = 4.0
     attitude_tau_s: float = 10.0
     grade_causal: bool = False
+    # the IMU's full scales (accelerometer_g, gyroscope_deg_s): a sample beyond is refused
+    sensor_range: tuple[float, float] = (IMU_RANGE_ACC_G, IMU_RANGE_GYRO_DEG_S)
 
     @staticmethod
     def _num(key: str, v: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
@@ -187,13 +190,32 @@ class ImuLogSpec:
             kw["grade_causal"] = doc["grade_causal"]
         if "attitude_tau_s" in doc:
             kw["attitude_tau_s"] = cls._num("attitude_tau_s", doc["attitude_tau_s"], 0.5, 600.0)
+        if doc.get("sensor_range") is not None:
+            kw["sensor_range"] = cls._sensor_range(doc["sensor_range"])
         return cls(**kw)
+
+    @classmethod
+    def _sensor_range(cls, v: Any) -> tuple[float, float]:
+        if not isinstance(v, Mapping):
+            raise ConfigError("sensor_range", "must be an object {accelerometer_g, "
+                              f"gyroscope_deg_s}}, got {v!r}")
+        unknown = sorted(set(v) - {"accelerometer_g", "gyroscope_deg_s"})
+        if unknown:
+            raise ConfigError(f"sensor_range.{unknown[0]}",
+                              "unknown key; allowed: accelerometer_g, gyroscope_deg_s")
+        acc = cls._num("sensor_range.accelerometer_g", v.get("accelerometer_g",
+                                                             IMU_RANGE_ACC_G), 0.01, 1000.0)
+        gyro = cls._num("sensor_range.gyroscope_deg_s", v.get("gyroscope_deg_s",
+                                                              IMU_RANGE_GYRO_DEG_S), 0.01, 1e5)
+        return (acc, gyro)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["mounting_rpy_deg"] = [list(r) for r in self.mounting_rpy_deg]
         for k in ("base_llh", "lever_arm_imu_m", "lever_arm_antenna_m"):
             d[k] = list(d[k]) if d[k] is not None else None
+        d["sensor_range"] = {"accelerometer_g": self.sensor_range[0],
+                             "gyroscope_deg_s": self.sensor_range[1]}
         return d
 
 
@@ -244,4 +266,7 @@ SPEC_FIELDS: tuple[MetadataField, ...] = (
                   "grade and gravity", 10.0, minimum=0.5, maximum=600.0, unit="s"),
     MetadataField("grade_causal", "boolean", "grade from received epochs only (real time)",
                   False),
+    MetadataField("sensor_range", "object", "the IMU's full scales {accelerometer_g, "
+                  "gyroscope_deg_s}: a sample beyond is refused naming its line and column",
+                  {"accelerometer_g": IMU_RANGE_ACC_G, "gyroscope_deg_s": IMU_RANGE_GYRO_DEG_S}),
 )
