@@ -16,6 +16,7 @@ from typing import Any
 
 from fusion.formats import daq_run as _daq_run  # noqa: F401  (registers)
 from fusion.formats import imu_log as _imu_log  # noqa: F401  (registers)
+from fusion.formats import nmea_log as _nmea_log  # noqa: F401  (registers)
 from fusion.formats.registry import (
     FORMATS,
     FileRole,

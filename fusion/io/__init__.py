@@ -1,4 +1,5 @@
-"""Readers of the field-run formats (``/README`` of the field data, sections 1-6).
+"""Readers of the field-run formats (``/README`` of the field data, sections 1-6),
+and of NMEA 0183 GNSS logs (``read_nmea``: the same ``PosSolution`` as an RTKLIB ``.pos``).
 
 Each reader takes a path and ``display_name`` (the file's name as the user knows it, used in
 errors instead of the stored path), returns a frozen dataclass of numpy arrays (read-only),
@@ -15,6 +16,7 @@ from fusion.io.calibration import (
 )
 from fusion.io.daq import REQUIRED_CHANNELS, STANDARD_CHANNELS, DaqRecord, read_daq
 from fusion.io.imu_csv import ImuLog, read_imu_csv
+from fusion.io.nmea import NmeaLog, read_nmea
 from fusion.io.pos import PosSolution, read_pos
 from fusion.io.run import RunMeta, parse_run, read_run
 from fusion.io.timetag import TimeTag, read_timetag
@@ -28,6 +30,7 @@ __all__ = [
     "DaqRecord",
     "GyroCoeffs",
     "ImuLog",
+    "NmeaLog",
     "PosSolution",
     "RunMeta",
     "TempCoeffs",
@@ -38,6 +41,7 @@ __all__ = [
     "read_calibration",
     "read_daq",
     "read_imu_csv",
+    "read_nmea",
     "read_pos",
     "read_run",
     "read_timetag",
