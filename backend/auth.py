@@ -623,13 +623,22 @@ class RedactFilter(logging.Filter):
     log (installed on the root logger's handlers and on uvicorn's loggers)."""
 
     def filter(self, record: logging.LogRecord) -> bool:
+        # the arguments one by one, so formatters that read record.args themselves (uvicorn's
+        # access log unpacks (client, method, path, version, status)) keep working
+        if isinstance(record.args, tuple):
+            record.args = tuple(redact(a) if isinstance(a, str) else a for a in record.args)
+        elif isinstance(record.args, dict):
+            record.args = {k: redact(v) if isinstance(v, str) else v
+                           for k, v in record.args.items()}
+        if isinstance(record.msg, str):
+            record.msg = redact(record.msg)
         try:
             msg = record.getMessage()
         except Exception:
             return True
         clean = redact(msg)
-        if clean != msg:
-            record.msg, record.args = clean, None
+        if clean != msg and record.name != "uvicorn.access":  # a secret inside a non-str arg
+            record.msg, record.args = clean, ()
         return True
 
 

@@ -161,9 +161,79 @@ class StagedUpload:
         self.files[name] = StagedFile(name, p, hashlib.sha256(data).hexdigest(), len(data))
 
 
+# Staging folders are named tmp/upload-<owner>-<random>, where <owner> is a random id of the
+# process that made them; the process holds an exclusive flock on DATA_DIR/locks/staging-<owner>
+# for its whole life. The kernel drops the lock when the process dies (SIGKILL, power cut), so
+# at start a server removes exactly the staging folders whose owner is gone, never those of a
+# live server sharing the DATA_DIR.
+_owner_lock = threading.Lock()
+_owner: dict[Path, tuple[str, int]] = {}
+
+
+def _locks_dir(settings: Settings) -> Path:
+    return settings.DATA_DIR / "locks"
+
+
+def staging_owner(settings: Settings) -> str:
+    """This process's owner id for ``settings.DATA_DIR`` (its lock taken on first use)."""
+    import fcntl
+
+    key = settings.DATA_DIR.resolve()
+    with _owner_lock:
+        if key in _owner:
+            return _owner[key][0]
+        _locks_dir(settings).mkdir(parents=True, exist_ok=True)
+        oid = uuid.uuid4().hex[:16]
+        fd = os.open(_locks_dir(settings) / f"staging-{oid}", os.O_CREAT | os.O_RDWR, 0o600)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        _owner[key] = (oid, fd)
+        return oid
+
+
+def remove_dead_staging(settings: Settings) -> tuple[int, int]:
+    """Remove the staging folders (tmp/upload-*) of processes that are gone: those whose
+    owner's lock can be taken, and those without an owner lock (older naming). Returns
+    (folders removed, bytes freed)."""
+    import fcntl
+
+    if not settings.tmp_dir.is_dir():
+        return 0, 0
+    mine = _owner.get(settings.DATA_DIR.resolve(), ("", -1))[0]
+    live: set[str] = {mine} if mine else set()
+    dead_locks: list[tuple[Path, int]] = []
+    locks = _locks_dir(settings)
+    for lk in (sorted(locks.glob("staging-*")) if locks.is_dir() else []):
+        oid = lk.name.removeprefix("staging-")
+        if oid == mine:
+            continue
+        try:
+            fd = os.open(lk, os.O_RDWR)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # held: its owner is alive
+            os.close(fd)
+            live.add(oid)
+            continue
+        dead_locks.append((lk, fd))
+    n = freed = 0
+    for d in settings.tmp_dir.glob("upload-*"):
+        parts = d.name.split("-")
+        if len(parts) == 3 and parts[1] in live:
+            continue
+        freed += sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
+        shutil.rmtree(d, ignore_errors=True)
+        n += 1
+    for lk, fd in dead_locks:
+        lk.unlink(missing_ok=True)
+        os.close(fd)
+    return n, freed
+
+
 def new_staging(settings: Settings) -> StagedUpload:
     settings.tmp_dir.mkdir(parents=True, exist_ok=True)
-    root = settings.tmp_dir / f"upload-{uuid.uuid4().hex}"
+    root = settings.tmp_dir / f"upload-{staging_owner(settings)}-{uuid.uuid4().hex}"
     run_dir = root / "run"
     run_dir.mkdir(parents=True)
     return StagedUpload(root=root, run_dir=run_dir,

@@ -10,9 +10,11 @@ from pathlib import Path
 from fastapi import APIRouter, Depends, FastAPI
 from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
+from starlette.middleware.gzip import GZipMiddleware
+from starlette.types import Scope
 
 import fusion
-from backend import auth, errors, security
+from backend import auth, errors, ingest, security
 from backend.api import (
     auth_accounts,
     auth_sharing,
@@ -56,6 +58,9 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
     app.state.login_limiter = auth.SignInThrottle()
     app.state.password_limiter = auth.Throttle(auth.PASSWORD_CHANGE)
     errors.register(app)
+    # every response compressed when the client accepts gzip (JSON series, the JS bundle);
+    # server-sent events are excluded by the middleware
+    app.add_middleware(GZipMiddleware, minimum_size=1024, compresslevel=5)
     auth.install_log_redaction()
     security.install(app, settings, API)
     _start_auth(app, settings, db)
@@ -76,9 +81,17 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """While the app serves: the job reaper (jobs of lost workers failed and retried within
+    """At start: the upload staging folders of dead processes removed. While the app serves:
+    the job reaper (jobs of lost workers failed and retried within
     twice HEARTBEAT_STALE_S, local workers and Celery alike)."""
     settings: Settings = app.state.settings
+    try:  # uploads a crashed server was receiving: removed (never those of a live server)
+        n, freed = ingest.remove_dead_staging(settings)
+        if n:
+            log.info("removed %d upload staging folders of dead processes (%.1f MB)", n,
+                     freed / 1e6)
+    except OSError:
+        log.warning("removing stale upload staging folders failed", exc_info=True)
     reaper = None
     if settings.JOB_BACKEND in ("local", "celery"):
         reaper = JobReaper(app.state.db, settings)
@@ -105,9 +118,22 @@ def _start_auth(app: FastAPI, settings: Settings, db: Database) -> None:
              "" if settings.COOKIE_SECURE else "; COOKIE_SECURE=0 (set it behind HTTPS)")
 
 
+IMMUTABLE = "public, max-age=31536000, immutable"
+
+
+class HashedAssets(StaticFiles):
+    """Vite's content-hashed bundle files: cached for a year, never revalidated."""
+
+    async def get_response(self, path: str, scope: Scope) -> Response:
+        resp = await super().get_response(path, scope)
+        if resp.status_code == 200:
+            resp.headers["Cache-Control"] = IMMUTABLE
+        return resp
+
+
 def _mount_frontend(app: FastAPI, dist: Path) -> None:
     if (dist / "assets").is_dir():
-        app.mount("/assets", StaticFiles(directory=dist / "assets"), name="assets")
+        app.mount("/assets", HashedAssets(directory=dist / "assets"), name="assets")
     root = dist.resolve()
 
     @app.get("/{path:path}", include_in_schema=False)
@@ -117,4 +143,5 @@ def _mount_frontend(app: FastAPI, dist: Path) -> None:
         candidate = (root / path).resolve()
         if path and candidate.is_file() and candidate.is_relative_to(root):
             return FileResponse(candidate)
-        return FileResponse(root / "index.html")
+        # the page names the hashed bundle: revalidated on every load
+        return FileResponse(root / "index.html", headers={"Cache-Control": "no-cache"})

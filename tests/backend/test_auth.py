@@ -7,6 +7,7 @@ import base64
 import hashlib
 import logging
 import secrets
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -529,3 +530,39 @@ def test_secret_generation_is_random() -> None:
     xs = {auth.new_secret() for _ in range(100)}
     assert len(xs) == 100 and all(len(x) >= 43 for x in xs)
     assert secrets.compare_digest(auth.sha256_hex("abc"), hashlib.sha256(b"abc").hexdigest())
+
+
+def test_access_log_keeps_share_link_requests_redacted() -> None:
+    """uvicorn's own access formatter (it unpacks record.args) with the redaction filter: the
+    line is written, with the link token redacted, and no '--- Logging error ---'."""
+    import io
+
+    from uvicorn.config import LOGGING_CONFIG
+    from uvicorn.logging import AccessFormatter
+
+    link = auth.new_secret()
+    out, err = io.StringIO(), io.StringIO()
+    handler = logging.StreamHandler(out)
+    handler.setFormatter(AccessFormatter(LOGGING_CONFIG["formatters"]["access"]["fmt"]))
+    access = logging.getLogger("uvicorn.access")
+    saved = (access.handlers[:], access.filters[:], access.propagate, access.level)
+    access.handlers, access.propagate = [handler], False
+    access.setLevel(logging.INFO)
+    old_stderr = sys.stderr
+    sys.stderr = err  # where logging reports its own errors
+    try:
+        auth.install_log_redaction()
+        # the call uvicorn's h11/httptools protocols make for every request
+        access.info('%s - "%s %s HTTP/%s" %d', "127.0.0.1:5000", "GET",
+                    f"/api/v1/shared/{link}?x=1", "1.1", 200)
+        access.info('%s - "%s %s HTTP/%s" %d', "127.0.0.1:5000", "GET", "/api/v1/health",
+                    "1.1", 200)
+    finally:
+        sys.stderr = old_stderr
+        access.handlers, access.filters, access.propagate = saved[0], saved[1], saved[2]
+        access.setLevel(saved[3])
+    lines = out.getvalue().splitlines()
+    assert len(lines) == 2 and "Logging error" not in err.getvalue(), err.getvalue()
+    assert '"GET /api/v1/shared/[redacted]?x=1 HTTP/1.1" 200' in lines[0]
+    assert link not in out.getvalue() + err.getvalue()
+    assert "/api/v1/health" in lines[1]

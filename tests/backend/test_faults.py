@@ -409,3 +409,53 @@ def test_database_unreachable_at_start_is_a_clear_error(tmp_path: Path) -> None:
     assert f"127.0.0.1:{port}" in err and "3 attempts" in err, err
     assert err.count("database not reachable") == 3, err  # one line per attempt, then stop
     assert elapsed < 30
+
+
+_STAGER = """
+import sys, time
+from pathlib import Path
+from backend.config import Settings
+from backend.ingest import new_staging
+st = new_staging(Settings(DATA_DIR=Path(sys.argv[1])))
+(st.run_dir / "daq.txt").write_bytes(b"0" * (4 << 20))  # 4 MB of an upload in progress
+print(st.root, flush=True)
+time.sleep(120)
+"""
+
+
+def test_upload_staging_of_killed_servers_removed_at_start(settings: Settings, db: Database,
+                                                           tmp_path: Path) -> None:
+    """Processes SIGKILLed while receiving uploads leave tmp/upload-* folders; the next start
+    removes them (they are minutes old, not 24 h), but not the staging of a live process."""
+    from backend.main import create_app
+
+    settings.ensure_dirs()
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    killed: list[Path] = []
+    for _ in range(8):
+        p = subprocess.Popen([sys.executable, "-c", _STAGER, str(settings.DATA_DIR)],
+                             cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
+        assert p.stdout is not None
+        killed.append(Path(p.stdout.readline().strip()))
+        p.kill()
+        p.wait(10)
+    live = subprocess.Popen([sys.executable, "-c", _STAGER, str(settings.DATA_DIR)],
+                            cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert live.stdout is not None
+        live_root = Path(live.stdout.readline().strip())
+        old_style = settings.tmp_dir / "upload-0123456789abcdef"  # made before owner ids
+        old_style.mkdir()
+        assert all(d.is_dir() for d in killed)
+        with TestClient(create_app(settings.model_copy(update={"JOB_BACKEND": "none"}), db)):
+            pass
+        assert not any(d.exists() for d in killed) and not old_style.exists()
+        assert live_root.is_dir() and (live_root / "run" / "daq.txt").stat().st_size == 4 << 20
+        # the live process's lock is still held, the dead ones' lock files are gone
+        assert len(list((settings.DATA_DIR / "locks").glob("staging-*"))) == 1
+    finally:
+        live.kill()
+        live.wait(10)
+    with TestClient(create_app(settings, db)):  # now that one is dead too
+        pass
+    assert not live_root.exists()
