@@ -59,7 +59,7 @@ import numpy as np
 import numpy.typing as npt
 
 from fusion.errors import InputFormatError
-from fusion.io._common import PathLike, display, parse_number, read_bytes
+from fusion.io._common import NUMBER_RE, PathLike, display, read_bytes
 from fusion.io.pos import PosSolution
 from fusion.timing.timebase import GPS_EPOCH, gps_minus_utc_s
 
@@ -135,14 +135,16 @@ class _Fields:
 
     def __init__(self, kind: str, fields: list[str], names: tuple[str, ...], file: str,
                  line: int) -> None:
-        self.kind, self.f, self.names, self.file, self.line = kind, fields, names, file, line
+        self.kind, self.names, self.file, self.line = kind, names, file, line
+        self.f = [x.strip() for x in fields]
+        self.n = len(self.f)
 
     def fail(self, i: int, message: str) -> InputFormatError:
         return InputFormatError(message, file=self.file, line=self.line,
                                 field=f"{self.kind} {self.names[i]}")
 
     def raw(self, i: int) -> str:
-        return self.f[i].strip() if i < len(self.f) else ""
+        return self.f[i] if i < self.n else ""
 
     def need(self, count: int) -> None:
         if len(self.f) < count:
@@ -155,8 +157,8 @@ class _Fields:
         s = self.raw(i)
         if not s:
             return None
-        v = parse_number(s)
-        if v is None:
+        v = float(s) if NUMBER_RE.fullmatch(s) is not None else math.nan
+        if not math.isfinite(v):
             raise self.fail(i, f"{s!r} is not a number")
         if not lo <= v <= hi:
             raise self.fail(i, f"{s} is outside [{lo:g}, {hi:g}]")
