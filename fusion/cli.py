@@ -1,4 +1,5 @@
-"""Command line: ``python -m fusion process RUN_DIR --out OUT_DIR [--config C] [--truth T]``."""
+"""Command line: ``python -m fusion process RUN_DIR --out OUT_DIR [--config C] [--truth T]``
+and ``python -m fusion report OUT_DIR [--html FILE]`` (a self-contained HTML report)."""
 
 from __future__ import annotations
 
@@ -138,8 +139,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--config", help="filter configuration JSON (defaults: the paper's)")
     p.add_argument("--truth", help="truth.csv to score against (else the carrier-phase DGPS)")
+    r = sub.add_parser("report", help="write a self-contained HTML report of a process output")
+    r.add_argument("out_dir", help="the folder `process --out` wrote")
+    r.add_argument("--html", help="report file (default: OUT_DIR/report.html)")
     args = ap.parse_args(argv)
     try:
+        if args.cmd == "report":
+            return cmd_report(args)
         return cmd_process(args)
     except FusionError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -147,3 +153,12 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, json.JSONDecodeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """``report OUT_DIR``: the self-contained HTML report of a ``process`` output folder."""
+    from fusion.report import write_out_dir_report
+
+    path = write_out_dir_report(Path(args.out_dir), Path(args.html) if args.html else None)
+    print(f"wrote {path}")
+    return 0

@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Response
-from fastapi.responses import FileResponse, StreamingResponse
+from fastapi.responses import FileResponse, HTMLResponse, StreamingResponse
 
 from backend import auth
 from backend.api.deps import (
@@ -25,10 +25,12 @@ from backend.auth import CurrentUser, Viewer
 from backend.errors import AppError, fusion_error_body, not_found
 from backend.jobs.dispatch import notify
 from backend.jobs.tasks import code_version
-from backend.results import TRAJECTORY_COLUMNS, csv_lines, read_series
+from backend.report import solution_report_html, trajectory_geojson, trajectory_kml
+from backend.results import TRAJECTORY_COLUMNS, csv_lines, parquet_columns, read_series
 from backend.schemas import (
     Page,
     Series,
+    SeriesColumns,
     SolutionBatchCreate,
     SolutionCreate,
     SolutionList,
@@ -122,6 +124,21 @@ def _series_route(stem: str):  # type: ignore[no-untyped-def]
     return route
 
 
+def _columns_route(stem: str):  # type: ignore[no-untyped-def]
+    def route(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep) -> SeriesColumns:
+        auth.require(db, p, "solution", sol_id)
+        cols, n = parquet_columns(_table(db, settings, sol_id, stem))
+        return SeriesColumns(columns=cols, n_rows=n)
+
+    route.__name__ = f"get_solution_{stem}_columns"
+    return route
+
+
+for _stem in ("series", "gps", "innovations"):
+    router.add_api_route(f"/solutions/{{sol_id}}/{_stem}/columns", _columns_route(_stem),
+                         methods=["GET"], response_model=SeriesColumns, responses=err(404),
+                         summary=f"Columns of the solution's {_stem} table (ask only for these)")
+
 router.add_api_route("/solutions/{sol_id}/series", _series_route("series"), methods=["GET"],
                      response_model=Series, responses=err(404, 422),
                      summary="Per-IMU-sample solution table (decimated)")
@@ -151,3 +168,36 @@ def series_parquet(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep) -> 
     return FileResponse(_table(db, settings, sol_id, "series"),
                         media_type="application/vnd.apache.parquet",
                         filename=f"{sol_id}_series.parquet")
+
+
+@router.get("/solutions/{sol_id}/report.html", response_class=HTMLResponse,
+            responses={200: {"content": {"text/html": {}}}, **err(404)})
+def solution_report(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep) -> HTMLResponse:
+    """A self-contained HTML report (metrics, configuration, the paper's figures, diagnostics;
+    plotly.js inline, so it opens offline from a file)."""
+    auth.require(db, p, "solution", sol_id)
+    return HTMLResponse(solution_report_html(db, settings, sol_id), headers={
+        "Content-Disposition": f'attachment; filename="{sol_id}_report.html"'})
+
+
+@router.get("/solutions/{sol_id}/trajectory.geojson", response_class=Response,
+            responses={200: {"content": {"application/geo+json": {}}}, **err(404, 409)})
+def trajectory_geojson_route(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep,
+                             which: Literal["fused", "ins"] = "fused") -> Response:
+    """The trajectory as a GeoJSON LineString in WGS-84 (lon, lat, h) for GIS tools."""
+    auth.require(db, p, "solution", sol_id)
+    return Response(trajectory_geojson(db, settings, sol_id, which),
+                    media_type="application/geo+json", headers={
+                        "Content-Disposition": f'attachment; filename="{sol_id}_{which}.geojson"'})
+
+
+@router.get("/solutions/{sol_id}/trajectory.kml", response_class=Response,
+            responses={200: {"content": {"application/vnd.google-earth.kml+xml": {}}},
+                       **err(404, 409)})
+def trajectory_kml_route(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep,
+                         which: Literal["fused", "ins"] = "fused") -> Response:
+    """The trajectory as KML (Google Earth)."""
+    auth.require(db, p, "solution", sol_id)
+    return Response(trajectory_kml(db, settings, sol_id, which),
+                    media_type="application/vnd.google-earth.kml+xml", headers={
+                        "Content-Disposition": f'attachment; filename="{sol_id}_{which}.kml"'})

@@ -126,12 +126,61 @@ def _check_solutions(client: TestClient, sols: list[dict]) -> None:
     assert client.get(f"/api/v1/comparisons/{comp['id']}").json() == comp
 
 
+def _check_downloads(client: TestClient, rec: dict, sols: list[dict]) -> None:
+    """Columns, compression, the HTML reports and the GeoJSON / KML exports."""
+    import re
+    import xml.etree.ElementTree as ET
+
+    one, four = sols
+    cols = client.get(f"/api/v1/solutions/{one['id']}/series/columns").json()
+    assert {"t_gps_s", "fused_north_m", "err_horizontal_m"} <= set(cols["columns"])
+    assert client.get(f"/api/v1/solutions/{one['id']}/gps/columns").json()["n_rows"] > 0
+    # compressed when the client accepts gzip (the raw body is gzip, smaller than the JSON)
+    r = client.get(f"/api/v1/solutions/{one['id']}/series",
+                   params={"fields": "fused_north_m,fused_east_m", "max_points": 4000},
+                   headers={"Accept-Encoding": "gzip"})
+    assert r.headers["content-encoding"] == "gzip"
+    assert len(r.content) > 3 * int(r.headers["content-length"])  # decoded vs on the wire
+    # the HTML report: self-contained (plotly.js inline), metrics, configuration, figures
+    r = client.get(f"/api/v1/solutions/{one['id']}/report.html")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+    page = r.text
+    assert "<script src=" not in page and "Plotly.newPlot" in page
+    assert "horizontal error RMS, while driving" in page and "update.every_s" in page
+    figs = re.findall(r'data-figure="([a-z_]+)"', page)
+    assert {"trajectory", "north", "east", "heading", "sigma_position", "error",
+            "innovation_north_m", "nis"} <= set(figs)
+    r = client.get("/api/v1/comparisons/report.html",
+                   params={"solution_ids": f"{one['id']},{four['id']}",
+                           "baseline_id": four["id"]})
+    assert r.status_code == 200 and "Configuration differences" in r.text
+    assert "update.every_s" in r.text and 'data-figure="compare_d_heading"' in r.text
+    bad = client.get("/api/v1/comparisons/report.html",
+                     params={"solution_ids": one["id"], "baseline_id": "nope"})
+    assert bad.status_code == 422
+    # GeoJSON (lon, lat near the base) and KML
+    g = client.get(f"/api/v1/solutions/{one['id']}/trajectory.geojson").json()
+    line = g["features"][0]["geometry"]
+    base = rec["report"]["recording"]["base_llh"]
+    assert line["type"] == "LineString" and len(line["coordinates"]) > 100
+    lon, lat, _ = line["coordinates"][0]
+    assert abs(lat - base[0]) < 0.05 and abs(lon - base[1]) < 0.05
+    assert len(g["features"][0]["properties"]["t_gps_s"]) == len(line["coordinates"])
+    k = client.get(f"/api/v1/solutions/{one['id']}/trajectory.kml", params={"which": "ins"})
+    assert k.headers["content-type"].startswith("application/vnd.google-earth.kml+xml")
+    root = ET.fromstring(k.content)
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    coords = root.find(".//k:LineString/k:coordinates", ns)
+    assert coords is not None and len(coords.text.split()) > 100
+
+
 def test_simulated_recording_end_to_end(client: TestClient, db: Database, settings: Settings,
                                         sim_dir: Path) -> None:
     rec = _upload_and_process(client, db, settings, sim_dir)
     _check_processed(client, settings, rec)
     sols = _run_two_solutions(client, db, settings, rec)
     _check_solutions(client, sols)
+    _check_downloads(client, rec, sols)
     # delete one solution, then the recording: results and blobs go
     assert client.delete(f"/api/v1/solutions/{sols[0]['id']}").status_code == 204
     assert not (settings.results_dir / sols[0]["id"]).exists()
@@ -242,3 +291,25 @@ def test_processing_error_recorded_on_job(client: TestClient, db: Database,
     assert r["error"]["details"][0]["file"] == run["daq_file"]
     r = client.post(f"/api/v1/recordings/{rec['id']}/solutions", json={})
     assert r.status_code == 409
+
+
+def test_bundle_assets_cached_immutable(db: Database, settings: Settings,
+                                        tmp_path: Path) -> None:
+    """Hashed bundle files: a year, immutable; index.html revalidated; both compressed."""
+    from backend.main import create_app
+
+    dist = tmp_path / "dist"
+    (dist / "assets").mkdir(parents=True)
+    (dist / "index.html").write_text("<!doctype html><script src='assets/index-abc123.js'>"
+                                     "</script>" + " " * 2000)
+    (dist / "assets" / "index-abc123.js").write_text("console.log('x');\n" * 500)
+    app = create_app(settings.model_copy(update={"FRONTEND_DIST": dist}), db,
+                     check_migrations=False)
+    with TestClient(app) as c:
+        js = c.get("/assets/index-abc123.js", headers={"Accept-Encoding": "gzip"})
+        assert js.status_code == 200
+        assert js.headers["cache-control"] == "public, max-age=31536000, immutable"
+        assert js.headers["content-encoding"] == "gzip"
+        page = c.get("/", headers={"Accept-Encoding": "gzip"})
+        assert page.headers["cache-control"] == "no-cache"
+        assert c.get("/assets/missing.js").status_code == 404
