@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
@@ -32,29 +32,25 @@ from backend.store import recordings as store
 router = APIRouter(prefix="/recordings", tags=["recordings"])
 
 
-def _upload_body() -> dict[str, Any]:
-    """The multipart body: the files, name, tags, and per registered format the field that may
-    carry its metadata document (GET /formats: upload_field)."""
-    meta = {f["upload_field"]: {"type": "string",
-                                "description": f"{f['metadata_file']} when not in files"}
-            for f in ingest.describe_formats()}
-    return {"requestBody": {
+UPLOAD_BODY = {
+    "requestBody": {
         "required": True,
         "content": {"multipart/form-data": {"schema": {
             "type": "object",
             "properties": {
                 "files": {"type": "array", "items": {"type": "string", "format": "binary"},
                           "description": "every file of the recording folder"},
-                **meta,
                 "name": {"type": "string"},
                 "tags": {"type": "string", "description": "comma separated or a JSON list"},
             },
+            # per registered format (GET /formats: upload_field, e.g. run_json): the metadata
+            # document when it is not among files
+            "additionalProperties": {"type": "string", "description": "a format's metadata "
+                                     "document (GET /formats: upload_field)"},
             "required": ["files"],
         }}},
-    }}
-
-
-UPLOAD_BODY = _upload_body()
+    }
+}
 
 
 @router.post("", response_model=RecordingPublic, status_code=201, openapi_extra=UPLOAD_BODY,

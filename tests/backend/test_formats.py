@@ -31,10 +31,20 @@ def test_formats_lists_the_registry(client: TestClient) -> None:
         for g, w in zip(got["fields"], want["fields"], strict=True):
             assert g["default"] == w["default"] and g["description"] == w["description"]
             assert g.get("choices") == w.get("choices")
-    # every format's upload field is in the upload's documented body
-    body = client.get("/api/v1/openapi.json").json()["paths"]["/api/v1/recordings"]["post"]
-    props = body["requestBody"]["content"]["multipart/form-data"]["schema"]["properties"]
-    assert {f["upload_field"] for f in items} <= set(props)
+
+
+
+def test_metadata_in_the_upload_field_of_its_format(client: TestClient, sim_dir: Path) -> None:
+    """A format's metadata document may come as its form field (run.json -> run_json)."""
+    entry = fusion.formats.detect(sim_dir)
+    files = [f for f in folder_files(sim_dir) if f[1][0] != entry.metadata_file]
+    field = client.get("/api/v1/formats").json()["items"]
+    upload_field = next(f["upload_field"] for f in field if f["name"] == entry.name)
+    text = (sim_dir / entry.metadata_file).read_text()
+    r = client.post("/api/v1/recordings", files=files, data={upload_field: text})
+    assert r.status_code == 201, r.text
+    roles = {f["name"]: f["role"] for f in r.json()["files"]}
+    assert roles[entry.metadata_file] == "metadata"
 
 
 def test_missing_metadata_names_every_registered_format(client: TestClient,
