@@ -39,7 +39,7 @@ from fusion.formats import preprocess as preprocess  # re-export
 from fusion.formats.daq_run import Recording as Recording  # re-export
 from fusion.gnss.track import GpsTrack
 from fusion.io.truth import Truth, read_truth_csv
-from fusion.nav.engine import run_filter
+from fusion.nav.engine import alignment_metrics, run_filter
 from fusion.nav.strapdown import integrate
 from fusion.preparation import prepare
 from fusion.results import TRAJECTORY_COLUMNS as TRAJECTORY_COLUMNS  # re-export
@@ -222,9 +222,7 @@ def solve(
         "while_driving": True,
         "n_updates": int(k_ep.size),
         "filter_start_t_gps_s": float(t[i0]),
-        "alignment": {"source": align.source, "heading_deg": float(np.degrees(nav0[4]) % 360),
-                      "sd_heading_deg": float(np.degrees(align.sd[4])),
-                      "sd_position_m": float(align.sd[0])},
+        "alignment": alignment_metrics(align, t, out, inp.run_cfg, pre.imu.rest),
         "gps_solution": cfg.gps_solution,
         "model": cfg.model,
         "nis_mean": float(np.nanmean(out.nis)) if np.any(np.isfinite(out.nis)) else None,

@@ -25,12 +25,14 @@ from fusion.errors import ProcessingError
 from fusion.gnss.track import GpsTrack
 from fusion.nav.measurements import Measurements, build_measurements, outage_windows
 from fusion.nav.models.rest_floors import apply_rest_floors, rest_noise_floors
+from fusion.nav.models.settings import TURN_ON_BIAS_PRIORS
 from fusion.results import Alignment, Preprocessed
 
 FloatArray = npt.NDArray[np.float64]
 
 __all__ = ["FilterInputs", "Preparation", "prepare", "initial_state", "interval_means",
-           "initial_covariance", "lkf_qc", "effective_config", "sample_intervals"]
+           "initial_covariance", "lkf_qc", "effective_config", "sample_intervals", "bias_prior",
+           "sensor_class"]
 
 
 @dataclass(frozen=True)
@@ -139,15 +141,17 @@ class Preparation:
         return self._meas[key]
 
     def effective(self, cfg: FilterConfig) -> tuple[FilterConfig, dict[str, Any]]:
-        """``effective_config`` with the rest-phase floors computed once per recording."""
+        """``effective_config`` with the rest-phase floors computed once per recording (and
+        the bias states' prior widened without a rest phase, ``bias_prior``)."""
         if cfg.model != "augmented" or not cfg.augmented.noise_floor_from_rest:
-            return cfg, {}
+            return bias_prior(self.pre, cfg), {}
         tau = _attitude_tau_s(self.pre)
         if tau not in self._floors:
             self._floors[tau] = _rest_floors(self.pre, tau)
         fl = self._floors[tau]
         st, raised = apply_rest_floors(cfg.augmented, fl["floors"])
-        return dataclasses.replace(cfg, augmented=st), {**fl, "raised": raised}
+        return (bias_prior(self.pre, dataclasses.replace(cfg, augmented=st)),
+                {**fl, "raised": raised})
 
     def inputs(self, cfg: FilterConfig,
                extra_outages: Sequence[tuple[float, float]] = ()) -> FilterInputs:
@@ -181,6 +185,27 @@ def _rest_floors(pre: Preprocessed, tau: float | None) -> dict[str, Any]:
                              pre.imu.rest.start_idx, pre.imu.rest.end_idx, tau)
 
 
+def sensor_class(pre: Preprocessed) -> str:
+    """The IMU's class for ``TURN_ON_BIAS_PRIORS``: 'imu_log' (a MEMS IMU's log) or 'daq'."""
+    return "imu_log" if pre.run.extra.get("kind") == "imu_log" else "daq"
+
+
+def bias_prior(pre: Preprocessed, cfg: FilterConfig) -> FilterConfig:
+    """The bias states' prior: after a rest phase the settings' steady-state sigma (the rest
+    phase measured the turn-on biases); without one, widened to the sensor class's turn-on
+    sigma (``TURN_ON_BIAS_PRIORS``) unless the configuration already gives a wider
+    ``acc_bias_p0_m_s2`` / ``gyro_bias_p0_rad_s``. The paper's LKF has no bias states: its
+    configuration is returned unchanged (the solution warns that the biases are unestimated).
+    """
+    if cfg.model != "augmented" or bool(getattr(pre.imu.rest, "found", True)):
+        return cfg
+    acc, gyro = TURN_ON_BIAS_PRIORS[sensor_class(pre)]
+    st = cfg.augmented
+    st = dataclasses.replace(st, acc_bias_p0_m_s2=max(st.acc_bias_p0_m_s2, acc),
+                             gyro_bias_p0_rad_s=max(st.gyro_bias_p0_rad_s, gyro))
+    return dataclasses.replace(cfg, augmented=st)
+
+
 def _circmean(a: FloatArray) -> float:
     return float(np.arctan2(np.nanmean(np.sin(a)), np.nanmean(np.cos(a))))
 
@@ -190,18 +215,48 @@ def _effective_n(n: int, interval_s: float, corr_s: float = 30.0) -> float:
     return max(1.0, n * interval_s / corr_s)
 
 
-def initial_state(pre: Preprocessed, tr: GpsTrack) -> Alignment:
-    """Align from GPS at the end of the rest phase (position and baseline heading).
+#: a course from one antenna aligns the heading only above this speed (m/s): below it the
+#: course is noise (walking speed, 1.4 m/s, still aligns)
+ALIGN_MIN_SPEED_M_S = 1.0
+#: source prefixes of ``Alignment.source``: at rest (GPS mean at the end of the rest phase)
+#: or in motion (one epoch's position, velocity and heading)
+ALIGNED_AT_REST = "rest phase"
+ALIGNED_IN_MOTION = "in motion"
 
-    The mean of the last minute of rest epochs at the best quality available; its uncertainty
-    (from the reported sd, allowing for time-correlated GPS errors) enters P0 so that a poor
-    alignment (a pseudorange baseline heading) is not trusted as if it were exact.
+
+def _epoch_velocity(tr: GpsTrack, k: int) -> FloatArray:
+    """The track's velocity at epoch k, else central differences of its positions."""
+    if tr.v_ned_m_s is not None and np.all(np.isfinite(tr.v_ned_m_s[k, :2])):
+        return np.asarray(tr.v_ned_m_s[k, :2], np.float64)
+    lo, hi = max(k - 1, 0), min(k + 1, tr.t_gps_s.size - 1)
+    if hi == lo or not np.all(np.isfinite(tr.p_ned_m[[lo, hi], :2])):
+        return np.zeros(2)
+    return (tr.p_ned_m[hi, :2] - tr.p_ned_m[lo, :2]) / (tr.t_gps_s[hi] - tr.t_gps_s[lo])
+
+
+def initial_state(pre: Preprocessed, tr: GpsTrack) -> Alignment:
+    """Align from GPS: at the end of the rest phase, or in motion when there is none.
+
+    At rest: the mean of the last minute of rest epochs at the best quality available
+    (position and baseline heading); its uncertainty (from the reported sd, allowing for
+    time-correlated GPS errors) enters P0 so that a poor alignment (a pseudorange baseline
+    heading) is not trusted as if it were exact.
+
+    In motion (no rest phase, or no heading at rest, as with one antenna): the first GPS epoch
+    after the rest phase (or from the start) with a heading; from one antenna the heading is
+    the course, used only once the speed exceeds ``ALIGN_MIN_SPEED_M_S``. Position, velocity
+    and heading come from that epoch (the velocity from the track, else from the positions
+    either side), each with its sigma; roll and pitch are the attitude filter's
+    (``fusion.sensors.attitude``) or the levelling's, and the turn-on biases are left to the
+    filter's bias states (``bias_prior``).
     """
-    i0 = pre.imu.rest.end_idx
+    rest = pre.imu.rest
+    found = bool(getattr(rest, "found", True))
+    i0 = rest.end_idx
     t_end = pre.t_gps_s[i0]
-    t_begin = pre.t_gps_s[pre.imu.rest.start_idx]
+    t_begin = pre.t_gps_s[rest.start_idx]
     ok = np.isfinite(tr.p_ned_m[:, 0])
-    at_rest = ok & (tr.t_gps_s >= t_begin) & (tr.t_gps_s <= t_end)
+    at_rest = ok & (tr.t_gps_s >= t_begin) & (tr.t_gps_s <= t_end) & found
     step = float(np.median(np.diff(tr.t_gps_s))) if tr.t_gps_s.size > 1 else 1.0
     if np.any(at_rest):
         best_q = tr.q[at_rest].min()
@@ -216,23 +271,35 @@ def initial_state(pre: Preprocessed, tr: GpsTrack) -> Alignment:
             sd_psi = float(np.sqrt(np.nanmean(tr.sd_psi_rad[psi_ok] ** 2) / n_eff))
             nav0 = np.array([p[0], p[1], 0.0, 0.0, _circmean(tr.psi_rad[psi_ok])])
             return Alignment(nav0, i0, np.array([sd_p, sd_p, 0.0, 0.0, sd_psi]),
-                             f"rest phase, {int(np.count_nonzero(sel))} epochs of Q={best_q}")
-    # no GPS at rest (or no baseline heading): start at the first epoch with a heading
-    after = ok & np.isfinite(tr.psi_rad) & (tr.t_gps_s > t_end)
+                             f"{ALIGNED_AT_REST}, {int(np.count_nonzero(sel))} epochs of "
+                             f"Q={best_q}")
+    # no rest phase, no GPS at rest or no baseline heading there: align in motion
+    course = tr.ant2_ned_m is None  # one antenna: the heading is the course over ground
+    speed = np.full(tr.t_gps_s.size, np.inf)
+    if course:
+        speed = np.array([float(np.hypot(*_epoch_velocity(tr, k))) if ok[k] else 0.0
+                          for k in range(tr.t_gps_s.size)])
+    after = ok & np.isfinite(tr.psi_rad) & (tr.t_gps_s >= t_end) & (speed >= ALIGN_MIN_SPEED_M_S)
+    after &= tr.t_gps_s >= pre.t_gps_s[0]
     if not np.any(after):
-        raise ProcessingError("no GPS epoch with a heading after the rest phase: cannot align")
+        where = "after the rest phase" if found else "in the recording"
+        raise ProcessingError(f"no GPS epoch with a heading {where}"
+                              + (f" at a speed above {ALIGN_MIN_SPEED_M_S:g} m/s" if course
+                                 else "") + ": cannot align")
     k = int(np.argmax(after))
     i = int(np.searchsorted(pre.t_gps_s, tr.t_gps_s[k]))
-    v = tr.v_ned_m_s[k, :2] if tr.v_ned_m_s is not None else np.zeros(2)
-    v = np.where(np.isfinite(v), v, 0.0)
+    v = _epoch_velocity(tr, k)
     dt = pre.t_gps_s[i] - tr.t_gps_s[k]
     p = tr.p_ned_m[k, :2] + v * dt
     sd_p = float(np.hypot(tr.sd_n_m[k], tr.sd_e_m[k]) / np.sqrt(2))
     sd_v = 2.0 * sd_p / step
     sd_psi = float(tr.sd_psi_rad[k]) if np.isfinite(tr.sd_psi_rad[k]) else 0.1
+    what = "course" if course else "baseline heading"
+    why = "after the rest phase" if found else "no rest phase"
     return Alignment(np.array([p[0], p[1], v[0], v[1], tr.psi_rad[k]]), i,
                      np.array([sd_p, sd_p, sd_v, sd_v, sd_psi]),
-                     "first GPS epoch with a heading after the rest phase")
+                     f"{ALIGNED_IN_MOTION} ({why}): GPS position, velocity and {what} at "
+                     f"{float(np.hypot(*v)):.1f} m/s")
 
 
 def interval_means(f_b: FloatArray, omega: FloatArray) -> tuple[FloatArray, FloatArray]:

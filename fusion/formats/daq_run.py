@@ -43,7 +43,7 @@ from fusion.io.daq import (
 )
 from fusion.io.run import FORMAT, check_relative_name
 from fusion.results import Preprocessed, noop_progress, track_series
-from fusion.sensors.calibration import calibrate_imu
+from fusion.sensors.calibration import GnssMotion, calibrate_imu, gnss_motion_of_solution
 from fusion.sensors.calibration import temperature_degC as sensor_temperature_degC
 from fusion.timing.timebase import t_gps_s_to_week_sow
 from fusion.timing.timesync import synchronise
@@ -143,6 +143,15 @@ def load_run(run_dir: Path | str, display_names: dict[str, str] | None = None) -
     return Recording(run=run, daq=daq, calibration=cal, gps=gps, display_names=names)
 
 
+def _gnss_motion(rec: Recording, t0_gps_s: float) -> GnssMotion | None:
+    """Antenna 1 of the best solution kind, on the DAQ's time base (for the rest detection)."""
+    for kind in ("carrier_phase", "pseudorange"):
+        if "antenna_1" in rec.gps.get(kind, {}):
+            return gnss_motion_of_solution(rec.gps[kind]["antenna_1"],
+                                           rec.run.base_llh).shifted(t0_gps_s)
+    return None
+
+
 def preprocess_run(rec: Recording, progress: Progress | None = None) -> Preprocessed:
     """Time sync (PPS/marker), calibration with turn-on biases, and the GPS tracks."""
     progress = progress or noop_progress
@@ -159,7 +168,7 @@ def preprocess_run(rec: Recording, progress: Progress | None = None) -> Preproce
     volts = {ch: rec.daq.channel(ch) for ch in IMU_CHANNELS if ch in rec.daq.channels}
     try:
         imu = calibrate_imu(volts, t_gps_s - t_gps_s[0], rec.calibration, sync.rate_hz,
-                            run.base_llh[0])
+                            run.base_llh[0], gnss=_gnss_motion(rec, float(t_gps_s[0])))
     except ProcessingError as exc:
         raise ProcessingError(exc.message, file=daq_name) from exc
     check_sensor_ranges(rec.daq, rec.calibration, imu.f_b_m_s2 / rec.calibration.g_m_s2,

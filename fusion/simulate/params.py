@@ -16,6 +16,8 @@ from typing import Any
 from fusion.errors import ConfigError
 
 ENCODINGS = ("text", "float32", "float64")
+# the motion knobs (a start at speed, a walker's gait): listed only when set
+_MOTION_KNOBS = ("start_at_speed", "step_hz", "step_speed_amp_m_s")
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,12 @@ class SimParams:
     stop_s: float = 12.0
     speed_m_s: float = 5.0
     accel_time_s: float = 6.0  # duration of each smooth start / stop (raised-cosine acceleration)
+    # True: the recording starts while driving at speed_m_s (no rest phase; rest0_s must be 0)
+    start_at_speed: bool = False
+    # a walker's gait: while cruising the speed rises and falls once per step,
+    # v = speed_m_s + step_speed_amp_m_s (1 - cos(2 pi step_hz t)) (whole steps per leg)
+    step_hz: float = 0.0
+    step_speed_amp_m_s: float = 0.0
 
     # Circuit: rounded rectangle, straights l1 and l2, corner arcs of radius_m; l2 = 0 is a
     # stadium (two straights, two half circles). The run starts at the middle of the first
@@ -121,6 +129,8 @@ class SimParams:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.name in _MOTION_KNOBS and value == f.default:
+                continue  # knobs added later: earlier recordings' truth files stay as they were
             if isinstance(value, datetime):
                 value = self.start_utc_aware().isoformat().replace("+00:00", "Z")
             elif isinstance(value, tuple):
@@ -137,10 +147,17 @@ class SimParams:
         ]
         if finite:
             raise ConfigError(finite[0], "must be finite")
-        if self.rest0_s < 120.0:
+        if self.start_at_speed:
+            if self.rest0_s != 0.0:
+                raise ConfigError("rest0_s", f"{self.rest0_s} s: a run that starts at speed "
+                                             "has no initial rest (rest0_s 0)")
+        elif self.rest0_s < 120.0:
             raise ConfigError(
-                "rest0_s", f"{self.rest0_s} s: the run must start with >= 120 s at rest"
+                "rest0_s", f"{self.rest0_s} s: the run must start with >= 120 s at rest "
+                           "(or start_at_speed with rest0_s 0)"
             )
+        if self.step_hz < 0.0 or self.step_speed_amp_m_s < 0.0:
+            raise ConfigError("step_hz", "step_hz and step_speed_amp_m_s must be >= 0")
         if self.rest1_s < 0.0:
             raise ConfigError("rest1_s", "must be >= 0")
         if self.sample_rate_hz <= 0.0:
@@ -190,3 +207,29 @@ class SimParams:
             raise ConfigError("float_err_min_m", "must be <= float_err_max_m")
         if self.duration_s is not None and self.duration_s <= 0.0:
             raise ConfigError("duration_s", "must be > 0")
+
+
+def drive_at_speed_params(**changes: Any) -> SimParams:
+    """A drive that starts at speed: no rest phase, the GPS from the first seconds on.
+
+    The shared sample's circuit at 8 m/s, first fixes 2 s after the DAQ's first sample (the
+    GPS had its fix before the logging started: no float phase), one stop on the way.
+    """
+    base = SimParams(start_at_speed=True, rest0_s=0.0, rest1_s=20.0, speed_m_s=8.0,
+                     duration_s=300.0, stops=1, stop_s=10.0, daq_lead_s=2.0, gps_lag_s=5.0,
+                     float_s=0.0, marker_after_s=5.0)
+    return dataclasses.replace(base, **changes)
+
+
+def walk_params(**changes: Any) -> SimParams:
+    """A handheld walk: 1.4 m/s with a 1.8 Hz gait (the speed rising and falling by
+    0.3 m/s per step, about 1.7 m/s^2 along the track), tight turns (2 m radius, 40 deg/s),
+    standing still at times (three stops of 8 s), the IMU in the hand (tilted 3 deg / -4 deg).
+    By default it starts with the paper's rest phase; ``start_at_speed=True, rest0_s=0``
+    starts walking."""
+    base = SimParams(speed_m_s=1.4, accel_time_s=1.5, step_hz=1.8, step_speed_amp_m_s=0.15,
+                     l1_m=14.0, l2_m=8.0, radius_m=2.0, transition_m=1.0, stops=3, stop_s=8.0,
+                     duration_s=360.0, rest0_s=120.0, rest1_s=10.0, tilt_roll_deg=3.0,
+                     tilt_pitch_deg=-4.0, daq_lead_s=2.0, gps_lag_s=5.0, float_s=0.0,
+                     marker_after_s=5.0)
+    return dataclasses.replace(base, **changes)

@@ -211,7 +211,7 @@ def simulate_run(out_dir: Path, params: SimParams | None = None) -> SimResult:
             a: {
                 **coeffs.truth["accelerometer"][a],
                 "bias_g_mean": float(acc_bias_g[:, i].mean()),
-                "bias_g_rest0_mean": float(acc_bias_g[rest, i].mean()),
+                "bias_g_rest0_mean": float(acc_bias_g[rest, i].mean()) if rest.any() else None,
                 "noise_g": p.acc_noise_g,
             }
             for i, a in enumerate(sensors.AXES)
@@ -220,7 +220,8 @@ def simulate_run(out_dir: Path, params: SimParams | None = None) -> SimResult:
             a: {
                 **coeffs.truth["gyroscope"][a],
                 "bias_deg_s_mean": float(gyro_bias[:, i].mean()),
-                "bias_deg_s_rest0_mean": float(gyro_bias[rest, i].mean()),
+                "bias_deg_s_rest0_mean": float(gyro_bias[rest, i].mean())
+                if rest.any() else None,
                 "noise_deg_s": p.gyro_noise_deg_s,
             }
             for i, a in enumerate(sensors.AXES)

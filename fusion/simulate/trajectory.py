@@ -172,6 +172,9 @@ class Phase:
     v_a_m_s: float
     v_b_m_s: float
     s0_m: float
+    # a gait on a constant-speed phase: + osc_amp (1 - cos(2 pi osc_hz t)), whole periods
+    osc_amp_m_s: float = 0.0
+    osc_hz: float = 0.0
 
     @property
     def end_s(self) -> float:
@@ -179,7 +182,7 @@ class Phase:
 
     @property
     def distance_m(self) -> float:
-        return 0.5 * (self.v_a_m_s + self.v_b_m_s) * self.duration_s
+        return (0.5 * (self.v_a_m_s + self.v_b_m_s) + self.osc_amp_m_s) * self.duration_s
 
 
 @dataclass(frozen=True)
@@ -220,18 +223,35 @@ class SpeedProfile:
             tau += duration
             s += ph.distance_m
 
-        add(p.rest0_s, 0.0, 0.0)
+        def cruise(duration: float) -> None:
+            """Constant speed, or the gait: whole steps (the step rate rounded to fit)."""
+            nonlocal tau, s
+            hz = 0.0
+            if p.step_hz > 0.0 and p.step_speed_amp_m_s > 0.0 and duration > 0.0:
+                hz = max(round(p.step_hz * duration), 1) / duration
+            amp = p.step_speed_amp_m_s if hz > 0.0 else 0.0
+            ph = Phase(tau, duration, v, v, s, amp, hz)
+            phases.append(ph)
+            tau += duration
+            s += ph.distance_m
+
+        if not p.start_at_speed:
+            add(p.rest0_s, 0.0, 0.0)
         for leg in range(n_legs):
             if leg > 0:
                 add(p.stop_s, 0.0, 0.0)
-            add(t_a, 0.0, v)
-            add(cruise_s, v, v)
+            if leg == 0 and p.start_at_speed:
+                # already at speed: the start's acceleration time is driven at speed
+                cruise(cruise_s + (t_a if p.duration_s is not None else 0.5 * t_a))
+            else:
+                add(t_a, 0.0, v)
+                cruise(cruise_s)
             add(t_a, v, 0.0)
         motion_end = tau
         rest1 = p.rest1_s if p.duration_s is None else p.duration_s - tau
         add(max(rest1, 0.0), 0.0, 0.0)
         phases = [ph for ph in phases if ph.duration_s > 0.0]
-        return cls(tuple(phases), p.rest0_s, motion_end, tau, s)
+        return cls(tuple(phases), 0.0 if p.start_at_speed else p.rest0_s, motion_end, tau, s)
 
     def evaluate(self, tau_s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Arc length s, speed v, acceleration dv/dt and jerk at times tau (s since start)."""
@@ -248,6 +268,14 @@ class SpeedProfile:
                 continue
             dt = tau[m] - ph.tau0_s
             dv = ph.v_b_m_s - ph.v_a_m_s
+            if dv == 0.0 and ph.osc_amp_m_s > 0.0:
+                om = 2.0 * np.pi * ph.osc_hz
+                A = ph.osc_amp_m_s
+                s[m] = ph.s0_m + ph.v_a_m_s * dt + A * (dt - np.sin(om * dt) / om)
+                v[m] = ph.v_a_m_s + A * (1.0 - np.cos(om * dt))
+                a[m] = A * om * np.sin(om * dt)
+                j[m] = A * om * om * np.cos(om * dt)
+                continue
             if dv == 0.0:
                 s[m] = ph.s0_m + ph.v_a_m_s * dt
                 v[m] = ph.v_a_m_s

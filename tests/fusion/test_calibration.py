@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from fusion.errors import ProcessingError
 from fusion.io.calibration import parse_calibration
 from fusion.sensors.calibration import (
     EARTH_RATE_RAD_S,
+    GnssMotion,
     accel_model_V,
     accel_volts_to_g,
     calibrate_imu,
@@ -73,8 +73,13 @@ def test_gyro_model_inverse(cal):
     np.testing.assert_allclose(gyro_volts_to_deg_s(u, T, c), w, atol=1e-12)
 
 
+def _speed_m_s(f_x_g, drive, rate, v0_m_s):
+    """The along-track speed of the synthetic drive (f_x integrated from v0)."""
+    return np.where(drive, v0_m_s + np.cumsum(np.where(drive, f_x_g, 0.0)) * 9.80665 / rate, 0.0)
+
+
 def _synthetic_run(cal, rest_s=150.0, rate=25.0, drive_s=60.0, seed=0, bias_gz_deg_s=0.05,
-                   k0_shift_V=(0.02, -0.015, 0.01), lat_deg=48.0):
+                   k0_shift_V=(0.02, -0.015, 0.01), lat_deg=48.0, v0_m_s=None, straight_s=0.0):
     rng = np.random.default_rng(seed)
     n_rest = int(rest_s * rate)
     n = n_rest + int(drive_s * rate)
@@ -87,6 +92,12 @@ def _synthetic_run(cal, rest_s=150.0, rate=25.0, drive_s=60.0, seed=0, bias_gz_d
     f[drive, 0] = 0.1 * np.sin(0.3 * tau)
     f[drive, 1] = 0.2 * np.sin(0.5 * tau)
     w_z[drive] = 15.0 * np.sin(0.5 * tau)
+    if straight_s > 0.0:  # a straight at a gentle speed change first
+        first = np.flatnonzero(drive)[tau < straight_s]
+        w_z[first] = 0.0
+        f[first, 0] *= 0.2
+    if v0_m_s is not None:  # lateral specific force = speed x turn rate (a car, no side slip)
+        f[:, 1] = _speed_m_s(f[:, 0], drive, rate, v0_m_s) * np.radians(w_z) / 9.80665
     T = 25.0 + 0.001 * t
     k0_true = np.array([cal.accelerometer[a].k0_V for a in "xyz"]) + np.array(k0_shift_V)
     u_acc = accel_model_V(f, t, T, cal, k0_true) + rng.normal(0, 3e-4, (n, 3))
@@ -121,17 +132,81 @@ def test_rest_phase_detected_and_biases_estimated(cal):
     np.testing.assert_allclose(imu.f_b_g[drive, :2], f[drive, :2], atol=2e-3)
 
 
-def test_no_rest_phase_is_refused(cal):
-    volts, t, *_ = _synthetic_run(cal, rest_s=10.0, drive_s=120.0)
-    with pytest.raises(ProcessingError, match="no rest phase"):
-        calibrate_imu(volts, t, cal, 25.0, 48.0)
+def test_brief_rest_is_not_an_error_and_levels_in_motion(cal):
+    """10 s of rest (< 30 s): no rest phase, a reason, and no error; the x/y/z k0 level the
+    platform in the first 10 s of GNSS-covered motion with the motion's own acceleration
+    (along-track and centripetal, from the GNSS velocity) taken out."""
+    volts, t, f, w_z, n_rest = _synthetic_run(cal, rest_s=10.0, drive_s=120.0, v0_m_s=8.0,
+                                              straight_s=30.0)
+    # the GNSS sees what the IMU senses: the along-track acceleration f_x integrated, and the
+    # course turning at w_z (the lateral acceleration f_y = v w_z)
+    drive = np.arange(t.size) >= n_rest
+    speed = _speed_m_s(f[:, 0], drive, 25.0, 8.0)
+    course = np.cumsum(np.radians(w_z)) / 25.0
+    ep = np.arange(n_rest, t.size, 25)  # GNSS from the start of the motion
+    v_ne = np.column_stack([speed * np.cos(course), speed * np.sin(course)])[ep]
+    gnss = GnssMotion(t_s=t[ep], v_ne_m_s=v_ne)
+    imu = calibrate_imu(volts, t, cal, 25.0, 48.0, gnss=gnss)
+    assert not imu.rest.found and imu.rest.end_idx == 0
+    rep = imu.report["rest"]
+    assert rep["found"] is False and "no rest phase" in rep["reason"]
+    assert "10 s of steady straight motion" in imu.report["levelling"]
+    # within 3 mg (6 mV; the turn-on shifts are 5-10 mg): the GNSS accelerations are
+    # central differences of 1 Hz velocities in 15 deg/s turns
+    for i, ax in enumerate("xyz"):
+        est = imu.report["accelerometer"][ax]["k0_turn_on_V"] - cal.accelerometer[ax].k0_V
+        true_shift = (0.02, -0.015, 0.01)[i]
+        assert est == pytest.approx(true_shift, abs=3e-3 * 2.05)
+    # gyros keep the file's k0: the filter's bias states take the turn-on change
+    assert imu.report["gyroscope"]["z"]["bias_vs_file_deg_s"] == 0.0
 
 
-def test_rest_detection_on_a_quiet_recording_needs_length():
+def test_a_quiet_imu_moving_by_gnss_is_not_at_rest():
+    """A car cruising on a smooth highway: the IMU is as quiet as at rest, the GNSS says
+    30 m/s. No rest phase (the IMU alone took 60 s of it for rest)."""
+    rate = 100.0
+    n = int(60 * rate)
+    rng = np.random.default_rng(3)
+    f = np.zeros((n, 3))
+    f[:, 2] = -1.0
+    f[:, :2] += rng.normal(0, 2e-3, (n, 2))
+    w = rng.normal(0, 0.05, n)
+    t = np.arange(n) / rate
+    alone = detect_rest_phase(f, w, rate, min_rest_s=10.0)
+    assert alone.found and alone.duration_s > 55.0
+    ep = np.arange(0.05, 60.0, 0.1)
+    gnss = GnssMotion(t_s=ep, v_ne_m_s=np.column_stack([np.full(ep.size, 30.0),
+                                                         np.zeros(ep.size)]))
+    rest = detect_rest_phase(f, w, rate, min_rest_s=10.0, gnss=gnss, t_s=t)
+    assert not rest.found and rest.end_idx == 0
+    assert "GNSS speed is 30.0 m/s" in rest.reason
+    # GNSS at rest agrees with the IMU: the rest phase stands; the car leaving at 20 s ends it
+    v = np.where(ep < 20.0, 0.02, 15.0)
+    gnss = GnssMotion(t_s=ep, v_ne_m_s=np.column_stack([v, np.zeros(ep.size)]))
+    rest = detect_rest_phase(f, w, rate, min_rest_s=10.0, gnss=gnss, t_s=t)
+    assert rest.found and 18.0 <= rest.duration_s <= 20.0
+
+
+def test_pseudorange_speed_noise_does_not_end_a_rest():
+    rate = 25.0
+    n = int(60 * rate)
+    f = np.zeros((n, 3))
+    f[:, 2] = -1.0
+    t = np.arange(n) / rate
+    rng = np.random.default_rng(1)
+    ep = np.arange(0.0, 60.0, 1.0)
+    p = rng.normal(0, 0.8, (ep.size, 2))  # pseudorange positions of a standing car
+    gnss = GnssMotion.from_track(ep, p, None, np.full(ep.size, 0.8))
+    assert gnss.speed_sd_m_s > 0.5
+    rest = detect_rest_phase(f, np.zeros(n), rate, min_rest_s=10.0, gnss=gnss, t_s=t)
+    assert rest.found and rest.duration_s > 55.0
+
+
+def test_rest_detection_on_a_short_recording_says_why():
     f = np.zeros((200, 3))
     f[:, 2] = -1
-    with pytest.raises(ProcessingError, match="at least"):
-        detect_rest_phase(f, np.zeros(200), 25.0)
+    rest = detect_rest_phase(f, np.zeros(200), 25.0)
+    assert not rest.found and "at least 30 s" in rest.reason
 
 
 def test_sample_turn_on_biases(sample_run_dir):

@@ -48,7 +48,7 @@ from fusion.gnss.lever_arm import lever_arm_to_imu
 from fusion.gnss.track import single_antenna_track
 from fusion.io import PosSolution, RunMeta, read_imu_csv, read_pos, read_timetag
 from fusion.results import Preprocessed, track_series
-from fusion.sensors.imu_log_calibration import calibrate_imu_log
+from fusion.sensors.imu_log_calibration import calibrate_imu_log, gnss_motion_of_solution
 from fusion.sensors.mounting import mounting_matrix
 from fusion.sensors.mounting_check import residual_yaw
 from fusion.sensors.slopes import (
@@ -266,7 +266,8 @@ def load_imu_log_recording(
 
     # --- calibration
     try:
-        imu = calibrate_imu_log(f_b, w_b, t_gps_s, base[0])
+        imu = calibrate_imu_log(f_b, w_b, t_gps_s, base[0],
+                                gnss=gnss_motion_of_solution(sol, base))
     except ProcessingError as exc:
         raise ProcessingError(exc.message, file=imu_name) from exc
     imu.report["mounting"] = {

@@ -594,7 +594,9 @@ def _noise_model(st: AugmentedSettings) -> tuple[NDArray, NDArray, NDArray]:
         qc[5:8] = 2.0 * sig**2 / tau
     else:
         qc[5:8] = sig**2 / tau
-    p0 = list(sig**2)
+    # initial sigma: the steady state, or wider (the turn-on bias without a rest phase)
+    p0_sig = np.maximum(sig, [st.acc_bias_p0_m_s2, st.acc_bias_p0_m_s2, st.gyro_bias_p0_rad_s])
+    p0 = list(p0_sig**2)
     if st.scale_factors:
         sf = np.array([st.gyro_scale_sigma, st.acc_scale_sigma])
         qc[8:10] = sf**2 / 3600.0
@@ -613,9 +615,10 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
     dt_s (n,), P0_nav_diag (5,) variances of the nav error states, meas_idx (m,),
     meas_shift_s (m,), meas_z (m, 5) [p_n, p_e, v_n, v_e, psi] NaN where unobserved,
     meas_R_diag (m, 5) variances); the sensor-error states start at zero with their
-    steady-state variances from ``settings``. The inputs are integrated as given (the
-    preparation stage has made them interval means when so configured); ``smoother`` runs the
-    RTS smoother after the forward pass.
+    steady-state variances from ``settings`` (or the wider ``acc_bias_p0_m_s2`` /
+    ``gyro_bias_p0_rad_s``: turn-on biases that no rest phase measured). The inputs are
+    integrated as given (the preparation stage has made them interval means when so
+    configured); ``smoother`` runs the RTS smoother after the forward pass.
     """
     st = settings or AugmentedSettings()
     nav0_a, start_i, f_b, omega, dt, P0n, idx, shift, z, R = _check_inputs(

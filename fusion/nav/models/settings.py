@@ -19,12 +19,24 @@ from typing import Any
 from fusion.errors import ConfigError
 from fusion.validation import config_number as _num
 
-__all__ = ["BIAS_MODELS", "FORMULATIONS", "AugmentedSettings"]
+__all__ = ["BIAS_MODELS", "FORMULATIONS", "TURN_ON_BIAS_PRIORS", "AugmentedSettings"]
 
 BIAS_MODELS = ("gauss_markov", "random_walk")
 #: "ekf": closed loop, relinearised about the corrected estimate at every step (see
 #: fusion.nav.models.augmented); "lkf": open loop about the free-running INS (the paper's choice)
 FORMULATIONS = ("ekf", "lkf")
+#: one-sigma turn-on biases by sensor class, the bias states' prior when no rest phase
+#: measured them (acc x/y in m/s^2 after the in-motion levelling, gyro z in rad/s):
+#: "daq": the paper's IMU, whose calibration file holds the k0 of an earlier power-on (the
+#: simulator draws the change with 0.02 V / 2.05 V/g = 10 mg and 0.6 mV / 0.02 V/(deg/s) =
+#: 0.03 deg/s); "imu_log": a consumer or automotive MEMS IMU (turn-on gyro bias of tenths of a
+#: degree per second, accelerometer some mg after levelling)
+TURN_ON_BIAS_PRIORS: dict[str, tuple[float, float]] = {
+    "daq": (0.1, 8.7e-4),  # 0.1 m/s^2, 0.05 deg/s
+    "imu_log": (0.1, 8.7e-3),  # 0.1 m/s^2, 0.5 deg/s
+}
+# keys whose value may be 0 (0 = the steady-state sigma: the rest phase measured the biases)
+_ZERO_ALLOWED = ("acc_bias_p0_m_s2", "gyro_bias_p0_rad_s")
 
 
 @dataclass(frozen=True)
@@ -38,6 +50,10 @@ class AugmentedSettings:
     acc_bias_tau_s: float = 300.0
     gyro_bias_sigma_rad_s: float = 1.0e-4
     gyro_bias_tau_s: float = 400.0
+    # initial sigma of the bias states (0: the steady-state sigma above, the prior after a rest
+    # phase); the preparation stage widens it to TURN_ON_BIAS_PRIORS without a rest phase
+    acc_bias_p0_m_s2: float = 0.0
+    gyro_bias_p0_rad_s: float = 0.0
     scale_factors: bool = False  # + scale-factor errors of gyro z and acc x (random constants)
     acc_scale_sigma: float = 5.0e-3  # initial sigma (dimensionless)
     gyro_scale_sigma: float = 5.0e-3
@@ -108,5 +124,6 @@ class AugmentedSettings:
                     raise ConfigError(key, f"must be one of {', '.join(allowed)}, got {v!r}")
                 kw[key] = v
             else:
-                kw[key] = _num(key, v, 0.0, 1e6, lo_open=not key.startswith("pos_noise"))
+                kw[key] = _num(key, v, 0.0, 1e6, lo_open=not (key.startswith("pos_noise")
+                                                              or key in _ZERO_ALLOWED))
         return cls(**kw)
