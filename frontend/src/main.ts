@@ -4,13 +4,11 @@ import { parseHash } from './router';
 import { clear, h } from './ui/dom';
 import { initTheme } from './ui/theme';
 import { renderUserBox, signInView, tokensView } from './views/auth';
-import { compareView } from './views/compare';
 import { listView } from './views/list';
-import { recordingView } from './views/recording';
-import { sharedView } from './views/shared';
-import { solutionView } from './views/solution';
-import { sweepView } from './views/sweep';
 import { uploadView } from './views/upload';
+
+// the views with plots load plotly.js: fetched on first use, so the list page stays light
+const plotViews = () => import('./views/plotviews');
 
 const main = document.getElementById('main') as HTMLElement;
 let controller: AbortController | null = null;
@@ -32,13 +30,13 @@ async function route(): Promise<void> {
     switch (r.name) {
       case 'list': await listView(view, r.query, ctl.signal); break;
       case 'upload': uploadView(view); break;
-      case 'recording': await recordingView(view, r.id as string, ctl.signal); break;
-      case 'solution': await solutionView(view, r.id as string, ctl.signal); break;
-      case 'compare': await compareView(view, r.query, ctl.signal); break;
+      case 'recording': await (await plotViews()).recordingView(view, r.id as string, ctl.signal); break;
+      case 'solution': await (await plotViews()).solutionView(view, r.id as string, ctl.signal); break;
+      case 'compare': await (await plotViews()).compareView(view, r.query, ctl.signal); break;
       case 'signin': signInView(view, r.query, () => void refreshUser()); break;
       case 'tokens': await tokensView(view); break;
-      case 'shared': await sharedView(view, r.id as string, r.sub, ctl.signal); break;
-      case 'sweep': await sweepView(view, r.id as string, ctl.signal); break;
+      case 'shared': await (await plotViews()).sharedView(view, r.id as string, r.sub, ctl.signal); break;
+      case 'sweep': await (await plotViews()).sweepView(view, r.id as string, ctl.signal); break;
       default: view.append(h('h1', {}, 'Not found'), h('p', {}, h('a', { href: '#/' }, 'Back to the recordings')));
     }
   } finally {

@@ -252,9 +252,9 @@ def test_bad_file_shows_its_error(page, server: str, sample_dir: Path, tmp_path:
 
 @pytest.fixture(scope="module")
 def real_drive_dir() -> Path:
-    from tests.e2e.conftest import FIELD_DATA
+    from field_data import field_data_path
 
-    d = FIELD_DATA / "real" / "drive_0708"
+    d = field_data_path("real", "drive_0708")
     if not (d / "imu_1934.csv").is_file():
         pytest.skip(f"real drive recording not found at {d} (shared field data absent)")
     return d
@@ -266,22 +266,25 @@ def test_imu_log_form_builds_imulog_json(page, server: str, real_drive_dir: Path
     page.goto("/#/upload")
     page.set_input_files("#file-input", [str(real_drive_dir / f) for f in (
         "imu_1934.csv", "imu_1934.csv.tag", "gnss_1934_sf.pos", "gnss_1934.ubx.tag")])
-    page.wait_for_selector("#imulog-form:not([hidden])")
-    assert page.locator("#run-form").is_hidden()
-    assert page.locator("#imulog-imu").input_value() == "imu_1934.csv"
-    assert page.locator("#imulog-pos").input_value() == "gnss_1934_sf.pos"
-    assert page.locator("#imulog-tag").input_value() == "imu_1934.csv.tag"  # not the GNSS tag
-    rows = page.locator("#imulog-rotations .rot-row")
+    # the form of the format the files fit (GET /formats), its roles guessed from the names
+    page.wait_for_selector('#meta-form[data-format="imu-log"]')
+    assert page.locator("#meta-role-imu_file").input_value() == "imu_1934.csv"
+    assert page.locator("#meta-role-pos_file").input_value() == "gnss_1934_sf.pos"
+    assert page.locator("#meta-role-tag_file").input_value() == "imu_1934.csv.tag"  # not GNSS
+    for col, idx in {"ax": 0, "ay": 1, "az": 2, "gx": 3, "gy": 4, "gz": 5, "tick_ms": 6}.items():
+        page.fill(f"#meta-field-columns-{col}", str(idx))
+    rows = page.locator("#meta-field-mounting_rpy_deg-rows .vec-row")
+    page.click("#meta-field-mounting_rpy_deg-add")
+    page.click("#meta-field-mounting_rpy_deg-add")
     for i, v in enumerate((180, 0, 180)):
         rows.nth(0).locator("input").nth(i).fill(str(v))
-    page.click("#imulog-add-rot")
     for i, v in enumerate((0, -6.79, 5.35)):
         rows.nth(1).locator("input").nth(i).fill(str(v))
-    page.fill("#imulog-delay", "0.125")
-    page.fill("#imulog-lever-imu-2", "-0.65")
-    page.fill("#imulog-lever-ant-1", "-0.05")
-    page.fill("#imulog-lever-ant-2", "-0.65")
-    page.select_option("#imulog-pitch", "attitude")
+    page.fill("#meta-field-logger_delay_s", "0.125")
+    page.fill("#meta-field-lever_arm_imu_m-2", "-0.65")
+    page.fill("#meta-field-lever_arm_antenna_m-1", "-0.05")
+    page.fill("#meta-field-lever_arm_antenna_m-2", "-0.65")
+    page.select_option("#meta-field-pitch_compensation", label="attitude")
     page.fill("#rec-name", "drive 0708 (e2e)")
     failed: list[str] = []
     page.on("response", lambda r: failed.append(f"{r.status} {r.url}")
@@ -570,7 +573,7 @@ def test_narrow_screen_360px(browser, server: str, recording_url: str,  # type: 
             assert width <= 361, (url, width)
         # the recording's data before its actions; no sharing UI in the single-user mode
         pg.goto(rec_path)
-        pg.wait_for_selector("#configure-form", timeout=120_000)
+        pg.wait_for_selector(".view[data-ready='1'] #configure-form", timeout=120_000)
         y = pg.evaluate("""() => {
           const top = (id) => document.getElementById(id)?.closest('section')
             ?.getBoundingClientRect().top ?? null;
@@ -579,3 +582,76 @@ def test_narrow_screen_360px(browser, server: str, recording_url: str,  # type: 
         assert y["gps"] is not None and y["cfg"] is not None and y["gps"] < y["cfg"], y
         assert pg.locator("#sharing *").count() == 0
         assert not pg.errors  # type: ignore[attr-defined]
+
+
+def test_solution_report_and_exports(browser, server: str, solved: dict[str, str],  # type: ignore[no-untyped-def]
+                                     tmp_path: Path) -> None:
+    """The page links the HTML report, GeoJSON and KML; the report opens offline."""
+    import httpx
+
+    from tests.e2e.conftest import page_of
+    from tests.e2e.test_report import open_offline
+
+    with page_of(browser, server, 1500, 1000) as pg:
+        pg.goto(f"/#/solutions/{solved['aug']}")
+        pg.wait_for_selector("#downloads")
+        links = pg.eval_on_selector_all("#downloads a", "as => as.map(a => a.getAttribute('href'))")
+    report = next(u for u in links if u.endswith("/report.html"))
+    assert any(u.endswith("trajectory.geojson") for u in links)
+    assert any(u.endswith("trajectory.kml") for u in links)
+    r = httpx.get(f"{server}/{report}", timeout=300)
+    assert r.status_code == 200
+    path = tmp_path / "solution_report.html"
+    path.write_bytes(r.content)
+    figs = open_offline(browser, path)
+    assert {"trajectory", "north", "heading", "sigma_position", "error", "nis"} <= {
+        f[0] for f in figs}
+    for name, drawn, traces, points in figs:
+        assert drawn and traces >= 1 and points > 10, (name, drawn, traces, points)
+    # the comparison's report, linked from the compare page
+    cmp_url = (f"{server}/api/v1/comparisons/report.html?solution_ids={solved['cp']},"
+               f"{solved['aug']}&baseline_id={solved['cp']}")
+    path2 = tmp_path / "comparison_report.html"
+    path2.write_bytes(httpx.get(cmp_url, timeout=300).content)
+    figs2 = open_offline(browser, path2)
+    assert {"compare_trajectory", "compare_err_horizontal_m", "compare_d_heading"} <= {
+        f[0] for f in figs2}
+    assert all(f[1] and f[2] >= 1 for f in figs2), figs2
+
+
+def test_time_plots_plotjuggler_habits(page, solved: dict[str, str]) -> None:  # type: ignore[no-untyped-def]
+    """Same start range, wheel zoom, one cursor across plots, the zoom window in the URL."""
+    sid = solved["cp"]
+    page.goto(f"/#/solutions/{sid}")
+    page.wait_for_selector(".view[data-ready='1']", timeout=120_000)
+    ranges_js = """() => [...document.querySelectorAll(
+          '.time-plots [data-plot], .diag-plots [data-plot]')]
+        .map((g) => g._fullLayout.xaxis.range.map((v) => Math.round(v * 1000) / 1000))"""
+    ranges = page.evaluate(ranges_js)
+    assert len(ranges) >= 6 and all(r == ranges[0] for r in ranges), ranges
+    # the mouse wheel zooms a time plot; the others follow
+    page.hover('[data-plot="north"] .nsewdrag')
+    page.mouse.wheel(0, -400)
+    page.wait_for_function("""(w) => {
+      const r = document.querySelector('[data-plot="heading"]')._fullLayout.xaxis.range;
+      return r[1] - r[0] < 0.98 * w;
+    }""", arg=ranges[0][1] - ranges[0][0], timeout=10_000)
+    # a zoom window goes into the URL and comes back with it
+    page.evaluate("""() => document.querySelector('[data-plot="north"]').emit(
+        'plotly_relayout', {'xaxis.range[0]': 120, 'xaxis.range[1]': 180})""")
+    page.wait_for_function("() => location.hash.includes('t=120,180')", timeout=10_000)
+    page.reload()
+    page.wait_for_selector(".view[data-ready='1']", timeout=120_000)
+    page.wait_for_function("""() => {
+      const r = document.querySelector('[data-plot="sigma_heading"]')?._fullLayout?.xaxis.range;
+      return r && Math.abs(r[0] - 120) < 1e-6 && Math.abs(r[1] - 180) < 1e-6;
+    }""", timeout=30_000)
+    # one cursor: hovering a time on one plot draws the line on every time plot, with values
+    page.evaluate("""() => document.querySelector('[data-plot="east"]').emit(
+        'plotly_hover', {points: [{x: 150}]})""")
+    shown = page.evaluate("""() => [...document.querySelectorAll('.time-cursor')]
+        .filter((c) => !c.hidden && c.dataset.t === '150').length""")
+    assert shown >= 6
+    readout = page.locator('[data-plot="north"]').locator("xpath=..").locator(".time-readout")
+    assert re.search(r"fused \(LKF\) -?\d", readout.inner_text())
+    assert not page.errors  # type: ignore[attr-defined]

@@ -146,6 +146,8 @@ export const api = {
     request<{ items: Solution[] }>('POST', `/recordings/${recordingId}/solutions:batch`, { configs } satisfies Schemas['SolutionBatchCreate']),
   solutionSeries: async (id: string, table: 'series' | 'gps' | 'innovations', q?: SeriesQuery) =>
     seriesToColumns(await request<SeriesResponse>('GET', `/solutions/${id}/${table}`, undefined, seriesQuery(q))),
+  solutionColumns: (id: string, table: 'series' | 'gps' | 'innovations') =>
+    request<SeriesColumns>('GET', `/solutions/${id}/${table}/columns`),
   trajectoryCsvUrl: (id: string, which: 'fused' | 'ins') => url(`/solutions/${id}/trajectory.csv`, { which }),
   trajectoryExportUrl: (id: string, format: 'geojson' | 'kml') => url(`/solutions/${id}/trajectory.${format}`),
   solutionReportUrl: (id: string) => url(`/solutions/${id}/report.html`),

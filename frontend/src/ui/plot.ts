@@ -15,6 +15,8 @@ export function downloadText(filename: string, text: string, mime = 'text/csv'):
 }
 
 const CONFIG = { responsive: true, displaylogo: false, scrollZoom: false } as const;
+/** Time plots zoom with the mouse wheel (PlotJuggler's habit). */
+const TIME_CONFIG = { ...CONFIG, scrollZoom: true } as const;
 
 export class PlotPanel {
   readonly el: HTMLElement;
@@ -38,7 +40,7 @@ export class PlotPanel {
   async render(spec: PlotSpec = this.spec): Promise<void> {
     this.spec = spec;
     this.gd.setAttribute('aria-label', titleOf(spec));
-    await Plotly.react(this.gd, spec.data, spec.layout, CONFIG);
+    await Plotly.react(this.gd, spec.data, spec.layout, spec.timeAxis ? TIME_CONFIG : CONFIG);
   }
 
   async png(): Promise<void> {

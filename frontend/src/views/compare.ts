@@ -10,15 +10,13 @@ import { deltaClass, metricsMatrix } from '../lib/metrics_table';
 import { assignColors } from '../plots/colors';
 import { compareColumnSpec, compareTrajectorySpec, distanceToBaselineSpec, type CompareEntry } from '../plots/compare';
 import type { PlotSpec } from '../plots/types';
-import { fmt, fmtCount, fmtDelta } from '../plots/util';
+import { fmt, fmtCount, fmtDelta, plotWidth, pointsFor } from '../plots/util';
 import { href, idsParam } from '../router';
 import { h } from '../ui/dom';
 import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme } from '../ui/theme';
 import { section, showError } from './common';
-
-const MAX_POINTS = 3000;
 
 const EVERY = 'every IMU sample, standstill included (the metrics table scores driving only)';
 const COLUMNS: { key: string; title: string; unit: string; name: string; angular?: boolean; covers: string }[] = [
@@ -31,7 +29,6 @@ const COLUMNS: { key: string; title: string; unit: string; name: string; angular
   { key: 'sd_heading_deg', title: 'σ heading', unit: 'deg', name: 'compare_sd_heading', covers: "the filter's own σ, every IMU sample" },
 ];
 
-const FIELDS = ['fused_north_m', 'fused_east_m', ...COLUMNS.map((c) => c.key)];
 
 export async function compareView(root: HTMLElement, query: URLSearchParams, signal: AbortSignal): Promise<void> {
   const ids = idsParam(query);
@@ -39,7 +36,7 @@ export async function compareView(root: HTMLElement, query: URLSearchParams, sig
   const relative = query.get('rel') === '1';
   const showAll = query.get('all') === '1';
   const go = (patch: Record<string, string | string[] | undefined>) => {
-    location.hash = href('/compare', { ids, baseline: baselineId ?? undefined, rel: relative ? '1' : undefined, all: showAll ? '1' : undefined, ...patch });
+    location.hash = href('/compare', { ids, baseline: baselineId ?? undefined, rel: relative ? '1' : undefined, all: showAll ? '1' : undefined, t: query.get('t') ?? undefined, ...patch });
   };
   root.append(h('h1', {}, 'Compare solutions'));
   if (ids.length < 2) { root.append(h('p', {}, 'Choose two or more solutions on a recording page (URL: #/compare?ids=a,b&baseline=a).')); return; }
@@ -111,44 +108,55 @@ export async function compareView(root: HTMLElement, query: URLSearchParams, sig
         h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'key'), sols.map((s) => h('th', { scope: 'col' }, label(s))))),
         h('tbody', {}, shown.map((r) => h('tr', { class: r.differs ? 'differs' : '', 'data-key': r.key }, h('th', { scope: 'row' }, r.key), r.values.map((v) => h('td', {}, formatValue(v))))))))));
 
-  // plots
-  const load = async (r: Range): Promise<CompareEntry[]> => Promise.all(sols.map(async (s, i) => ({
+  // plots: each requests only its columns, at its pixel width
+  const range = (r: Range) => (r ? { t0: r[0] + t0, t1: r[1] + t0 } : {});
+  const load = async (fields: string[], r: Range, width: number, withGps = false): Promise<CompareEntry[]> => Promise.all(sols.map(async (s, i) => ({
     id: s.id, label: label(s), color: colors.get(s.id) ?? '#000',
-    series: await api.solutionSeries(s.id, 'series', { max_points: MAX_POINTS, fields: FIELDS, ...(r ? { t0: r[0] + t0, t1: r[1] + t0 } : {}) }),
-    gps: i === 0 && !r && !crossRecording ? await api.solutionSeries(s.id, 'gps', { max_points: MAX_POINTS, fields: ['north_m', 'east_m'] }).catch(() => null) : null,
+    series: await api.solutionSeries(s.id, 'series', { max_points: pointsFor(width, fields.length), fields, ...range(r) }).catch(() => ({ t_gps_s: [] })),
+    gps: withGps && i === 0 && !crossRecording ? await api.solutionSeries(s.id, 'gps', { max_points: pointsFor(width, 2), fields: ['north_m', 'east_m'] }).catch(() => null) : null,
   })));
-  let entries: CompareEntry[];
-  try { entries = await load(null); } catch (e) { showError(root, e); return; }
-  if (signal.aborted) return;
   const theme = currentTheme;
   const trajHost = h('div', {});
   const timeHost = h('div', { class: 'time-plots' });
   root.append(section('Trajectories', trajHost), section(relative ? `Relative to ${baselineId ? label(sols.find((s) => s.id === baselineId) as Solution) : ''}` : 'Errors and sigmas', timeHost));
-  const traj = new PlotPanel(compareTrajectorySpec(entries, theme()));
+  const base = relative ? baselineId : null;
+  const defs: { fields: string[]; build: (e: CompareEntry[]) => PlotSpec | null }[] = [
+    ...(base ? [{ fields: ['fused_north_m', 'fused_east_m'], build: (e: CompareEntry[]) => distanceToBaselineSpec(e, base, t0, theme()) }] : []),
+    ...COLUMNS.map((c) => ({ fields: [c.key], build: (e: CompareEntry[]) => compareColumnSpec(e, c.key, { ...c, t0_gps_s: t0, baselineId: base, timeTitle: crossRecording ? 'GPS time − t₀ of the earliest recording (s)' : undefined }, theme()) })),
+  ];
+  let trajEntries: CompareEntry[];
+  let overviews: CompareEntry[][];
+  try {
+    [trajEntries, ...overviews] = await Promise.all([
+      load(['fused_north_m', 'fused_east_m'], null, plotWidth(trajHost), true),
+      ...defs.map((d) => load(d.fields, null, plotWidth(timeHost))),
+    ]);
+  } catch (e) { showError(root, e); return; }
+  if (signal.aborted) return;
+  const traj = new PlotPanel(compareTrajectorySpec(trajEntries, theme()));
   trajHost.append(traj.el);
   await traj.render();
-  const base = relative ? baselineId : null;
-  const builders: ((e: CompareEntry[]) => PlotSpec | null)[] = [
-    ...(base ? [(e: CompareEntry[]) => distanceToBaselineSpec(e, base, t0, theme())] : []),
-    ...COLUMNS.map((c) => (e: CompareEntry[]) => compareColumnSpec(e, c.key, { ...c, t0_gps_s: t0, baselineId: base, timeTitle: crossRecording ? 'GPS time − t₀ of the earliest recording (s)' : undefined }, theme())),
-  ];
-  const panels: { p: PlotPanel; build: (e: CompareEntry[]) => PlotSpec | null }[] = [];
+  const panels: { p: PlotPanel; fields: string[]; build: (e: CompareEntry[]) => PlotSpec | null }[] = [];
   let seq = 0;
   const link = new TimeLink(async (r) => {
     const my = ++seq;
-    try {
-      const e = await load(r);
-      if (my !== seq || signal.aborted) return;
-      for (const { p, build } of panels) { const s = build(e); if (s) await p.render(link.applyRange(s)); }
-    } catch { /* keep */ }
+    await Promise.all(panels.map(async ({ p, fields, build }) => {
+      try {
+        const e = await load(fields, r, plotWidth(p.gd));
+        if (my !== seq || signal.aborted) return;
+        const s = build(e);
+        if (s) await p.render(link.applyRange(s));
+      } catch { /* keep */ }
+    }));
   });
-  for (const build of builders) {
-    const spec = build(entries);
+  for (const [i, d] of defs.entries()) {
+    const spec = d.build(overviews[i] as CompareEntry[]);
     if (!spec) continue;
     const p = new PlotPanel(spec);
     timeHost.append(p.el);
     await p.render();
     link.add(p);
-    panels.push({ p, build });
+    panels.push({ p, fields: d.fields, build: d.build });
   }
+  await link.start(query);
 }

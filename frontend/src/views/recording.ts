@@ -8,7 +8,7 @@ import type { Json, JsonObject, Recording, Solution } from '../api/types';
 import { channelsSpec, clockResidualSpec, baselineErrorSpec, gpsQualitySpec, timeReferenceSpec, type SyncInfo } from '../plots/recording';
 import type { Columns, PlotSpec } from '../plots/types';
 import { fmt, plotWidth, pointsFor } from '../plots/util';
-import { href } from '../router';
+import { href, parseHash } from '../router';
 import { clear, errorBox, fmtDate, fmtDuration, h } from '../ui/dom';
 import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
@@ -233,4 +233,5 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
     }
   } catch (e) { showError(imuHost, e); }
   if (!imuHost.childElementCount) imuHost.closest('section')?.remove();
+  if (!signal.aborted) await link.start(parseHash(location.hash).query);
 }

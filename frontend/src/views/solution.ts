@@ -12,26 +12,86 @@ import {
   componentSpec, errorSpec, headingErrorSpec, headingSpec, INNOV_COMPONENTS, innovationSpec,
   positionAt, sigmaSpec, trajectorySpec, type SolutionData,
 } from '../plots/solution';
-import type { PlotSpec } from '../plots/types';
-import { fmt, fmtCount } from '../plots/util';
+import type { Columns, PlotSpec } from '../plots/types';
+import { fmt, fmtCount, plotWidth, pointsFor } from '../plots/util';
 import { clear, errorBox, fmtDate, h } from '../ui/dom';
 import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme, onThemeChange } from '../ui/theme';
+import { parseHash } from '../router';
 import { kvTable, section, showError, statusBadge } from './common';
 import { sharingSection } from './sharing';
 import { watchJob } from './jobwatch';
 
-const MAX_POINTS = 4000;
+type Table = 'series' | 'gps' | 'innovations';
+const TABLES: Table[] = ['series', 'gps', 'innovations'];
 
-export async function loadSolutionData(sol: Solution, t0: number, r: Range, withGps = true): Promise<SolutionData> {
-  const q = { max_points: MAX_POINTS, ...(r ? { t0: r[0] + t0, t1: r[1] + t0 } : {}) };
-  const [series, gps, innovations] = await Promise.all([
-    api.solutionSeries(sol.id, 'series', q),
-    withGps ? api.solutionSeries(sol.id, 'gps', q).catch(() => null) : Promise.resolve(null),
-    api.solutionSeries(sol.id, 'innovations', q).catch(() => null),
-  ]);
-  return { series, gps, innovations, t0_gps_s: t0, model: typeof sol.config.model === 'string' ? sol.config.model : undefined };
+/** The columns a plot draws, per table: only these are requested, at the plot's pixel width. */
+export type Need = Partial<Record<Table, string[]>>;
+
+const FWD = (c: string) => [`forward_${c}`];
+
+/** What each plot of the page draws (forward_* only exist for smoothed solutions). */
+export const NEEDS: Record<string, Need> = {
+  trajectory: {
+    series: ['ins_east_m', 'ins_north_m', 'ref_east_m', 'ref_north_m', 'fused_east_m', 'fused_north_m', ...FWD('east_m'), ...FWD('north_m')],
+    gps: ['east_m', 'north_m', 'ant1_east_m', 'ant1_north_m', 'ant2_east_m', 'ant2_north_m'],
+  },
+  north: { series: ['ins_north_m', 'fused_north_m', ...FWD('north_m')], gps: ['north_m'] },
+  east: { series: ['ins_east_m', 'fused_east_m', ...FWD('east_m')], gps: ['east_m'] },
+  heading: { series: ['ins_heading_deg', 'fused_heading_deg', ...FWD('heading_deg')], gps: ['heading_deg', 'ant2_east_m'] },
+  sigma_position: { series: ['sd_north_m', 'sd_east_m', 'forward_sd_north_m', 'forward_sd_east_m'] },
+  sigma_velocity: { series: ['sd_v_north_m_s', 'sd_v_east_m_s'] },
+  sigma_heading: { series: ['sd_heading_deg'] },
+  error: { series: ['err_horizontal_m', 'err_north_m', 'err_east_m'] },
+  heading_error: { series: ['err_heading_deg'] },
+  forward_minus_smoothed: { series: ['forward_minus_smoothed_m'] },
+  bias_acc: { series: ['est_b_ax_m_s2', 'est_b_ay_m_s2'] },
+  bias_gyro: { series: ['est_b_gz_deg_s'] },
+  nis: { innovations: ['nis', 'dof'] },
+  ...Object.fromEntries(INNOV_COMPONENTS.map((c) => [`innovation_${c.key}`, { innovations: [`innov_${c.key}`, `sd_innov_${c.key}`] }])),
+};
+
+/**
+ * Fetches the columns of one plot at its pixel width (min/max per pixel column), keeping what
+ * was fetched: the overview for good, the current zoom window until the next one.
+ */
+export class SeriesLoader {
+  private readonly overview = new Map<string, Promise<Columns | null>>();
+  private window = new Map<string, Promise<Columns | null>>();
+  private windowKey = '';
+
+  constructor(private readonly solId: string, private readonly available: Record<Table, Set<string>>) {}
+
+  static async open(solId: string): Promise<SeriesLoader> {
+    const cols = await Promise.all(TABLES.map((t) => api.solutionColumns(solId, t).then((c) => new Set(c.columns)).catch(() => new Set<string>())));
+    return new SeriesLoader(solId, { series: cols[0] as Set<string>, gps: cols[1] as Set<string>, innovations: cols[2] as Set<string> });
+  }
+
+  has(table: Table, col: string): boolean {
+    return this.available[table].has(col);
+  }
+
+  table(table: Table, wanted: string[], r: Range, t0: number, widthPx: number): Promise<Columns | null> {
+    const fields = wanted.filter((f) => this.available[table].has(f));
+    if (fields.length === 0) return Promise.resolve(null);
+    const max_points = pointsFor(widthPx, fields.length);
+    const key = `${table}|${fields.join(',')}|${max_points}`;
+    const wk = r ? `${r[0]},${r[1]}` : '';
+    if (r && wk !== this.windowKey) { this.window = new Map(); this.windowKey = wk; }
+    const cache = r ? this.window : this.overview;
+    let p = cache.get(key);
+    if (!p) {
+      p = api.solutionSeries(this.solId, table, { max_points, fields, ...(r ? { t0: r[0] + t0, t1: r[1] + t0 } : {}) }).catch(() => null);
+      cache.set(key, p);
+    }
+    return p;
+  }
+
+  async data(sol: Solution, need: Need, r: Range, t0: number, widthPx: number): Promise<SolutionData> {
+    const [series, gps, innovations] = await Promise.all(TABLES.map((t) => (need[t] ? this.table(t, need[t] as string[], r, t0, widthPx) : Promise.resolve(null))));
+    return { series: series ?? { t_gps_s: [] }, gps: gps ?? null, innovations: innovations ?? null, t0_gps_s: t0, model: typeof sol.config.model === 'string' ? sol.config.model : undefined };
+  }
 }
 
 export function metricsRows(sol: Solution): [string, string][] {
@@ -141,13 +201,16 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     href: url,
     onclick: authState.shareToken ? (e: Event) => { e.preventDefault(); void downloadWithHeaders(url, file); } : undefined,
   }, text);
-  const overview = await loadSolutionData(sol, t0, null);
+  const loader = await SeriesLoader.open(sol.id);
   if (signal.aborted) return;
 
   root.append(section('Metrics', kvTable(metricsRows(sol)),
-    h('p', {}, 'Download: ',
+    h('p', { id: 'downloads' }, 'Download: ',
+      dl(api.solutionReportUrl(sol.id), 'report (HTML, opens offline)', `${sol.id}_report.html`), ' · ',
       dl(api.trajectoryCsvUrl(sol.id, 'fused'), 'fused trajectory (CSV)', `${sol.id}_fused.csv`), ' · ',
       dl(api.trajectoryCsvUrl(sol.id, 'ins'), 'INS trajectory (CSV)', `${sol.id}_ins.csv`), ' · ',
+      dl(api.trajectoryExportUrl(sol.id, 'geojson'), 'GeoJSON', `${sol.id}_fused.geojson`), ' · ',
+      dl(api.trajectoryExportUrl(sol.id, 'kml'), 'KML (Google Earth)', `${sol.id}_fused.kml`), ' · ',
       dl(`api/v1/solutions/${sol.id}/series.parquet`, 'full table (Parquet)', `${sol.id}.parquet`)),
     h('details', {}, h('summary', {}, 'Configuration'), h('pre', {}, JSON.stringify(sol.config, null, 2)))));
 
@@ -157,7 +220,7 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   const diagPlots = h('div', { class: 'diag-plots' });
   const whitePanel = wSpec ? new PlotPanel(wSpec) : null;
   const diagHost = h('div', { class: 'diag-grid' }, h('div', {}, diagTables), h('div', {}, whitePanel?.el ?? null));
-  if (diagTables.length || whitePanel || nisSpec(overview, currentTheme()))
+  if (diagTables.length || whitePanel || loader.has('innovations', 'nis'))
     root.append(h('section', { class: 'card', id: 'diagnostics', 'aria-labelledby': 'sec-diagnostics' },
       h('h2', { id: 'sec-diagnostics' }, 'Filter diagnostics'), diagHost, diagPlots));
   if (whitePanel) await whitePanel.render();
@@ -174,64 +237,72 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     void sharingSection('solutions', sol.id).then((el) => { if (el && !signal.aborted) shareHost.append(el); });
   }
 
-  const traj = new PlotPanel(trajectorySpec(overview, theme()));
+  const trajData = await loader.data(sol, NEEDS.trajectory as Need, null, t0, plotWidth(trajHost));
+  if (signal.aborted) return;
+  const traj = new PlotPanel(trajectorySpec(trajData, theme()));
   trajHost.append(traj.el);
   await traj.render();
   const cursorIndex = () => traj.spec.data.length - 1;
 
-  let current = overview;
   const onHover = (t: number | null) => {
-    const p = t === null ? null : positionAt(current, t) ?? positionAt(overview, t);
+    const p = t === null ? null : positionAt(trajData, t);
     void Plotly.restyle(traj.gd, { x: [p ? [p.east_m] : []], y: [p ? [p.north_m] : []] }, [cursorIndex()]);
   };
-  const builders: ((d: SolutionData) => PlotSpec | null)[] = [
-    (d) => componentSpec(d, 'north', theme()),
-    (d) => componentSpec(d, 'east', theme()),
-    (d) => headingSpec(d, theme()),
-    (d) => sigmaSpec(d, 'position', theme()),
-    (d) => sigmaSpec(d, 'velocity', theme()),
-    (d) => sigmaSpec(d, 'heading', theme()),
-    (d) => errorSpec(d, theme(), r ? undefined : { rms: sol.metrics?.horizontal_rms_m ?? undefined, p95: sol.metrics?.horizontal_p95_m ?? undefined, max: sol.metrics?.horizontal_max_m ?? undefined }),
-    (d) => headingErrorSpec(d, theme(), r ? undefined : { rms: sol.metrics?.heading_rms_deg ?? undefined }),
-    (d) => forwardMinusSmoothedSpec(d, theme()),
-    (d) => biasSpec(d, 'acc', theme()),
-    (d) => biasSpec(d, 'gyro', theme()),
-    ...INNOV_COMPONENTS.map((c) => (d: SolutionData) => innovationSpec(d, c.key, theme())),
+  const defs: [string, (d: SolutionData) => PlotSpec | null, HTMLElement][] = [
+    ['north', (d) => componentSpec(d, 'north', theme()), timeHost],
+    ['east', (d) => componentSpec(d, 'east', theme()), timeHost],
+    ['heading', (d) => headingSpec(d, theme()), timeHost],
+    ['sigma_position', (d) => sigmaSpec(d, 'position', theme()), timeHost],
+    ['sigma_velocity', (d) => sigmaSpec(d, 'velocity', theme()), timeHost],
+    ['sigma_heading', (d) => sigmaSpec(d, 'heading', theme()), timeHost],
+    ['error', (d) => errorSpec(d, theme(), r ? undefined : { rms: sol.metrics?.horizontal_rms_m ?? undefined, p95: sol.metrics?.horizontal_p95_m ?? undefined, max: sol.metrics?.horizontal_max_m ?? undefined }), timeHost],
+    ['heading_error', (d) => headingErrorSpec(d, theme(), r ? undefined : { rms: sol.metrics?.heading_rms_deg ?? undefined }), timeHost],
+    ['forward_minus_smoothed', (d) => forwardMinusSmoothedSpec(d, theme()), timeHost],
+    ['bias_acc', (d) => biasSpec(d, 'acc', theme()), timeHost],
+    ['bias_gyro', (d) => biasSpec(d, 'gyro', theme()), timeHost],
+    ...INNOV_COMPONENTS.map((c) => [`innovation_${c.key}`, (d: SolutionData) => innovationSpec(d, c.key, theme()), timeHost] as [string, (d: SolutionData) => PlotSpec | null, HTMLElement]),
+    // a time plot hosted in the diagnostics panel (linked to the time axis like the others)
+    ['nis', (d) => nisSpec(d, theme()), diagPlots],
   ];
-  // time plots hosted in the diagnostics panel (linked to the time axis like the others)
-  const diagBuilders: ((d: SolutionData) => PlotSpec | null)[] = [(d) => nisSpec(d, theme())];
   let r: Range = null;
-  const panels: { p: PlotPanel; build: (d: SolutionData) => PlotSpec | null }[] = [];
+  interface Panel { p: PlotPanel; build: (d: SolutionData) => PlotSpec | null; need: Need; data: SolutionData }
+  const panels: Panel[] = [];
   let seq = 0;
   const link = new TimeLink(async (range) => {
     r = range;
     const my = ++seq;
-    try {
-      const d = range ? await loadSolutionData(sol, t0, range) : overview;
-      if (my !== seq || signal.aborted) return;
-      current = d;
-      for (const { p, build } of panels) {
-        const spec = build(d);
-        if (spec) await p.render(link.applyRange(spec));
-      }
-    } catch { /* keep what is drawn */ }
+    // every plot re-fetches only its own columns, at its width; the coarse view stays meanwhile
+    await Promise.all(panels.map(async (pn) => {
+      try {
+        const d = await loader.data(sol, pn.need, range, t0, plotWidth(pn.p.gd));
+        if (my !== seq || signal.aborted) return;
+        pn.data = d;
+        const spec = pn.build(d);
+        if (spec) await pn.p.render(link.applyRange(spec));
+      } catch { /* keep what is drawn */ }
+    }));
   }, onHover);
-  for (const [build, host] of [...builders.map((b) => [b, timeHost] as const), ...diagBuilders.map((b) => [b, diagPlots] as const)]) {
-    const spec = build(overview);
+  // overview of every plot fetched together, drawn in page order
+  const datas = await Promise.all(defs.map(([name, , host]) => loader.data(sol, NEEDS[name] ?? {}, null, t0, plotWidth(host))));
+  if (signal.aborted) return;
+  for (const [i, [name, build, host]] of defs.entries()) {
+    const data = datas[i] as SolutionData;
+    const spec = build(data);
     if (!spec) continue;
     const p = new PlotPanel(spec);
     host.append(p.el);
     await p.render();
     link.add(p);
-    panels.push({ p, build });
+    panels.push({ p, build, need: NEEDS[name] ?? {}, data });
   }
+  await link.start(parseHash(location.hash).query);
   const reset = h('button', { type: 'button', class: 'secondary', onclick: () => void link.setRange(null) }, 'Reset time zoom');
-  timeHost.prepend(h('div', { class: 'row' }, reset, h('span', { class: 'muted' }, 'Zoom or pan any time plot: the others follow and the window is re-fetched at full detail. Hover a time to see the position on the trajectory.')));
+  timeHost.prepend(h('div', { class: 'row' }, reset, h('span', { class: 'muted' }, 'Zoom (drag, or the mouse wheel) or pan any time plot: the others follow and the window is re-fetched at full detail. Hover a time to see the position on the trajectory.')));
   onThemeChange(() => {
     if (signal.aborted) return;
-    void traj.render(trajectorySpec(overview, theme()));
+    void traj.render(trajectorySpec(trajData, theme()));
     if (whitePanel && diag) { const ws = whitenessSpec(diag.whiteness, theme()); if (ws) void whitePanel.render(ws); }
-    for (const { p, build } of panels) { const s = build(current); if (s) void p.render(link.applyRange(s)); }
+    for (const { p, build, data } of panels) { const s = build(data); if (s) void p.render(link.applyRange(s)); }
   });
 }
 
