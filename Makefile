@@ -42,14 +42,14 @@ lint: install-dev
 	$(BIN)/ruff check .
 
 typecheck: install-dev
-	$(BIN)/mypy fusion
+	$(BIN)/mypy fusion backend
 
 ## Everything: lint, types, frontend unit tests, then every pytest layer (numerics, API on
 ## SQLite and PostgreSQL when TEST_POSTGRES_URL is set, Celery when REDIS_URL is set, browser
 ## tests in Chromium when /usr/bin/chromium exists). Skipped tests are listed with the reason.
 test: install-dev frontend
 	$(BIN)/ruff check .
-	$(BIN)/mypy fusion
+	$(BIN)/mypy fusion backend
 	cd frontend && npm test
 	$(BIN)/pytest -ra
 

@@ -62,7 +62,8 @@ describe('generated API types', () => {
   it('schema.d.ts has every schema of openapi.json (else run `npm run gen:api`)', () => {
     const names = Object.keys(doc.components.schemas);
     expect(names.length).toBeGreaterThan(20);
-    const missing = names.filter((n) => !new RegExp(`^\\s{8}${n}: \\{`, 'm').test(schemaDts));
+    // objects are `Name: {`, enums (JobKind) `Name: "a" | "b"`
+    const missing = names.filter((n) => !new RegExp(`^\\s{8}${n}: [{"]`, 'm').test(schemaDts));
     expect(missing, 'schema.d.ts is older than openapi.json: run `npm run gen:api`').toEqual([]);
     // and no schema that the document no longer has
     const start = schemaDts.indexOf('export interface components');

@@ -4,7 +4,6 @@ import { metricsMatrix } from '../src/lib/metrics_table';
 import { assignColors, PALETTE } from '../src/plots/colors';
 import { compareColumnSpec, distanceToBaselineSpec, type CompareEntry } from '../src/plots/compare';
 import { href, idsParam, parseHash } from '../src/router';
-import { buildRunJson, guessFiles, RUN_FORM_DEFAULTS } from '../src/lib/runjson';
 import { merge, parseOutages } from '../src/lib/configform';
 import { countQ, ppsInWindow } from '../src/plots/recording';
 
@@ -83,24 +82,7 @@ describe('compare helpers', () => {
   });
 });
 
-describe('upload and configure helpers', () => {
-  it('guesses file roles of the sample run', () => {
-    const names = ['calibration.json', 'daq.txt', 'rover1_cp.pos', 'rover1_pr.pos', 'rover2_cp.pos', 'rover2_pr.pos', 'truth.csv'];
-    const g = guessFiles(names);
-    expect(g.daq_file).toBe('daq.txt');
-    expect(g.calibration_file).toBe('calibration.json');
-    expect(g.gps_files).toEqual({
-      carrier_phase: { antenna_1: 'rover1_cp.pos', antenna_2: 'rover2_cp.pos' },
-      pseudorange: { antenna_1: 'rover1_pr.pos', antenna_2: 'rover2_pr.pos' },
-    });
-    expect(g.problems).toEqual([]);
-    const { doc, problems } = buildRunJson(names, { ...RUN_FORM_DEFAULTS, marker_utc: '1998-05-14T09:58:45Z' });
-    expect(problems).toEqual([]);
-    expect(doc.base_llh).toEqual([48.1316, 11.5497, 567]);
-    expect(buildRunJson(names, RUN_FORM_DEFAULTS).problems[0]).toContain('marker UTC');
-    expect(guessFiles(['a.pos']).problems.length).toBe(2);
-  });
-
+describe('configure helpers', () => {
   it('merges presets into defaults and parses outages', () => {
     const m = merge({ update: { every_s: 1 }, noise: { a: 1, b: 2 } }, { update: { random_sigma_s: 4, seed: 1 }, noise: { b: 3 } });
     expect(m).toEqual({ update: { random_sigma_s: 4, seed: 1 }, noise: { a: 1, b: 3 } });

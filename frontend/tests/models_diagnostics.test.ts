@@ -1,5 +1,5 @@
 /**
- * Configure form (model, smoother, augmented settings), diagnostics shaping and plots, imulog.json.
+ * Configure form (model, smoother, augmented settings), diagnostics shaping and plots.
  * Fixtures: tests/fixtures/config_defaults.json is fusion.config.default_config_dict() split as
  * GET /config/defaults returns it; metrics_augmented_rts.json is the metrics of an augmented + RTS
  * solution of the shared sample (4 s updates, one 30 s configured outage). Regenerate after a
@@ -18,10 +18,6 @@ import { buildConfig, merge, PRESETS, unitOf, valueText, type ConfigFormValues }
 import {
   chi2Bounds95, forwardVsSmoothed, fractionOutside, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows, withheldRows,
 } from '../src/lib/diagnostics';
-import {
-  asPitchCompensation, buildImulogJson, guessImulogFiles, IMULOG_FORM_DEFAULTS, looksLikeImuLog, parseResidualOffset,
-  PITCH_COMPENSATIONS, type ImulogForm,
-} from '../src/lib/imulog';
 import { metricsMatrix } from '../src/lib/metrics_table';
 import { specToCsv } from '../src/plots/csv';
 import { biasSpec, forwardMinusSmoothedSpec, nisSpec, whitenessSpec } from '../src/plots/diagnostics';
@@ -239,55 +235,5 @@ describe('diagnostic and forward plots', () => {
     const bare = { ...d, series: { t_gps_s: d.series.t_gps_s ?? [] } };
     expect(biasSpec(bare, 'acc', 'light')).toBeNull();
     expect(forwardMinusSmoothedSpec(bare, 'light')).toBeNull();
-  });
-});
-
-describe('imulog.json', () => {
-  const example = fixture('../../../docs/examples/drive_0708.imulog.json') as Record<string, unknown>;
-  const NAMES = ['LICENSE', 'PROVENANCE.md', 'gnss_1934.ubx.tag', 'gnss_1934_sf.pos', 'imu_1934.csv', 'imu_1934.csv.tag'];
-
-  it('guesses the IMU CSV, the .pos and the IMU log tag (not the GNSS tag)', () => {
-    expect(guessImulogFiles(NAMES)).toEqual({ imu_file: 'imu_1934.csv', pos_file: 'gnss_1934_sf.pos', tag_file: 'imu_1934.csv.tag' });
-    expect(looksLikeImuLog(NAMES)).toBe(true);
-    expect(looksLikeImuLog([...NAMES, 'imulog.json'])).toBe(false);
-    expect(looksLikeImuLog(['run.json', 'daq.txt', 'rover1_cp.pos', 'truth.csv'])).toBe(false);
-    expect(looksLikeImuLog(['daq.txt', 'rover1_cp.pos', 'truth.csv'])).toBe(false);
-  });
-
-  it('the form filled as in docs/real-data.md gives the example bundle document', () => {
-    const f: ImulogForm = {
-      ...IMULOG_FORM_DEFAULTS, imu_file: 'imu_1934.csv', pos_file: 'gnss_1934_sf.pos', tag_file: 'imu_1934.csv.tag',
-      mounting_rpy_deg: [[180, 0, 180], [0, -6.79, 5.35]], logger_delay_s: 0.125, residual_offset: parseResidualOffset('estimate'),
-      lever_arm_imu_m: [0, 0, -0.65], lever_arm_antenna_m: [0, -0.05, -0.65],
-    };
-    expect(f.pitch_compensation).toBe('attitude'); // the recommended default
-    const { doc, problems } = buildImulogJson(f, NAMES);
-    expect(problems).toEqual([]);
-    expect(doc).toEqual(example);
-  });
-
-  it('slope compensation: the form offers the three loader modes, unknown values fall back', () => {
-    expect(PITCH_COMPENSATIONS.map(([k]) => k)).toEqual(['attitude', 'gps_grade', 'none']);
-    expect(asPitchCompensation('gps_grade')).toBe('gps_grade');
-    expect(asPitchCompensation('none')).toBe('none');
-    expect(asPitchCompensation('imu')).toBe('attitude');
-    const f: ImulogForm = { ...IMULOG_FORM_DEFAULTS, imu_file: 'imu_1934.csv', pos_file: 'gnss_1934_sf.pos', tag_file: 'imu_1934.csv.tag', pitch_compensation: 'none' };
-    expect(buildImulogJson(f, NAMES).doc.pitch_compensation).toBe('none');
-  });
-
-  it('offset time base, bad columns and rotations name their key', () => {
-    const f: ImulogForm = {
-      ...IMULOG_FORM_DEFAULTS, imu_file: 'imu_1934.csv', pos_file: 'gnss_1934_sf.pos', time_source: 'offset', time_offset_s: 1.5e9,
-      columns: { ...IMULOG_FORM_DEFAULTS.columns, gz: 1, tick_ms: -1 }, mounting_rpy_deg: [[0, Number.NaN, 0]], residual_offset: parseResidualOffset('0.02'),
-    };
-    const { doc, problems } = buildImulogJson(f, NAMES);
-    expect(doc.time_offset_s).toBe(1.5e9);
-    expect(doc.tag_file).toBeUndefined();
-    expect(doc.residual_offset).toBe(0.02);
-    expect(problems).toContain('columns.gz: column 1 is also ay');
-    expect(problems).toContain('columns.tick_ms: must be an integer >= 0, got -1');
-    expect(problems).toContain('mounting_rpy_deg[0][1]: must be a number in [-360, 360] deg');
-    const noTag = buildImulogJson({ ...f, time_source: 'tag', tag_file: '', columns: IMULOG_FORM_DEFAULTS.columns, mounting_rpy_deg: [] }, NAMES);
-    expect(noTag.problems).toEqual(['tag_file: choose the .tag of the IMU log, or give time_offset_s']);
   });
 });

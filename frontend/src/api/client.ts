@@ -5,7 +5,7 @@
  */
 import type { Columns } from '../plots/types';
 import type {
-  ApiErrorBody, ApiToken, ApiTokenCreated, AutotuneRequest, Comparison, ConfigDefaults, Info, Job,
+  ApiErrorBody, ApiToken, ApiTokenCreated, AutotuneRequest, Comparison, ConfigDefaults, FormatInfo, Info, Job,
   JsonObject, LoginResult, Me, Page, PasswordChanged, Recording, Schemas, SeriesColumns, SeriesQuery, SeriesResponse,
   ShareKind, ShareLinkCreated, ShareList, SharedObject, Solution, Sweep, SweepDoc, Team, TeamShare,
 } from './types';
@@ -128,6 +128,7 @@ export interface RecordingListQuery {
 export const api = {
   info: () => request<Info>('GET', '/info'),
   configDefaults: () => request<ConfigDefaults>('GET', '/config/defaults'),
+  formats: () => request<{ items: FormatInfo[] }>('GET', '/formats'),
 
   recordings: (q: RecordingListQuery = {}) => request<Page<Recording>>('GET', '/recordings', undefined, { ...q }),
   recording: (id: string) => request<Recording>('GET', `/recordings/${id}`),

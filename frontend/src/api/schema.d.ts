@@ -13,7 +13,13 @@ export interface paths {
         };
         get?: never;
         put?: never;
-        /** Login */
+        /**
+         * Login
+         * @description Sign in. Failed attempts slow down the source address and, for clients that have not
+         *     signed in to this account before, the account (exponential back-off, at most 60 s / 300 s;
+         *     429 with Retry-After); a client holding the account's device cookie (set by an earlier
+         *     sign-in) is throttled on its own, so others' failures never lock the owner out.
+         */
         post: operations["login_api_v1_auth_login_post"];
         delete?: never;
         options?: never;
@@ -144,7 +150,7 @@ export interface paths {
         /**
          * Reset Password
          * @description An administrator sets a user's password (no e-mail here: tell them out of band). All of
-         *     that user's browser sessions end.
+         *     that user's browser sessions end and the account's sign-in throttle starts again.
          */
         post: operations["reset_password_api_v1_auth_users__user_id__password_post"];
         delete?: never;
@@ -170,6 +176,26 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/comparisons/report.html": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Comparison Report Of
+         * @description A self-contained HTML report comparing solutions (no stored comparison needed).
+         */
+        get: operations["comparison_report_of_api_v1_comparisons_report_html_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/comparisons/{comp_id}": {
         parameters: {
             query?: never;
@@ -179,6 +205,26 @@ export interface paths {
         };
         /** Get Comparison */
         get: operations["get_comparison_api_v1_comparisons__comp_id__get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/comparisons/{comp_id}/report.html": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Comparison Report
+         * @description The HTML report of a stored comparison (the solutions the viewer may read).
+         */
+        get: operations["comparison_report_api_v1_comparisons__comp_id__report_html_get"];
         put?: never;
         post?: never;
         delete?: never;
@@ -265,6 +311,27 @@ export interface paths {
         };
         /** Config Defaults */
         get: operations["config_defaults_api_v1_config_defaults_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/formats": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * List Formats
+         * @description Every registered format: metadata file, file roles (required or optional, typical
+         *     extensions) and the metadata's other keys (type, default, range or choices, description).
+         */
+        get: operations["list_formats_api_v1_formats_get"];
         put?: never;
         post?: never;
         delete?: never;
@@ -759,6 +826,23 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/solutions/{sol_id}/gps/columns": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /** Columns of the solution's gps table (ask only for these) */
+        get: operations["get_solution_gps_columns_api_v1_solutions__sol_id__gps_columns_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/solutions/{sol_id}/innovations": {
         parameters: {
             query?: never;
@@ -768,6 +852,44 @@ export interface paths {
         };
         /** Filter innovations per update (decimated) */
         get: operations["get_solution_innovations_api_v1_solutions__sol_id__innovations_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/solutions/{sol_id}/innovations/columns": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /** Columns of the solution's innovations table (ask only for these) */
+        get: operations["get_solution_innovations_columns_api_v1_solutions__sol_id__innovations_columns_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/solutions/{sol_id}/report.html": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Solution Report
+         * @description A self-contained HTML report (metrics, configuration, the paper's figures, diagnostics;
+         *     plotly.js inline, so it opens offline from a file).
+         */
+        get: operations["solution_report_api_v1_solutions__sol_id__report_html_get"];
         put?: never;
         post?: never;
         delete?: never;
@@ -810,6 +932,23 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/solutions/{sol_id}/series/columns": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /** Columns of the solution's series table (ask only for these) */
+        get: operations["get_solution_series_columns_api_v1_solutions__sol_id__series_columns_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/solutions/{sol_id}/trajectory.csv": {
         parameters: {
             query?: never;
@@ -819,6 +958,46 @@ export interface paths {
         };
         /** Trajectory Csv */
         get: operations["trajectory_csv_api_v1_solutions__sol_id__trajectory_csv_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/solutions/{sol_id}/trajectory.geojson": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Trajectory Geojson Route
+         * @description The trajectory as a GeoJSON LineString in WGS-84 (lon, lat, h) for GIS tools.
+         */
+        get: operations["trajectory_geojson_route_api_v1_solutions__sol_id__trajectory_geojson_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/solutions/{sol_id}/trajectory.kml": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Trajectory Kml Route
+         * @description The trajectory as KML (Google Earth).
+         */
+        get: operations["trajectory_kml_route_api_v1_solutions__sol_id__trajectory_kml_get"];
         put?: never;
         post?: never;
         delete?: never;
@@ -1088,6 +1267,58 @@ export interface components {
         ErrorEnvelope: {
             error: components["schemas"]["ErrorBody"];
         };
+        /** FileRoleInfo */
+        FileRoleInfo: {
+            /** Description */
+            description: string;
+            /**
+             * Extensions
+             * @description typical file name endings, e.g. '.pos'
+             */
+            extensions: string[];
+            /**
+             * Key
+             * @description the metadata key that names the file (dotted for nested keys)
+             */
+            key: string;
+            /** Required */
+            required: boolean;
+        };
+        /** FormatInfo */
+        FormatInfo: {
+            /** Description */
+            description: string;
+            /** Fields */
+            fields: components["schemas"]["MetadataFieldInfo"][];
+            /**
+             * Format
+             * @description the metadata's 'format' value
+             */
+            format: string;
+            /**
+             * Metadata File
+             * @description the name of the metadata file among files[] (its presence selects the format)
+             */
+            metadata_file: string;
+            /** Name */
+            name: string;
+            /** Roles */
+            roles: components["schemas"]["FileRoleInfo"][];
+            /** Title */
+            title: string;
+            /**
+             * Upload Field
+             * @description form field of POST /recordings that may carry the metadata document instead of a file
+             */
+            upload_field: string;
+        } & {
+            [key: string]: unknown;
+        };
+        /** FormatList */
+        FormatList: {
+            /** Items */
+            items: components["schemas"]["FormatInfo"][];
+        };
         /** HTTPValidationError */
         HTTPValidationError: {
             /** Detail */
@@ -1118,6 +1349,13 @@ export interface components {
             /** Version */
             version: string;
         };
+        /**
+         * JobKind
+         * @description The one list of job kinds: the ORM column, the schemas, the jobs route's filter and the
+         *     task table (backend.jobs.tasks.TASKS) all use it.
+         * @enum {string}
+         */
+        JobKind: "process" | "solve" | "sweep" | "autotune";
         /** JobPublic */
         JobPublic: {
             /** Attempt */
@@ -1136,11 +1374,7 @@ export interface components {
             heartbeat_at: string | null;
             /** Id */
             id: string;
-            /**
-             * Kind
-             * @enum {string}
-             */
-            kind: "process" | "solve" | "sweep" | "autotune";
+            kind: components["schemas"]["JobKind"];
             /** Phase */
             phase: string | null;
             /** Progress */
@@ -1243,6 +1477,30 @@ export interface components {
             /** Email */
             email: string;
         };
+        /** MetadataFieldInfo */
+        MetadataFieldInfo: {
+            /** Choices */
+            choices?: unknown[] | null;
+            /** Default */
+            default?: unknown;
+            /** Description */
+            description: string;
+            /** Maximum */
+            maximum?: number | null;
+            /** Minimum */
+            minimum?: number | null;
+            /** Name */
+            name: string;
+            /** Required */
+            required: boolean;
+            /**
+             * Type
+             * @description number | integer | string | boolean | choice | vector3 | list | columns | rotations | number_or_estimate | ... (a form shows unknown types as JSON)
+             */
+            type: string;
+            /** Unit */
+            unit?: string | null;
+        };
         /** MetricsRow */
         MetricsRow: {
             /** Delta Vs Baseline */
@@ -1335,9 +1593,9 @@ export interface components {
             name: string;
             /**
              * Role
-             * @enum {string}
+             * @description 'metadata' (the format's metadata file), the metadata key that names the file (a role of GET /formats, e.g. 'imu_file'), or 'other'
              */
-            role: "run_json" | "daq" | "calibration" | "gps" | "imulog_json" | "imu" | "tag" | "other";
+            role: string;
             /** Sha256 */
             sha256: string;
             /** Size Bytes */
@@ -2264,6 +2522,48 @@ export interface operations {
             };
         };
     };
+    comparison_report_of_api_v1_comparisons_report_html_get: {
+        parameters: {
+            query: {
+                /** @description comma separated solution ids */
+                solution_ids: string;
+                baseline_id?: string | null;
+            };
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "text/html": string;
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "text/html": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Unprocessable Entity */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "text/html": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+        };
+    };
     get_comparison_api_v1_comparisons__comp_id__get: {
         parameters: {
             query?: never;
@@ -2291,6 +2591,46 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Validation Error */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["HTTPValidationError"];
+                };
+            };
+        };
+    };
+    comparison_report_api_v1_comparisons__comp_id__report_html_get: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                comp_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "text/html": string;
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "text/html": components["schemas"]["ErrorEnvelope"];
                 };
             };
             /** @description Validation Error */
@@ -2616,6 +2956,26 @@ export interface operations {
             };
         };
     };
+    list_formats_api_v1_formats_get: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["FormatList"];
+                };
+            };
+        };
+    };
     health_api_v1_health_get: {
         parameters: {
             query?: never;
@@ -2673,7 +3033,7 @@ export interface operations {
                 /** @description rows to skip */
                 offset?: number;
                 status?: string | null;
-                kind?: string | null;
+                kind?: components["schemas"]["JobKind"] | null;
                 recording_id?: string | null;
             };
             header?: never;
@@ -2948,13 +3308,13 @@ export interface operations {
         requestBody: {
             content: {
                 "multipart/form-data": {
-                    /** @description every file of the run folder */
+                    /** @description every file of the recording folder */
                     files: string[];
                     name?: string;
-                    /** @description run.json when not in files */
-                    run_json?: string;
                     /** @description comma separated or a JSON list */
                     tags?: string;
+                } & {
+                    [key: string]: string;
                 };
             };
         };
@@ -4315,6 +4675,46 @@ export interface operations {
             };
         };
     };
+    get_solution_gps_columns_api_v1_solutions__sol_id__gps_columns_get: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                sol_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SeriesColumns"];
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Validation Error */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["HTTPValidationError"];
+                };
+            };
+        };
+    };
     get_solution_innovations_api_v1_solutions__sol_id__innovations_get: {
         parameters: {
             query?: {
@@ -4360,6 +4760,86 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+        };
+    };
+    get_solution_innovations_columns_api_v1_solutions__sol_id__innovations_columns_get: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                sol_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SeriesColumns"];
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Validation Error */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["HTTPValidationError"];
+                };
+            };
+        };
+    };
+    solution_report_api_v1_solutions__sol_id__report_html_get: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                sol_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "text/html": string;
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "text/html": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Validation Error */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["HTTPValidationError"];
                 };
             };
         };
@@ -4453,6 +4933,46 @@ export interface operations {
             };
         };
     };
+    get_solution_series_columns_api_v1_solutions__sol_id__series_columns_get: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                sol_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SeriesColumns"];
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Validation Error */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["HTTPValidationError"];
+                };
+            };
+        };
+    };
     trajectory_csv_api_v1_solutions__sol_id__trajectory_csv_get: {
         parameters: {
             query?: {
@@ -4495,6 +5015,108 @@ export interface operations {
             };
         };
     };
+    trajectory_geojson_route_api_v1_solutions__sol_id__trajectory_geojson_get: {
+        parameters: {
+            query?: {
+                which?: "fused" | "ins";
+            };
+            header?: never;
+            path: {
+                sol_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/geo+json": unknown;
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Conflict */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Validation Error */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["HTTPValidationError"];
+                };
+            };
+        };
+    };
+    trajectory_kml_route_api_v1_solutions__sol_id__trajectory_kml_get: {
+        parameters: {
+            query?: {
+                which?: "fused" | "ins";
+            };
+            header?: never;
+            path: {
+                sol_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/vnd.google-earth.kml+xml": unknown;
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Conflict */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Validation Error */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["HTTPValidationError"];
+                };
+            };
+        };
+    };
     list_sweeps_api_v1_sweeps_get: {
         parameters: {
             query?: {
@@ -4503,7 +5125,7 @@ export interface operations {
                 /** @description rows to skip */
                 offset?: number;
                 recording_id?: string | null;
-                kind?: string | null;
+                kind?: ("sweep" | "autotune") | null;
             };
             header?: never;
             path?: never;

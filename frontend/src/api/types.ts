@@ -89,6 +89,9 @@ export type Info = Schemas['Info'];
 
 export type ConfigDefaults = Narrow<Schemas['ConfigDefaults'], { config: JsonObject }>;
 
+/** A recording format of the core's registry (GET /formats): metadata file, file roles, fields. */
+export type FormatInfo = Schemas['FormatInfo'];
+
 export type ComparisonMetricsRow = Schemas['MetricsRow'];
 
 export type ComparisonSolution = Narrow<Schemas['ComparisonSolution'], {

@@ -1,95 +1,128 @@
 /**
- * Upload the files of a field run: drop them, choose files, or choose a folder. Without run.json a
- * short form builds one (sent as run_json). Per-file progress; the server's validation messages
- * are shown under the file they name.
+ * Upload the files of a recording: drop them, choose files, or choose a folder. The form is built
+ * from GET /formats (the core's format registry): a dropped metadata file (run.json, imulog.json,
+ * or any JSON naming a registered format, like drive_0708.imulog.json) fills it for review; without
+ * one, the files' roles are guessed and the settings start at the format's defaults. The reviewed
+ * document is sent under the format's metadata file name. Per-file progress; the server's
+ * validation messages are shown under the file and the form field they name.
  */
-import { ApiError } from '../api/client';
+import { api, ApiError } from '../api/client';
 import { uploadRecording } from '../api/upload';
-import type { ErrorDetail } from '../api/types';
-import { buildRunJson, RUN_FORM_DEFAULTS, type RunForm } from '../lib/runjson';
-import { buildImulogJson, looksLikeImuLog } from '../lib/imulog';
+import type { ErrorDetail, FormatInfo } from '../api/types';
+import {
+  deepEqual, findMetadata, type FormatDesc, guessFormat, initialState, inputOfDetail, type MetaFormState,
+} from '../lib/metaform';
 import { clear, errorBox, h, progressBar } from '../ui/dom';
 import { errorOf } from './common';
-import { imulogFieldset } from './imulogform';
+import { clearErrors, documentOf, type MetaFieldset, metaFieldset } from './metaform';
 
 const IGNORED = /^(\.|thumbs\.db$|desktop\.ini$)/i;
 
-function numberField(id: string, label: string, value: number, step: string, unit: string): HTMLElement {
-  return h('div', { class: 'field' }, h('label', { for: id }, `${label} (${unit})`),
-    h('input', { id, name: id, type: 'number', step, value: String(value), required: true }));
-}
-
-function readRunForm(form: HTMLElement): RunForm {
-  const v = (id: string) => (form.querySelector<HTMLInputElement | HTMLSelectElement>(`#${id}`)?.value ?? '').trim();
-  const n = (id: string) => (v(id) === '' ? Number.NaN : Number(v(id)));
-  let marker = v('run-marker');
-  if (/^\d{4}-\d{2}-\d{2}T\d{2}:\d{2}(:\d{2})?$/.test(marker)) marker = (marker.length === 16 ? marker + ':00' : marker) + 'Z';
-  return {
-    marker_utc: marker,
-    base_lat_deg: n('run-lat'), base_lon_deg: n('run-lon'), base_h_m: n('run-h'),
-    antenna_baseline_m: n('run-baseline'), antenna_1_to_2_azimuth_in_body_deg: n('run-azimuth'),
-    sample_rate_hz: n('run-rate'), daq_encoding: v('run-encoding') as RunForm['daq_encoding'],
-  };
-}
-
 export function uploadView(root: HTMLElement): void {
   let files: File[] = [];
-  let rows: { bar: HTMLElement; msg: HTMLElement }[] = [];
+  let formats: FormatDesc[] = [];
+  let rows = new Map<string, { bar: HTMLElement; msg: HTMLElement }>();
+  let meta: { st: MetaFormState; fs: MetaFieldset } | null = null;
+  let notes: string[] = [];
+  let kindTouched = false;
+  let seq = 0;
   const fileInput = h('input', { type: 'file', id: 'file-input', multiple: true, class: 'visually-hidden' });
   const dirInput = h('input', { type: 'file', id: 'dir-input', multiple: true, class: 'visually-hidden' });
   dirInput.setAttribute('webkitdirectory', '');
   const list = h('div', { id: 'file-list' });
   const general = h('div', { id: 'upload-errors', 'aria-live': 'polite' });
   const overall = h('div', { id: 'upload-overall' });
-  const d = RUN_FORM_DEFAULTS;
-  const runForm = h('fieldset', { id: 'run-form', class: 'card', hidden: true },
-    h('legend', {}, 'run.json is missing: describe the run'),
-    h('div', { class: 'field' }, h('label', { for: 'run-marker' }, 'Marker time (UTC, whole second, e.g. 1998-05-14T09:58:45Z)'),
-      h('input', { id: 'run-marker', type: 'text', placeholder: 'YYYY-MM-DDThh:mm:ssZ', required: true })),
-    h('div', { class: 'grid3' },
-      numberField('run-lat', 'Base latitude', d.base_lat_deg, 'any', 'deg'),
-      numberField('run-lon', 'Base longitude', d.base_lon_deg, 'any', 'deg'),
-      numberField('run-h', 'Base ellipsoidal height', d.base_h_m, 'any', 'm'),
-      numberField('run-baseline', 'Antenna baseline', d.antenna_baseline_m, 'any', 'm'),
-      numberField('run-azimuth', 'Antenna 1→2 azimuth in body', d.antenna_1_to_2_azimuth_in_body_deg, 'any', 'deg'),
-      numberField('run-rate', 'DAQ sample rate', d.sample_rate_hz, 'any', 'Hz'),
-      h('div', { class: 'field' }, h('label', { for: 'run-encoding' }, 'DAQ encoding'),
-        h('select', { id: 'run-encoding' }, ['text', 'float32', 'float64'].map((e) => h('option', { value: e }, e))))),
-    h('p', { class: 'muted' }, 'File roles are taken from the names: *.pos = GPS (…1/…2 = antenna, cp/pr = carrier phase/pseudorange), calibration*.json, daq*.'));
-  const imulog = imulogFieldset();
-  // without run.json / imulog.json: describe the files either as a DAQ run or as an IMU log
-  const kindSel = h('select', { id: 'meta-kind' },
-    h('option', { value: 'run' }, 'a DAQ run (builds run.json)'),
-    h('option', { value: 'imulog' }, 'a timestamped IMU log + RTKLIB .pos (builds imulog.json)'));
+  const kindSel = h('select', { id: 'meta-kind' });
   const kindRow = h('div', { class: 'field', id: 'meta-kind-row', hidden: true },
     h('label', { for: 'meta-kind' }, 'The files are'), kindSel);
-  let kindTouched = false;
-  const syncKind = () => {
-    const names = files.map((f) => f.name);
-    const hasMeta = names.includes('run.json') || names.includes('imulog.json');
-    kindRow.hidden = files.length === 0 || hasMeta;
-    if (!kindTouched) kindSel.value = looksLikeImuLog(names) ? 'imulog' : 'run';
-    runForm.hidden = kindRow.hidden || kindSel.value !== 'run';
-    imulog.el.hidden = kindRow.hidden || kindSel.value !== 'imulog';
-    imulog.setFiles(names);
-  };
-  kindSel.addEventListener('change', () => { kindTouched = true; syncKind(); });
-  const nameIn = h('input', { id: 'rec-name', type: 'text', placeholder: 'default: the run folder name' });
+  const metaHost = h('div', { id: 'meta-host' });
+  const notesBox = h('div', { id: 'meta-notes' });
+  const nameIn = h('input', { id: 'rec-name', type: 'text', placeholder: 'default: the folder name' });
   const tagsIn = h('input', { id: 'rec-tags', type: 'text', placeholder: 'comma separated' });
   const submit = h('button', { type: 'submit', id: 'upload-submit', disabled: true }, 'Upload');
 
+  const names = () => files.map((f) => f.name);
+  /** The files sent: the dropped ones without the metadata source (it is sent reviewed). */
+  const dataFiles = () => files.filter((f) => !meta || (f.name !== meta.st.source?.name && f.name !== meta.st.format.metadata_file));
+
   const renderList = () => {
     clear(list);
-    rows = files.map((f) => ({ bar: progressBar(0, f.name), msg: h('div', { class: 'file-msg' }) }));
+    rows = new Map();
+    const shown = files.map((f) => f.name);
+    const metaName = meta?.st.format.metadata_file;
+    if (metaName && !shown.includes(metaName)) shown.push(metaName);
+    for (const n of shown) rows.set(n, { bar: progressBar(0, n), msg: h('div', { class: 'file-msg' }) });
+    const sizeOf = (n: string) => {
+      const f = files.find((x) => x.name === n);
+      return f ? `${(f.size / 1024).toFixed(1)} KiB` : 'from the form';
+    };
+    const roleOf = (n: string): string => {
+      if (!meta) return '';
+      if (n === meta.st.format.metadata_file || n === meta.st.source?.name)
+        return n === meta.st.format.metadata_file && n === meta.st.source?.name ? 'metadata' : n === meta.st.format.metadata_file ? 'metadata (from the form)' : `metadata: sent as ${meta.st.format.metadata_file}`;
+      return '';
+    };
     if (files.length)
       list.append(h('table', { class: 'data' },
-        h('thead', {}, h('tr', {}, ['File', 'Size', 'Progress / messages'].map((c) => h('th', { scope: 'col' }, c)))),
-        h('tbody', {}, files.map((f, i) => h('tr', { 'data-file': f.name },
-          h('td', {}, f.name), h('td', {}, `${(f.size / 1024).toFixed(1)} KiB`),
-          h('td', {}, rows[i]?.bar ?? null, rows[i]?.msg ?? null))))));
-    syncKind();
-    submit.disabled = files.length === 0;
+        h('thead', {}, h('tr', {}, ['File', 'Size', 'Role', 'Progress / messages'].map((c) => h('th', { scope: 'col' }, c)))),
+        h('tbody', {}, shown.map((n) => h('tr', { 'data-file': n },
+          h('td', {}, n), h('td', {}, sizeOf(n)), h('td', { class: 'muted' }, roleOf(n)),
+          h('td', {}, rows.get(n)?.bar ?? null, rows.get(n)?.msg ?? null))))));
+    submit.disabled = files.length === 0 || meta === null;
   };
+
+  const renderMeta = () => {
+    clear(metaHost);
+    clear(notesBox);
+    if (meta) metaHost.append(meta.fs.el);
+    if (notes.length) notesBox.append(h('div', { class: 'note' }, h('ul', {}, notes.map((n) => h('li', {}, n)))));
+  };
+
+  /** Detect the metadata among the files (reading the JSON ones) and (re)build the form. */
+  const syncMeta = async () => {
+    const my = ++seq;
+    const jsons = await Promise.all(files.filter((f) => /\.json$/i.test(f.name) && f.size < 4 * 1024 * 1024)
+      .map(async (f) => ({ name: f.name, text: await f.text() })));
+    if (my !== seq || formats.length === 0) return;
+    const { found, notes: n } = findMetadata(formats, jsons);
+    notes = n;
+    const current = meta?.fs.read();
+    let format: FormatDesc | null;
+    if (found) {
+      kindRow.hidden = true;
+      format = found.format;
+      if (!current || current.source?.name !== found.name || current.format.name !== format.name) {
+        meta = null;
+        const st = initialState(format, names(), { name: found.name, doc: found.doc });
+        meta = { st, fs: metaFieldset(st, names()) };
+        if (found.name !== format.metadata_file)
+          notes.unshift(`${found.name} describes the recording (${format.title}): the form below is filled from it; it is sent as ${format.metadata_file}`);
+      } else {
+        meta = { st: current, fs: metaFieldset(current, names()) };
+      }
+    } else {
+      kindRow.hidden = files.length === 0;
+      const guessed = guessFormat(formats, names());
+      format = (kindTouched ? formats.find((f) => f.name === kindSel.value) : null) ?? guessed;
+      if (format) kindSel.value = format.name;
+      if (!format) meta = null;
+      else if (current && current.format.name === format.name && !current.source) {
+        // keep what was typed; guess roles for files that came in since
+        const fresh = initialState(format, names(), null);
+        const roles = { ...fresh.roles };
+        for (const [k, v] of Object.entries(current.roles)) if (v && names().includes(v)) roles[k] = v;
+        const st = { ...current, roles };
+        meta = { st, fs: metaFieldset(st, names()) };
+      } else {
+        const st = initialState(format, names(), null);
+        meta = { st, fs: metaFieldset(st, names()) };
+      }
+    }
+    renderMeta();
+    renderList();
+  };
+  kindSel.addEventListener('change', () => { kindTouched = true; meta = null; void syncMeta(); });
+
   const addFiles = (fl: FileList | File[]) => {
     const byName = new Map(files.map((f) => [f.name, f]));
     for (const f of Array.from(fl)) if (!IGNORED.test(f.name)) byName.set(f.name, f);
@@ -98,16 +131,17 @@ export function uploadView(root: HTMLElement): void {
     if (dir && !nameIn.value) nameIn.value = dir;
     clear(general);
     renderList();
+    void syncMeta();
   };
   fileInput.addEventListener('change', () => fileInput.files && addFiles(fileInput.files));
   dirInput.addEventListener('change', () => dirInput.files && addFiles(dirInput.files));
 
   const drop = h('div', { class: 'dropzone', id: 'dropzone' },
-    h('p', {}, 'Drop the files of a field run here (run.json, the DAQ file, calibration.json, the .pos files; or an IMU log: imulog.json or the IMU .csv, its .tag and the RTKLIB .pos), or'),
+    h('p', { id: 'dropzone-help' }, 'Drop the files of a recording here (with its metadata file, if it has one), or'),
     h('div', { class: 'row' },
       h('button', { type: 'button', onclick: () => fileInput.click() }, 'Choose files…'),
       h('button', { type: 'button', onclick: () => dirInput.click() }, 'Choose a folder…'),
-      h('button', { type: 'button', class: 'secondary', onclick: () => { files = []; clear(general); renderList(); } }, 'Clear')),
+      h('button', { type: 'button', class: 'secondary', onclick: () => { files = []; meta = null; notes = []; kindTouched = false; clear(general); renderMeta(); renderList(); kindRow.hidden = true; } }, 'Clear')),
     fileInput, dirInput);
   drop.addEventListener('dragover', (e) => { e.preventDefault(); drop.classList.add('over'); });
   drop.addEventListener('dragleave', () => drop.classList.remove('over'));
@@ -119,20 +153,26 @@ export function uploadView(root: HTMLElement): void {
 
   const showDetails = (details: ErrorDetail[], message: string) => {
     const unmatched: ErrorDetail[] = [];
+    const metaName = meta?.st.format.metadata_file;
     for (const det of details) {
-      const i = det.file ? files.findIndex((f) => f.name === det.file || det.file?.endsWith('/' + f.name)) : -1;
-      const row = rows[i];
-      if (row) {
-        row.msg.append(h('div', { class: 'error-line', role: 'alert' },
-          [det.line != null ? `line ${det.line}` : null, det.epoch != null ? `epoch ${det.epoch}` : null, det.field ? `field ${det.field}` : null].filter(Boolean).join(', ') + (det.line != null || det.epoch != null || det.field ? ': ' : '') + det.message));
-        document.querySelector(`tr[data-file="${CSS.escape(files[i]?.name ?? '')}"]`)?.classList.add('has-error');
+      const where = det.file ? [...rows.keys()].find((n) => n === det.file || det.file?.endsWith('/' + n)) : undefined;
+      const text = [det.line != null ? `line ${det.line}` : null, det.epoch != null ? `epoch ${det.epoch}` : null, det.field ? `field ${det.field}` : null].filter(Boolean).join(', ')
+        + (det.line != null || det.epoch != null || det.field ? ': ' : '') + det.message;
+      if (meta && where === metaName) {
+        const input = inputOfDetail(meta.st.format, det.field);
+        if (input) meta.fs.showError(input, text);
+      }
+      const row = where ? rows.get(where) : undefined;
+      if (row && where) {
+        row.msg.append(h('div', { class: 'error-line', role: 'alert' }, text));
+        document.querySelector(`tr[data-file="${CSS.escape(where)}"]`)?.classList.add('has-error');
       } else unmatched.push(det);
     }
     general.append(errorBox(message, unmatched));
   };
 
   const form = h('form', { id: 'upload-form', novalidate: true },
-    drop, list, kindRow, runForm, imulog.el,
+    drop, list, notesBox, kindRow, metaHost,
     h('div', { class: 'grid3' },
       h('div', { class: 'field' }, h('label', { for: 'rec-name' }, 'Name'), nameIn),
       h('div', { class: 'field' }, h('label', { for: 'rec-tags' }, 'Tags'), tagsIn)),
@@ -141,28 +181,27 @@ export function uploadView(root: HTMLElement): void {
     e.preventDefault();
     clear(general);
     clear(overall);
+    if (!meta) return;
+    clearErrors(meta.fs);
+    meta.st = meta.fs.read();
     renderList();
-    let runJson: string | undefined;
-    let sendFiles = files;
-    const names = files.map((f) => f.name);
-    if (!names.includes('run.json') && !names.includes('imulog.json') && kindSel.value === 'imulog') {
-      const { doc, problems } = buildImulogJson(imulog.read(), names);
-      if (problems.length) {
-        general.append(errorBox('The IMU log description is incomplete:', problems.map((p) => ({ file: null, line: null, epoch: null, field: null, message: p }))));
-        return;
-      }
-      sendFiles = [...files, new File([JSON.stringify(doc, null, 2)], 'imulog.json', { type: 'application/json' })];
-    } else if (!names.includes('run.json') && !names.includes('imulog.json')) {
-      const { doc, problems } = buildRunJson(files.map((f) => f.name), readRunForm(runForm));
-      if (problems.length) {
-        general.append(errorBox('The run description is incomplete:', problems.map((p) => ({ file: null, line: null, epoch: null, field: null, message: p }))));
-        return;
-      }
-      runJson = JSON.stringify(doc);
+    const { doc, problems } = documentOf(meta.fs);
+    if (problems.length) {
+      general.append(errorBox(`${meta.st.format.metadata_file}: some inputs cannot be read:`, problems.map((p) => ({ file: null, line: null, epoch: null, field: null, message: p }))));
+      return;
     }
+    const fmt = meta.st.format;
+    const src = meta.st.source;
+    const original = src && src.name === fmt.metadata_file && deepEqual(doc, src.doc) ? files.find((f) => f.name === src.name) : undefined;
+    const metaFile = original ?? new File([JSON.stringify(doc, null, 2) + '\n'], fmt.metadata_file, { type: 'application/json' });
+    const sendFiles = [...dataFiles(), metaFile];
     submit.disabled = true;
-    const up = uploadRecording({ files: sendFiles, runJson, name: nameIn.value.trim() || undefined, tags: tagsIn.value.trim() || undefined }, (per, all) => {
-      per.forEach((p, i) => { const r = rows[i]; if (r) { const nb = progressBar(p, files[i]?.name ?? ''); r.bar.replaceWith(nb); r.bar = nb; } });
+    const up = uploadRecording({ files: sendFiles, name: nameIn.value.trim() || undefined, tags: tagsIn.value.trim() || undefined }, (per, all) => {
+      per.forEach((p, i) => {
+        const n = sendFiles[i]?.name ?? '';
+        const r = rows.get(n);
+        if (r) { const nb = progressBar(p, n); r.bar.replaceWith(nb); r.bar = nb; }
+      });
       clear(overall);
       overall.append(progressBar(all, 'upload'));
     });
@@ -179,5 +218,15 @@ export function uploadView(root: HTMLElement): void {
     }
   });
 
-  root.append(h('h1', {}, 'Upload a field run'), form);
+  root.append(h('h1', {}, 'Upload a recording'), form);
+  api.formats().then((r) => {
+    formats = r.items.map((f: FormatInfo) => f as FormatDesc);
+    clear(kindSel);
+    for (const f of formats) kindSel.append(h('option', { value: f.name }, `${f.title} (${f.metadata_file})`));
+    const help = root.querySelector('#dropzone-help');
+    if (help) help.textContent = `Drop the files of a recording here (${formats.map((f) => `${f.title}: ${f.metadata_file} and ${f.roles.filter((x) => x.required).map((x) => x.key.replace(/_file$/, '')).join(', ')}`).join('; ')}; without the metadata file the form below describes them), or`;
+    if (files.length) void syncMeta();
+  }).catch((err: unknown) => {
+    general.append(errorBox(`The recording formats could not be loaded: ${errorOf(err).message}`));
+  });
 }
