@@ -21,6 +21,7 @@ from fusion.io import read_truth_csv
 from fusion.jsonout import write_json
 from fusion.pipeline import (
     TRAJECTORY_COLUMNS,
+    Preprocessed,
     Solution,
     load_recording,
     parse_config,
@@ -97,10 +98,29 @@ def _summary_lines(m: dict[str, Any]) -> list[str]:
         if est == "forward" and m.get("estimate") != "smoothed":
             continue
         if w and w.get("n_epochs"):
-            lines.append(f"{label}: {w['rms_m']:.3f} m RMS at {w['n_epochs']:,} "
-                         f"{w['reference']} (95% {w['p95_m']:.3f} m, max {w['max_m']:.3f} m)"
-                         f"{_not_scored(w.get('coverage'))}")
+            lines.append(f"{label} at the {w['n_epochs']:,} {w['reference']}: "
+                         f"{w['rms_m']:.3f} m RMS (95% {w['p95_m']:.3f} m, max "
+                         f"{w['max_m']:.3f} m){_not_scored(w.get('coverage'))}")
     return lines
+
+
+def write_process_outputs(out: Path, pre: Preprocessed, sol: Solution,
+                          t_start: float | None = None) -> None:
+    """The ``process`` outputs (``OUTPUT_FILES``) of a solution, all or none."""
+    metrics = dict(sol.metrics)
+    metrics["config"] = sol.config
+
+    def write(d: Path) -> None:
+        write_trajectory_csv(d / "fused.csv", sol, "fused")
+        write_trajectory_csv(d / "ins.csv", sol, "ins")
+        _dump(d / "sync.json", pre.report["sync"])
+        _dump(d / "calibration.json", pre.report["calibration"])
+        _dump(d / "gps.json", pre.report["gps"])
+        if t_start is not None:
+            metrics["elapsed_s"] = time.perf_counter() - t_start
+        _dump(d / "metrics.json", metrics)
+
+    _write_outputs(out, write)
 
 
 def cmd_process(args: argparse.Namespace) -> int:
@@ -112,19 +132,7 @@ def cmd_process(args: argparse.Namespace) -> int:
     pre = preprocess(rec)
     sol = solve(pre, cfg, truth=truth)
     out = Path(args.out)
-    metrics = dict(sol.metrics)
-    metrics["config"] = sol.config
-
-    def write(d: Path) -> None:
-        write_trajectory_csv(d / "fused.csv", sol, "fused")
-        write_trajectory_csv(d / "ins.csv", sol, "ins")
-        _dump(d / "sync.json", pre.report["sync"])
-        _dump(d / "calibration.json", pre.report["calibration"])
-        _dump(d / "gps.json", pre.report["gps"])
-        metrics["elapsed_s"] = time.perf_counter() - t_start
-        _dump(d / "metrics.json", metrics)
-
-    _write_outputs(out, write)
+    write_process_outputs(out, pre, sol, t_start)
     print(f"wrote {out}/{', '.join(OUTPUT_FILES)}")
     for line in _summary_lines(sol.metrics):
         print(line)

@@ -199,6 +199,6 @@ def coverage(
         "float_epochs": float(np.sum(dt_m[is_float])),
     }
     short = float(np.sum(dt_m[has_epoch & fixed[near]]))
-    if short > 0.0:  # fixed epochs too few in a row for the reference spline
-        out["unscored_s"]["short_fixed_segments"] = short
+    if short > 0.0:  # beside fixed epochs, but at a segment end (or too few in a row)
+        out["unscored_s"]["segment_ends"] = short
     return out
