@@ -17,6 +17,7 @@ from fusion.io.imu_csv import COLUMN_KEYS, IMU_RANGE_ACC_G, IMU_RANGE_GYRO_DEG_S
 from fusion.sensors.slopes import (
     PITCH_COMPENSATIONS,
 )
+from fusion.validation import config_number
 
 FloatArray = npt.NDArray[np.float64]
 G_M_S2 = 9.80665
@@ -78,11 +79,8 @@ class ImuLogSpec:
 
     @staticmethod
     def _num(key: str, v: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise ConfigError(key, f"must be a finite number, got {v!r}")
-        if not lo <= float(v) <= hi:
-            raise ConfigError(key, f"must be within [{lo:g}, {hi:g}], got {v!r}")
-        return float(v)
+        """A finite number in [lo, hi]: the configuration's one number rule."""
+        return config_number(key, v, lo, hi, lo_open=False)
 
     @classmethod
     def _triple(cls, key: str, v: Any, lo: float = -math.inf, hi: float = math.inf,
