@@ -49,6 +49,7 @@ def install(app: FastAPI, settings: Settings, api_prefix: str) -> None:
     docs_path = f"{api_prefix}/docs"
     base = security_headers(settings, docs_path)
     # added first = inside the headers middleware below: its refusals get the headers too
+    app.add_middleware(AllowedMethods, api_prefix=api_prefix)
     app.add_middleware(BoundaryCheck, settings=settings)
 
     @app.middleware("http")
@@ -283,3 +284,57 @@ def _replay(body: bytes, receive: Receive) -> Receive:
         return await receive()
 
     return again
+
+
+class AllowedMethods:
+    """ASGI middleware: a request whose API path exists but not for its method gets 405 with an
+    ``Allow`` header listing every method of that path (Starlette lists only the first
+    matching route's); ``OPTIONS`` on an existing path answers 204 with ``Allow``, on an
+    unknown API path 404. The table comes from the app's OpenAPI document. CORS preflights
+    never get here when CORS_ORIGINS is set (CORSMiddleware answers them)."""
+
+    def __init__(self, app: ASGIApp, api_prefix: str) -> None:
+        self.app = app
+        self.api_prefix = api_prefix.rstrip("/") + "/"
+        self._table: list[tuple[re.Pattern[str], set[str]]] | None = None
+
+    def _methods_table(self, app: Any) -> list[tuple[re.Pattern[str], set[str]]]:
+        if self._table is None:
+            table = []
+            for path, item in app.openapi().get("paths", {}).items():
+                rx = "".join(
+                    ("[^/]+" if ":" not in part else ".+") if i % 2 else re.escape(part)
+                    for i, part in enumerate(re.split(r"\{([^}]*)\}", path)))
+                methods = {m.upper() for m in item if m in (
+                    "get", "put", "post", "delete", "patch", "head", "options", "trace")}
+                table.append((re.compile(rx), methods))
+            self._table = table
+        return self._table
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        path = scope.get("path", "") if scope["type"] == "http" else ""
+        if not path.startswith(self.api_prefix) or scope.get("app") is None:
+            await self.app(scope, receive, send)
+            return
+        allowed: set[str] = set()
+        for rx, methods in self._methods_table(scope["app"]):
+            if rx.fullmatch(path):
+                allowed |= methods
+        method = scope["method"]
+        if method in allowed or (not allowed and method != "OPTIONS"):
+            await self.app(scope, receive, send)
+            return
+        await _drain(receive, scope)
+        if not allowed:
+            await _error(404, "not_found", f"no API endpoint {path}", "path",
+                         "not found")(scope, receive, send)
+            return
+        allow = ", ".join(sorted(allowed | {"OPTIONS"}))
+        if method == "OPTIONS":
+            await Response(status_code=204, headers={"Allow": allow})(scope, receive, send)
+            return
+        resp = _error(405, "method_not_allowed",
+                      f"{method} is not allowed on {path} (allowed: {allow})", "method",
+                      "not allowed")
+        resp.headers["Allow"] = allow
+        await resp(scope, receive, send)

@@ -215,3 +215,31 @@ def test_control_characters_in_upload_fields(client: TestClient, upload_of: list
                     data={field: value})
     assert r.status_code == 422, r.text
     assert r.json()["error"]["details"][0]["field"] in ("name", "tags[0]")
+
+
+# --- methods --------------------------------------------------------------------------------
+
+def test_options_and_405_list_every_method_of_the_path(client: TestClient) -> None:
+    r = client.options(f"{API}/recordings")
+    assert r.status_code == 204 and r.headers["Allow"] == "GET, OPTIONS, POST"
+    r = client.options(f"{API}/recordings/abc")
+    assert r.status_code == 204 and r.headers["Allow"] == "DELETE, GET, OPTIONS, PATCH"
+    r = client.put(f"{API}/recordings", json={})
+    assert r.status_code == 405 and r.headers["Allow"] == "GET, OPTIONS, POST"
+    assert r.json()["error"]["code"] == "method_not_allowed"
+    r = client.request("TRACE", f"{API}/info")
+    assert r.status_code == 405 and r.headers["Allow"] == "GET, OPTIONS"
+    assert r.headers["X-Content-Type-Options"] == "nosniff"  # the security headers too
+    r = client.options(f"{API}/no-such-thing")
+    assert r.status_code == 404 and r.json()["error"]["code"] == "not_found"
+    r = client.head(f"{API}/info")  # FastAPI routes answer GET only
+    assert r.status_code == 405 and r.headers["Allow"] == "GET, OPTIONS"
+
+
+def test_body_that_cannot_be_parsed_is_a_422_envelope(client: TestClient) -> None:
+    """FastAPI's undocumented 400 "There was an error parsing the body" (a body without a
+    content type that is not UTF-8) is a 422 validation_error naming the body."""
+    r = client.post(f"{API}/teams", content=b'{"name": "\xff"}', headers={"Content-Type": ""})
+    assert r.status_code == 422, r.text
+    assert r.json()["error"]["code"] == "validation_error"
+    assert r.json()["error"]["details"][0]["field"] == "body"
