@@ -212,10 +212,12 @@ class SimParams:
 def drive_at_speed_params(**changes: Any) -> SimParams:
     """A drive that starts at speed: no rest phase, the GPS from the first seconds on.
 
-    The shared sample's circuit at 8 m/s, first fixes 2 s after the DAQ's first sample (the
-    GPS had its fix before the logging started: no float phase), one stop on the way.
+    A road-sized circuit (straights of 200 m and 120 m, 40 m corners) at 12 m/s, first fixes
+    2 s after the DAQ's first sample (the receiver had its fix before the logging started: no
+    float phase), one stop on the way.
     """
-    base = SimParams(start_at_speed=True, rest0_s=0.0, rest1_s=20.0, speed_m_s=8.0,
+    base = SimParams(start_at_speed=True, rest0_s=0.0, rest1_s=20.0, speed_m_s=12.0,
+                     l1_m=200.0, l2_m=120.0, radius_m=40.0, transition_m=10.0,
                      duration_s=300.0, stops=1, stop_s=10.0, daq_lead_s=2.0, gps_lag_s=5.0,
                      float_s=0.0, marker_after_s=5.0)
     return dataclasses.replace(base, **changes)

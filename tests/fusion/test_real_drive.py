@@ -146,3 +146,87 @@ def test_mounting_check_points_at_a_wrong_yaw(real_drive_dir: Path, drive: Prepr
     chk = bad.report["calibration"]["mounting_check"]
     assert chk["significant"] and 1.0 < chk["residual_yaw_deg"] < 4.0
     assert any("mounting looks off" in n for n in bad.report["calibration"]["notes"])
+
+
+# --------------------------------------------------------------------------- start in motion
+#: the full run's figures (positions every 4 s, augmented + RTS): the 2x bars below
+FULL_RUN_SMOOTHED_M = 0.029
+FULL_RUN_FORWARD_M = 0.31
+
+
+def _log_from(d: Path, start_s: float) -> Preprocessed:
+    """drive_0708 as a logger that started ``start_s`` after this one would have written it:
+    the IMU lines from ``start_s`` of ticks on (their byte offsets kept, so the tag file still
+    maps them) and the RTK epochs from the first kept sample on; then the whole loader, so the
+    rest detection, the turn-on biases, the levelling and the time offset see only the cut log.
+    (``window_gps_sow`` cuts a recording after its preprocessing, keeping its biases.)"""
+    import dataclasses
+
+    import numpy as np
+
+    from fusion.io import read_imu_csv, read_pos, read_timetag
+
+    log = read_imu_csv(d / "imu_1934.csv", columns=COLUMNS, acc_unit="g", gyro_unit="deg_s")
+    assert log.tick_ms is not None
+    keep = (log.tick_ms - log.tick_ms[0]) >= start_s * 1e3
+    cut = dataclasses.replace(log, tick_ms=log.tick_ms[keep], f_imu_m_s2=log.f_imu_m_s2[keep],
+                              omega_imu_rad_s=log.omega_imu_rad_s[keep],
+                              line_end_offsets=log.line_end_offsets[keep], line=log.line[keep])
+    pos = read_pos(d / "gnss_1934_sf.pos")
+    pre = _load(d, preloaded={"imu": cut, "imu_bytes": (d / "imu_1934.csv").read_bytes(),
+                              "pos": pos, "tag": read_timetag(d / "imu_1934.csv.tag")})
+    assert pre.t_gps_s[0] - float(np.min(pos.t_gps_s)) > start_s - 1.0
+    return pre
+
+
+@pytest.fixture(scope="module")
+def drive_from_120s(real_drive_dir: Path) -> Preprocessed:
+    return _log_from(real_drive_dir, 120.0)
+
+
+def test_from_120_s_no_rest_phase_and_why(drive_from_120s: Preprocessed) -> None:
+    """At 120 s the car drives at 5.6 m/s: no rest phase (the IMU alone took the first 3 s
+    for rest), the levelling from steady straight driving, the attitude from its tilt."""
+    cal = drive_from_120s.report["calibration"]
+    assert cal["rest"]["found"] is False and cal["rest"]["gnss_checked"] is True
+    assert "GNSS speed is" in cal["rest"]["reason"]
+    assert "steady straight motion" in cal["levelling"]
+    # the levelled gravity: the mounting's residual tilt plus the road's, a few degrees at most
+    assert abs(cal["rest_tilt_deg"]["roll"]) < 3.0 and abs(cal["rest_tilt_deg"]["pitch"]) < 3.0
+
+
+def test_from_120_s_within_2x_of_the_full_run_after_convergence(
+        drive_from_120s: Preprocessed) -> None:
+    """Positions every 4 s, the drive's augmented settings: smoothed and forward RMS at the
+    withheld epochs from the reported convergence time on (measured: converged 12.2 s after
+    the alignment; smoothed 0.029 m, forward 0.315 m; from the alignment on 0.029 / 0.391 m)."""
+    from fusion.evaluation.withheld import withheld_errors
+
+    pre = drive_from_120s
+    doc: dict[str, Any] = {"model": "augmented", "update": {"every_s": 4},
+                           "observations": ["position"], "smoother": True,
+                           "augmented": dict(AUGMENTED)}
+    sol = solve(pre, parse_config(doc))
+    al = sol.metrics["alignment"]
+    assert al["mode"] == "in_motion" and al["speed_m_s"] > 3.0
+    assert al["bias_prior"]["source"].startswith("sensor class")
+    conv = al["convergence"]
+    assert conv["t_gps_s"] is not None and conv["after_alignment_s"] < 60.0
+    s = sol.series
+    used = sol.gps["t_gps_s"][sol.gps["used"] > 0.5]
+    r = {est: withheld_errors(pre.tracks["carrier_phase"], used, s["t_gps_s"],
+                              s[f"{est}_north_m"], s[f"{est}_east_m"], float(conv["t_gps_s"]),
+                              ins_north_m=s["ins_north_m"], ins_east_m=s["ins_east_m"])
+         for est in ("fused", "forward")}
+    print("drive_0708 from 120 s: converged after", round(conv["after_alignment_s"], 1), "s;",
+          {k: round(v["rms_m"], 3) for k, v in r.items()}, "from the alignment:",
+          round(score_withheld(pre, sol, estimate="forward")["rms_m"], 3))
+    assert r["fused"]["n_epochs"] > 1000
+    assert r["fused"]["rms_m"] <= 2.0 * FULL_RUN_SMOOTHED_M
+    assert r["forward"]["rms_m"] <= 2.0 * FULL_RUN_FORWARD_M
+
+
+def test_from_120_s_the_papers_lkf_warns(drive_from_120s: Preprocessed) -> None:
+    sol = solve(drive_from_120s, parse_config({"update": {"every_s": 4}}))
+    assert any("turn-on biases are unestimated" in w
+               for w in sol.metrics["alignment"]["warnings"])
