@@ -7,6 +7,7 @@ A configuration is a JSON object. Every key is optional; unknown keys are refuse
       "update": {"every_s": 1} | {"random_sigma_s": 4, "seed": 1} | {"all_epochs": true},
       "observations": ["position"] | ["position", "velocity", "heading"] | any subset,
       "outages_gps_sow": [[start, end], ...],
+      "window_gps_sow": [start, end] | null,   (process only this GPS-time window)
       "loop": "closed" | "open",
       "velocity_method": "central" | "spline" | "backward",
       "use_reported_sd": true,
@@ -87,6 +88,8 @@ class FilterConfig:
     update: UpdateSchedule = field(default_factory=UpdateSchedule)
     observations: tuple[str, ...] = ("position",)
     outages_gps_sow: tuple[tuple[float, float], ...] = ()
+    #: process only this window of GPS seconds of week (fusion.preparation.window_cut)
+    window_gps_sow: tuple[float, float] | None = None
     loop: str = "closed"
     velocity_method: str = "central"
     use_reported_sd: bool = True
@@ -109,6 +112,8 @@ class FilterConfig:
             "interval_mean_inputs": self.interval_mean_inputs,
             "noise": asdict(self.noise),
         }
+        if self.window_gps_sow is not None:  # only when set: older solutions' configs unchanged
+            d["window_gps_sow"] = list(self.window_gps_sow)
         if self.model == "augmented":  # its settings only where they apply
             d["augmented"] = self.augmented.to_dict()
         return d
@@ -192,6 +197,16 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
                 raise ConfigError(key, f"end {b:g} must be after start {a:g}")
             parsed.append((a, b))
         kw["outages_gps_sow"] = tuple(parsed)
+    if doc.get("window_gps_sow") is not None:
+        w = doc["window_gps_sow"]
+        if not isinstance(w, list | tuple) or len(w) != 2:
+            raise ConfigError("window_gps_sow", f"must be [start, end] in GPS seconds of week, "
+                                                f"got {w!r}")
+        a = _num("window_gps_sow", w[0], 0.0, 604800.0, lo_open=False)
+        b = _num("window_gps_sow", w[1], 0.0, 604800.0, lo_open=False)
+        if b <= a:
+            raise ConfigError("window_gps_sow", f"end {b:g} must be after start {a:g}")
+        kw["window_gps_sow"] = (a, b)
     if "loop" in doc:
         if doc["loop"] not in ("closed", "open"):
             raise ConfigError("loop", f"must be 'closed' or 'open', got {doc['loop']!r}")
@@ -234,12 +249,16 @@ def default_config_dict() -> dict[str, Any]:
     """The default configuration with a description of each noise value (for the UI)."""
     d = FilterConfig().to_dict()
     d["augmented"] = AugmentedSettings().to_dict()  # the defaults used when "model" is "augmented"
+    d["window_gps_sow"] = None  # the whole recording
     d["_help"] = {
         "gps_solution": "which DGPS solution aids the filter",
         "update": "every_s: N seconds; random_sigma_s: random intervals |N(0, sigma^2)| "
         "rounded up to whole epochs, seeded; all_epochs: every GPS epoch",
         "observations": "position (the paper's CUPT), velocity, heading (two antennas)",
         "outages_gps_sow": "GPS masked in these [start, end] seconds-of-week windows",
+        "window_gps_sow": "[start, end] GPS seconds of week: process only this window (IMU, "
+        "GPS updates, alignment, metrics and series all cut to it; the calibration and the "
+        "rest-phase floors stay those of the whole recording); null: the whole recording",
         "loop": "closed: corrections fed back into the strapdown; open: INS left free",
         "velocity_method": "GPS velocity: central differences, spline derivative, or eq. (6) "
         "backward differences",

@@ -33,6 +33,7 @@ from fusion.evaluation.metrics import (
     wrap_pi,
 )
 from fusion.evaluation.reference import reference
+from fusion.evaluation.selfcheck import self_checks
 from fusion.evaluation.withheld import withheld_errors
 from fusion.formats import load_recording as load_recording  # re-export
 from fusion.formats import preprocess as preprocess  # re-export
@@ -97,6 +98,7 @@ def solve(
                           f"solution (it has: {', '.join(sorted(pre.tracks))})")
     progress("align", 0.05)
     inp = prepare(pre, cfg)
+    pre = inp.pre if inp.pre is not None else pre  # cut to the configured window_gps_sow
     tr, align = inp.track, inp.align
     t = inp.t_gps_s
     n = t.size
@@ -231,6 +233,9 @@ def solve(
     if ref_kind == "carrier_phase":
         metrics["note"] = ("no truth: errors are against the carrier-phase DGPS solution, "
                            "which is also the aiding when gps_solution is carrier_phase")
+    metrics["self_checks"] = self_checks(
+        pre.report, pre.tracks.get("carrier_phase"), tr, k_ep, t, series, float(t[i0]),
+        all_outages, inp.notes)
     progress("done", 1.0)
     return Solution(config=cfg.to_dict(), series=series, gps=gps, innovations=innov,
                     metrics=metrics, lkf=out.lkf)

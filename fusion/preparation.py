@@ -53,6 +53,11 @@ class FilterInputs:
     P0_diag: FloatArray  # noqa: N815 (the filter's symbol)
     qc_diag: FloatArray
     R_diag: FloatArray  # noqa: N815
+    #: the recording as prepared: cut to ``window_gps_sow`` when configured (``window_cut``);
+    #: everything downstream (reference, metrics, series) works on it
+    pre: Preprocessed | None = None
+    #: what the stage changed and why (the window, the non-holonomic constraint off on foot)
+    notes: tuple[str, ...] = ()
 
     @property
     def start_idx(self) -> int:
@@ -97,6 +102,12 @@ class Preparation:
         self._meas: dict[tuple[Any, ...], Measurements] = {}
         self._floors: dict[float | None, dict[str, Any]] = {}
         self.measurement_builds = 0  # how often measurement arrays were built (cache tests)
+        # window cuts (window_gps_sow): one Preparation per window; their rest floors come from
+        # the whole recording's rest phase (``_floors_pre``)
+        self._windows: dict[tuple[float, float], Preparation] = {}
+        self._floors_pre = pre
+        self._window_notes: tuple[str, ...] = ()
+        self._window: tuple[float, float] | None = None
 
     def track(self, gps_solution: str) -> GpsTrack:
         if gps_solution not in self.pre.tracks:
@@ -143,11 +154,12 @@ class Preparation:
     def effective(self, cfg: FilterConfig) -> tuple[FilterConfig, dict[str, Any]]:
         """``effective_config`` with the rest-phase floors computed once per recording (and
         the bias states' prior widened without a rest phase, ``bias_prior``)."""
+        cfg, _ = platform_config(self.pre, cfg)
         if cfg.model != "augmented" or not cfg.augmented.noise_floor_from_rest:
             return bias_prior(self.pre, cfg), {}
         tau = _attitude_tau_s(self.pre)
         if tau not in self._floors:
-            self._floors[tau] = _rest_floors(self.pre, tau)
+            self._floors[tau] = _rest_floors(self._floors_pre, tau)
         fl = self._floors[tau]
         st, raised = apply_rest_floors(cfg.augmented, fl["floors"])
         return (bias_prior(self.pre, dataclasses.replace(cfg, augmented=st)),
@@ -156,6 +168,8 @@ class Preparation:
     def inputs(self, cfg: FilterConfig,
                extra_outages: Sequence[tuple[float, float]] = ()) -> FilterInputs:
         """The stage: everything the filter runs on for this configuration."""
+        if cfg.window_gps_sow is not None and self._window != cfg.window_gps_sow:
+            return self.windowed(cfg).inputs(cfg, extra_outages)
         tr = self.track(cfg.gps_solution)
         align = self.alignment(cfg.gps_solution)
         f_b, omega = self.imu_inputs(bool(cfg.interval_mean_inputs))
@@ -165,7 +179,20 @@ class Preparation:
             cfg=cfg, run_cfg=run_cfg, floors=floors, track=tr, align=align,
             t_gps_s=self.t_gps_s, dt_s=self.dt_s, f_b_m_s2=f_b, omega_z_rad_s=omega,
             outages_t_gps_s=self.outages(cfg, extra_outages), meas=meas,
-            P0_diag=initial_covariance(cfg, align), qc_diag=lkf_qc(cfg), R_diag=meas.R(cfg))
+            P0_diag=initial_covariance(cfg, align), qc_diag=lkf_qc(cfg), R_diag=meas.R(cfg),
+            pre=self.pre, notes=self._window_notes + tuple(
+                n for n in [platform_config(self.pre, cfg)[1]] if n))
+
+    def windowed(self, cfg: FilterConfig) -> Preparation:
+        """The stage on the recording cut to ``cfg.window_gps_sow`` (cached per window)."""
+        assert cfg.window_gps_sow is not None
+        key = cfg.window_gps_sow
+        if key not in self._windows:
+            cut, note = window_cut(self.pre, key)
+            sub = Preparation(cut)
+            sub._floors_pre, sub._window, sub._window_notes = self._floors_pre, key, (note,)
+            self._windows[key] = sub
+        return self._windows[key]
 
 
 def prepare(pre: Preprocessed, cfg: FilterConfig,
@@ -339,3 +366,112 @@ def effective_config(pre: Preprocessed, cfg: FilterConfig
     Returns it and {"floors", "basis", "raised"} ({} when nothing applies).
     """
     return Preparation(pre).effective(cfg)
+
+
+# --------------------------------------------------------------------------- platform
+
+
+def platform_config(pre: Preprocessed, cfg: FilterConfig) -> tuple[FilterConfig, str | None]:
+    """The non-holonomic constraint holds for vehicles only: off for a pedestrian recording
+    (``pre.report["platform"]``, given or detected by the IMU-log format), with a note."""
+    plat = pre.report.get("platform")
+    name = plat.get("platform") if isinstance(plat, dict) else None
+    if name != "pedestrian" or cfg.model != "augmented" or not cfg.augmented.nhc:
+        return cfg, None
+    how = plat.get("source", "given") if isinstance(plat, dict) else "given"
+    note = (f"non-holonomic constraint off: the platform is a pedestrian ({how}); a person "
+            "walking or a hand-held device moves sideways, zero-velocity updates stay on")
+    return dataclasses.replace(cfg, augmented=dataclasses.replace(cfg.augmented, nhc=False)), note
+
+
+# --------------------------------------------------------------------------- window
+
+
+def window_t_gps_s(pre: Preprocessed, window_gps_sow: tuple[float, float]) -> tuple[float, float]:
+    """``window_gps_sow`` (seconds of the recording's first GPS week, like outages_gps_sow)
+    as t_gps_s; a window before the start is taken in the next week."""
+    from fusion.timing.timebase import t_gps_s_to_week_sow, week_sow_to_t_gps_s
+
+    t0 = float(pre.t_gps_s[0])
+    week0, _ = t_gps_s_to_week_sow(t0)
+    a = float(week_sow_to_t_gps_s(week0, window_gps_sow[0]))
+    b = float(week_sow_to_t_gps_s(week0, window_gps_sow[1]))
+    if b < t0:  # the run crossed into the next week
+        a, b = a + 604800.0, b + 604800.0
+    return a, b
+
+
+def _cut_arrays(obj: Any, sel: npt.NDArray[np.int64], n: int) -> dict[str, Any]:
+    """Fields of a dataclass whose arrays run along the n samples/epochs, indexed by sel."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == n:
+            out[f.name] = v[sel]
+    return out
+
+
+def window_cut(pre: Preprocessed, window_gps_sow: tuple[float, float]
+               ) -> tuple[Preprocessed, str]:
+    """The recording limited to a GPS-time window: IMU samples, GPS tracks and series inside
+    [start, end]; the calibration (turn-on biases from the whole recording's rest phase) is
+    kept. The rest phase is kept where the window holds it (a start inside it shortens it);
+    a window that starts after it has none (``found`` False: the alignment is in motion).
+    ``ConfigError("window_gps_sow")`` when the window leaves no data.
+    """
+    from fusion.errors import ConfigError
+
+    a, b = window_t_gps_s(pre, window_gps_sow)
+    t = pre.t_gps_s
+    keep = np.flatnonzero((t >= a) & (t <= b))
+    t_a, t_b = float(t[0]), float(t[-1])
+    from fusion.timing.timebase import t_gps_s_to_week_sow
+
+    sow_a, sow_b = t_gps_s_to_week_sow(t_a)[1], t_gps_s_to_week_sow(t_b)[1]
+    if keep.size < 2:
+        raise ConfigError("window_gps_sow", f"[{window_gps_sow[0]:g}, {window_gps_sow[1]:g}] "
+                          f"leaves no IMU data: the recording covers {sow_a:.1f}..{sow_b:.1f} "
+                          "s of week")
+    tracks = {}
+    for kind, tr in pre.tracks.items():
+        sel = np.flatnonzero((tr.t_gps_s >= a) & (tr.t_gps_s <= b))
+        tracks[kind] = dataclasses.replace(tr, **_cut_arrays(tr, sel, tr.t_gps_s.size))
+    if not any(np.any(np.isfinite(tr.p_ned_m[:, 0])) for tr in tracks.values()):
+        raise ConfigError("window_gps_sow", f"[{window_gps_sow[0]:g}, {window_gps_sow[1]:g}] "
+                          "leaves no GPS epoch to align and update with")
+    i_a, n_new = int(keep[0]), int(keep.size)
+    rest = pre.imu.rest
+    start = min(max(rest.start_idx - i_a, 0), n_new - 1)
+    end = min(max(rest.end_idx - i_a, 0), n_new - 1)
+    found = bool(getattr(rest, "found", True)) and end > start
+    if not found:
+        start = end = 0
+    rest_kw: dict[str, Any] = {"start_idx": start, "end_idx": end,
+                               "duration_s": float(t[keep][end] - t[keep][start])}
+    if hasattr(rest, "found"):
+        rest_kw["found"] = found
+        if not found and rest.end_idx > rest.start_idx:
+            rest_kw["reason"] = "the window starts after the recording's rest phase"
+    imu = dataclasses.replace(pre.imu, rest=dataclasses.replace(rest, **rest_kw),
+                              **_cut_arrays(pre.imu, keep, t.size))
+    series: dict[str, dict[str, FloatArray]] = {}
+    for name, cols in pre.series.items():
+        tt = cols.get("t_gps_s")
+        if tt is None:
+            series[name] = cols
+            continue
+        sel = np.flatnonzero((tt >= a) & (tt <= b))
+        series[name] = {k: (v[sel] if isinstance(v, np.ndarray) and v.shape[:1] == tt.shape
+                            else v) for k, v in cols.items()}
+    wa, wb = float(t[keep][0]), float(t[keep][-1])
+    note = (f"window_gps_sow [{window_gps_sow[0]:g}, {window_gps_sow[1]:g}]: processed "
+            f"{wb - wa:.1f} s of the recording's {t_b - t_a:.1f} s ({n_new} IMU samples), "
+            + ("with " + f"{rest_kw['duration_s']:.1f} s of its rest phase" if found else
+               "starting after the rest phase (aligned in motion)")
+            + "; the turn-on biases are those of the whole recording's rest phase")
+    report = dict(pre.report)
+    report["window"] = {"window_gps_sow": list(window_gps_sow), "start_t_gps_s": wa,
+                        "end_t_gps_s": wb, "n_samples": n_new, "rest_in_window": found,
+                        "note": note}
+    return dataclasses.replace(pre, t_gps_s=t[keep], imu=imu, tracks=tracks, report=report,
+                               series=series), note

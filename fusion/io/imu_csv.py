@@ -242,7 +242,8 @@ def _build(
     f = acc * g_m_s2 if acc_unit == "g" else acc
     w = np.deg2rad(gyro) if gyro_unit == "deg_s" else gyro
     lines = np.asarray(data_idx, dtype=np.int64) + 1
-    times = {k: values[:, columns[k]].copy() for k in ("tick_ms", "time_s") if k in columns}
+    times: dict[str, F64] = {k: values[:, columns[k]].copy() for k in ("tick_ms", "time_s")
+                             if k in columns}
     notes = [f"{name} line {sk['line']} (bytes {sk['byte_start']}..{sk['byte_end']}) skipped: "
              f"a partial {sk['where']} line ({sk['why']}); the other lines keep their byte "
              "offsets, so a .tag's byte counts still line up" for sk in skipped]

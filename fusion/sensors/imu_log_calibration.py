@@ -31,11 +31,12 @@ G_M_S2 = 9.80665
 
 def calibrate_imu_log(
     f_b_m_s2: FloatArray, omega_b_rad_s: FloatArray, t_gps_s: FloatArray, lat_deg: float,
-    *, min_rest_s: float = 10.0, gnss: GnssMotion | None = None,
+    *, min_rest_s: float = 5.0, gnss: GnssMotion | None = None,
 ) -> CalibratedImu:
     """Rest phase, turn-on biases and levelling of a body-frame IMU (as fusion.sensors.calibration).
 
-    The rest phase must last ``min_rest_s`` (10 s; a note says when it is under 30 s).
+    The rest phase must last ``min_rest_s`` (5 s: a handheld walk rests briefly; a note says
+    when it is under 30 s that the biases are less certain).
     Gyros: the rest mean holds bias + earth rate on the axis; the earth rate on a level body
     is (Omega cos lat, 0, -Omega sin lat) with the heading taken as north (it is unknown at rest
     with one antenna; the horizontal part is <= 0.004 deg/s). ``omega_z_nav`` = gyro z minus its

@@ -1,10 +1,10 @@
 """IMU-to-GPS time offset from the yaw rate: gyro z against the GPS course rate.
 
-A timestamped IMU put on GPS time by its logger's time tags (``fusion.formats.imu_log``) is still off by
-whatever latency the tags do not see. While the vehicle drives, the turn rate about the body's
-down axis equals the rate of the course over ground (no side slip, level road), so the lag that
-maximises the correlation between the gyro z rate and the GPS course rate is the residual time
-offset.
+A timestamped IMU put on GPS time by its logger's time tags (``fusion.formats.imu_log``) is
+still off by whatever latency the tags do not see. While the vehicle drives, the turn rate
+about the body's down axis equals the rate of the course over ground (no side slip, level
+road), so the lag that maximises the correlation between the gyro z rate and the GPS course
+rate is the residual time offset.
 
 Conventions
     ``offset_s`` is what has to be ADDED to the IMU sample times to put them on GPS time: the
@@ -15,6 +15,11 @@ Matched filtering
     ``(chi[k+1] - chi[k-1]) / (t[k+1] - t[k-1])``: the mean turn rate over that window. The gyro
     is filtered the same way: its integral (the gyro heading) is differenced over the same
     window, so both series carry the same low-pass and the peak is not biased by filtering.
+Walking speed
+    ``min_speed_m_s`` of the course rate is 2 m/s by default (driving); the IMU-log format
+    retries at 0.5 m/s when too few epochs are faster. A walker's (or a hand-held IMU's) yaw
+    leads the path's course, so there the lag is reported but not taken as the clock offset
+    (``fusion.formats.imu_log.preprocess``).
 Uncertainty
     ``sigma_s`` is a block bootstrap over segments of the drive (seeded, reproducible);
     ``sigma_curvature_s`` is the least-squares figure from the sharpness of the peak and the
@@ -133,6 +138,13 @@ class TimeOffsetEstimate:
         return float(max(vals)) if vals else float("nan")
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-able; a figure that cannot be computed (a bootstrap with too few blocks) is
+        None, never NaN."""
+        d = self._dict()
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+                for k, v in d.items()}
+
+    def _dict(self) -> dict[str, Any]:
         return {
             "offset_s": self.offset_s,
             "sigma_quoted_s": self.sigma_quoted_s,
@@ -142,6 +154,7 @@ class TimeOffsetEstimate:
             "gyro_scale": self.gyro_scale,
             "n_epochs": self.n_epochs,
             "course_from": self.source,
+            "search_range_s": float(np.max(np.abs(self.lags_s))) if self.lags_s.size else None,
             "convention": "add offset_s to the IMU sample times",
         }
 

@@ -1,4 +1,4 @@
-"""Timestamped IMU log + single-antenna RTKLIB solution -> ``Preprocessed`` (README section 6).
+"""Timestamped IMU log + single-antenna RTKLIB solution -> ``Preprocessed`` (docs/real-data.md).
 
 Most users have no 1998 DAQ: their IMU logs calibrated values with a device tick, and their
 GPS is one antenna processed by RTKLIB. This module builds the same ``fusion.pipeline.
@@ -43,11 +43,13 @@ import numpy.typing as npt
 
 from fusion import __version__
 from fusion.errors import ConfigError, InputFormatError, ProcessingError
-from fusion.formats.imu_log.spec import ImuLogSpec
+from fusion.formats.imu_log.platform import platform_report, speed_of_solution
+from fusion.formats.imu_log.spec import PLATFORMS, ImuLogSpec
 from fusion.gnss.lever_arm import lever_arm_to_imu
 from fusion.gnss.track import single_antenna_track
 from fusion.io import PosSolution, RunMeta, read_imu_csv, read_pos, read_timetag
 from fusion.results import Preprocessed, track_series
+from fusion.sensors.calibration import CalibratedImu
 from fusion.sensors.imu_log_calibration import calibrate_imu_log, gnss_motion_of_solution
 from fusion.sensors.mounting import mounting_matrix
 from fusion.sensors.mounting_check import residual_yaw
@@ -101,14 +103,40 @@ def load_imu_log_spec(spec: ImuLogSpec, imu_csv: Path | str, pos: Path | str,
         base_llh=spec.base_llh, lever_arm_imu_m=spec.lever_arm_imu_m,
         lever_arm_antenna_m=spec.lever_arm_antenna_m, gps_velocity=spec.gps_velocity,
         pitch_compensation=spec.pitch_compensation, grade_every_s=spec.grade_every_s,
-        attitude_tau_s=spec.attitude_tau_s, grade_causal=spec.grade_causal, **kw)
+        attitude_tau_s=spec.attitude_tau_s, grade_causal=spec.grade_causal,
+        platform=spec.platform, **kw)
 
 
 # --------------------------------------------------------------------------- loader
 
 
+def _level_heading_rate(imu: CalibratedImu, roll_rad: FloatArray, pitch_rad: FloatArray
+                        ) -> CalibratedImu:
+    """The heading rate of a tilted body for eq. (3): the z-y-x Euler kinematics
+    ``psi_dot = (omega_y sin(roll) + omega_z cos(roll)) / cos(pitch)`` with the rest-corrected
+    rates (``omega_z_nav``: gyro z minus its rest mean). Level (a car on a road: a few
+    degrees) it is the gyro z; a hand-held IMU tilted by 10-20 degrees turns its z axis away
+    from the vertical, and the gyro z alone under-reads the turns and mixes in the pitching."""
+    w_y = np.radians(imu.omega_b_deg_s[:, 1])
+    if not np.all(np.isfinite(w_y)):
+        return imu
+    psi_dot = ((w_y * np.sin(roll_rad) + imu.omega_z_nav_rad_s * np.cos(roll_rad))
+               / np.cos(pitch_rad))
+    imu.report["heading_rate"] = (
+        "levelled: psi_dot = (omega_y sin(roll) + omega_z cos(roll)) / cos(pitch), roll and "
+        "pitch from the attitude filter")
+    return dataclasses.replace(imu, omega_z_nav_rad_s=psi_dot)
+
+
+#: course-rate speed thresholds tried in turn: driving speed, then walking speed
+OFFSET_MIN_SPEEDS_M_S = (2.0, 0.5)
+#: an estimate whose correlation peak is lower than this is not used (the declared offset is)
+OFFSET_MIN_PEAK_CORRELATION = 0.5
+
+
 def _estimates(
     t_imu_s: FloatArray, omega_z_rad_s: FloatArray, sol: PosSolution, base_llh: Sequence[float],
+    min_speed_m_s: float = OFFSET_MIN_SPEEDS_M_S[0],
 ) -> dict[str, TimeOffsetEstimate | str]:
     """Residual-offset estimates against the position- and the velocity-derived course."""
     from fusion.gnss.track import to_local_ned
@@ -117,17 +145,36 @@ def _estimates(
     p = to_local_ned(sol.lat_deg, sol.lon_deg, sol.h_m, base_llh)
     try:
         out["positions"] = estimate_time_offset(
-            t_imu_s, omega_z_rad_s, course_rate_from_positions(sol.t_gps_s, p[:, 0], p[:, 1]))
+            t_imu_s, omega_z_rad_s, course_rate_from_positions(
+                sol.t_gps_s, p[:, 0], p[:, 1], min_speed_m_s=min_speed_m_s))
     except ProcessingError as exc:
         out["positions"] = exc.message
     if sol.v_n_m_s is not None and sol.v_e_m_s is not None:
         try:
             out["velocity"] = estimate_time_offset(
                 t_imu_s, omega_z_rad_s,
-                course_rate_from_velocity(sol.t_gps_s, sol.v_n_m_s, sol.v_e_m_s))
+                course_rate_from_velocity(sol.t_gps_s, sol.v_n_m_s, sol.v_e_m_s,
+                                          min_speed_m_s=min_speed_m_s))
         except ProcessingError as exc:
             out["velocity"] = exc.message
     return out
+
+
+def _offset_unusable(e: TimeOffsetEstimate | str | None) -> str | None:
+    """Why an estimate cannot be used (None: it can)."""
+    if e is None:
+        return "no course to estimate against"
+    if isinstance(e, str):
+        return e
+    if not np.isfinite(e.offset_s) or not np.isfinite(e.peak_correlation):
+        return "the correlation has no finite peak"
+    if e.peak_correlation < OFFSET_MIN_PEAK_CORRELATION:
+        return (f"the correlation peak {e.peak_correlation:.2f} is below "
+                f"{OFFSET_MIN_PEAK_CORRELATION}: the gyro yaw rate does not follow the course")
+    edge = float(np.max(np.abs(e.lags_s))) if e.lags_s.size else 0.0
+    if edge > 0 and abs(e.offset_s) >= edge - 1e-9:
+        return f"the peak {e.offset_s:+.2f} s is at the edge of the +-{edge:g} s search range"
+    return None
 
 
 def load_imu_log_recording(
@@ -153,6 +200,7 @@ def load_imu_log_recording(
     grade_every_s: float = 4.0,
     attitude_tau_s: float = 10.0,
     grade_causal: bool = False,
+    platform: str | None = None,
     delimiter: str | None = None,
     has_header: bool = False,
     display_names: Mapping[str, str] | None = None,
@@ -171,6 +219,8 @@ def load_imu_log_recording(
     Slopes: ``pitch_compensation='gps_grade'`` removes g sin(grade) from f_x
     (``compensate_grade``); ``'attitude'`` levels the specific force with roll and pitch from
     the gyros, held to that grade (``compensate_attitude``, time constant ``attitude_tau_s``).
+    Platform: ``platform`` 'vehicle' | 'pedestrian', or None to detect it from the data
+    (``fusion.formats.imu_log.platform``); the report's "platform" says which and why.
     ``preloaded``: {"imu": ImuLog, "imu_bytes": bytes, "pos": PosSolution, "tag": TimeTag}
     already read (``fusion.formats.imu_log.bundle``); the paths then only name the files.
     """
@@ -183,6 +233,8 @@ def load_imu_log_recording(
         raise ConfigError("offset_course_from", "must be 'positions' or 'velocity'")
     if gps_velocity not in ("solution", "positions"):
         raise ConfigError("gps_velocity", "must be 'solution' or 'positions'")
+    if platform is not None and platform not in PLATFORMS:
+        raise ConfigError("platform", f"must be one of {PLATFORMS} or null, got {platform!r}")
     if pitch_compensation not in PITCH_COMPENSATIONS:
         raise ConfigError("pitch_compensation", f"must be one of {PITCH_COMPENSATIONS}, got "
                                                 f"{pitch_compensation!r}")
@@ -240,19 +292,49 @@ def load_imu_log_recording(
 
     # --- residual offset: the gyro z (bias irrelevant to the correlation) vs the course rate
     est: dict[str, TimeOffsetEstimate | str] = {}
+    notes: list[str] = list(log.notes)
+    # --- platform (before the offset: a walker's yaw leads the path's course)
+    plat = platform_report(platform, t0, f_b, sol.t_gps_s, speed_of_solution(sol, base))
+    if "note" in plat:
+        notes.append(plat["note"])
+    on_foot = plat["platform"] == "pedestrian"
+    speed_used = OFFSET_MIN_SPEEDS_M_S[0]
     if estimate_offset:
-        est = _estimates(t0, w_b[:, 2], sol, base)
+        for speed_used in OFFSET_MIN_SPEEDS_M_S:  # driving speed first, then walking speed
+            est = _estimates(t0, w_b[:, 2], sol, base, speed_used)
+            if _offset_unusable(est.get(offset_course_from)) is None:
+                break
     if residual_offset_s is not None:
         sync = dataclasses.replace(sync, residual_offset_s=float(residual_offset_s),
                                    residual_offset_source="given")
     elif estimate_offset:
         chosen = est.get(offset_course_from)
-        if not isinstance(chosen, TimeOffsetEstimate):
-            raise ProcessingError(f"cannot estimate the IMU time offset: {chosen}",
-                                  file=pos_name)
-        sync = dataclasses.replace(sync, residual_offset_s=chosen.offset_s,
-                                   residual_offset_source=f"estimate vs {offset_course_from}"
-                                                          "-derived course")
+        why = _offset_unusable(chosen)
+        if why is None and on_foot:
+            assert isinstance(chosen, TimeOffsetEstimate)
+            why = (f"the platform is a pedestrian: the body and a hand-held IMU turn before "
+                   f"the path does, so the lag of the yaw rate behind the course "
+                   f"({chosen.offset_s:+.3f} s) need not be the clock offset")
+        if why is None:
+            assert isinstance(chosen, TimeOffsetEstimate)
+            sync = dataclasses.replace(sync, residual_offset_s=chosen.offset_s,
+                                       residual_offset_source=f"estimate vs {offset_course_from}"
+                                                              "-derived course")
+            if speed_used != OFFSET_MIN_SPEEDS_M_S[0]:
+                notes.append(
+                    f"time offset estimated at walking speed (GPS epochs above "
+                    f"{speed_used:g} m/s; too few above {OFFSET_MIN_SPEEDS_M_S[0]:g} m/s): "
+                    f"{chosen.offset_s:+.3f} +- {chosen.sigma_quoted_s:.3f} s, correlation "
+                    f"{chosen.peak_correlation:.2f}")
+        else:
+            sync = dataclasses.replace(sync, residual_offset_s=0.0,
+                                       residual_offset_source="declared ("
+                                       + ("pedestrian" if on_foot else "estimate unusable")
+                                       + ")")
+            notes.append(
+                f"the IMU time offset could not be estimated ({why}); the declared offset is "
+                f"used (logger_delay_s {logger_delay_s:g} s, no residual offset): an error in it "
+                "shifts the IMU against the GPS")
     est_dict: dict[str, Any] = {
         k: (v.to_dict() if isinstance(v, TimeOffsetEstimate) else {"error": v})
         for k, v in est.items()}
@@ -261,6 +343,8 @@ def load_imu_log_recording(
         ep, ev = est["positions"], est["velocity"]
         assert isinstance(ep, TimeOffsetEstimate) and isinstance(ev, TimeOffsetEstimate)
         est_dict["velocity_lag_behind_positions_s"] = ev.offset_s - ep.offset_s
+    if estimate_offset:
+        est_dict["min_speed_m_s"] = speed_used
     sync = dataclasses.replace(sync, estimates=est_dict)
     t_gps_s = sync.t_gps_s(tick)
 
@@ -287,6 +371,7 @@ def load_imu_log_recording(
     elif pitch_compensation == "attitude":
         imu, _, attitude = compensate_attitude(imu, t_gps_s, tr, grade_every_s, attitude_tau_s,
                                                causal=grade_causal)
+        imu = _level_heading_rate(imu, attitude.roll_rad, attitude.pitch_rad)
     check = residual_yaw(imu.f_b_m_s2, imu.omega_z_nav_rad_s,
                          thinned_speed_m_s(t_gps_s, tr, grade_every_s), t_gps_s)
     imu.report["mounting_check"] = check
@@ -338,7 +423,10 @@ def load_imu_log_recording(
         "sync": sync.to_dict(),
         "calibration": imu.report,
         "gps": gps_rep,
-        "notes": [
+        "platform": plat,
+        "imu_log": {"skipped_lines": [dict(d) for d in log.skipped_lines],
+                    "timing": dict(log.timing)},
+        "notes": [*notes,
             "the 2-D model (eq. 3) assumes level driving: on slopes the pitch leaks gravity "
             "(g sin(pitch), 0.17 m/s^2 per degree) into the x accelerometer and the roll into y; "
             + _SLOPE_NOTES[pitch_compensation],

@@ -29,9 +29,10 @@ _SPEC_KEYS = {
     "columns", "acc_unit", "gyro_unit", "delimiter", "has_header", "mounting_rpy_deg",
     "time_source", "time_offset_s", "logger_delay_s", "residual_offset", "offset_course_from",
     "tag_line_ends", "base_llh", "lever_arm_imu_m", "lever_arm_antenna_m", "gps_velocity",
-    "pitch_compensation", "grade_every_s", "attitude_tau_s", "grade_causal",
+    "pitch_compensation", "grade_every_s", "attitude_tau_s", "grade_causal", "platform",
     "sensor_range",
 }
+PLATFORMS = ("vehicle", "pedestrian")
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,9 @@ class ImuLogSpec:
                    force is levelled: fusion.sensors.slopes)
     grade_causal   false (central grade, looks grade_every_s ahead) | true (the last interval's
                    grade, held: only epochs already received, as a real-time filter)
+    platform       "vehicle" | "pedestrian" | null (detected from the speed profile and the
+                   step-frequency energy: fusion.formats.imu_log.platform); the non-holonomic
+                   constraint applies to vehicles only
     """
 
     columns: dict[str, int]
@@ -74,6 +78,7 @@ class ImuLogSpec:
     grade_every_s: float = 4.0
     attitude_tau_s: float = 10.0
     grade_causal: bool = False
+    platform: str | None = None
     # the IMU's full scales (accelerometer_g, gyroscope_deg_s): a sample beyond is refused
     sensor_range: tuple[float, float] = (IMU_RANGE_ACC_G, IMU_RANGE_GYRO_DEG_S)
 
@@ -187,7 +192,9 @@ class ImuLogSpec:
                                                   f"{doc['grade_causal']!r}")
             kw["grade_causal"] = doc["grade_causal"]
         if "attitude_tau_s" in doc:
-            kw["attitude_tau_s"] = cls._num("attitude_tau_s", doc["attitude_tau_s"], 0.5, 600.0)
+            kw["attitude_tau_s"] = cls._num("attitude_tau_s", doc["attitude_tau_s"], 0.5, 3600.0)
+        if doc.get("platform") is not None:
+            kw["platform"] = cls._choice("platform", doc["platform"], PLATFORMS)
         if doc.get("sensor_range") is not None:
             kw["sensor_range"] = cls._sensor_range(doc["sensor_range"])
         return cls(**kw)
@@ -261,9 +268,13 @@ SPEC_FIELDS: tuple[MetadataField, ...] = (
     MetadataField("grade_every_s", "number", "spacing of the GPS epochs the grade is taken "
                   "from", 4.0, minimum=0.01, maximum=60.0, unit="s"),
     MetadataField("attitude_tau_s", "number", "time constant holding roll/pitch to the GPS "
-                  "grade and gravity", 10.0, minimum=0.5, maximum=600.0, unit="s"),
+                  "grade and gravity (a hand-held IMU: long, the gyros alone)", 10.0,
+                  minimum=0.5, maximum=3600.0, unit="s"),
     MetadataField("grade_causal", "boolean", "grade from received epochs only (real time)",
                   False),
+    MetadataField("platform", "choice", "what carries the IMU: vehicle (non-holonomic "
+                  "constraint) or pedestrian (none); null: detected from the speed profile and "
+                  "the step frequency", None, choices=PLATFORMS),
     MetadataField("sensor_range", "object", "the IMU's full scales {accelerometer_g, "
                   "gyroscope_deg_s}: a sample beyond is refused naming its line and column",
                   {"accelerometer_g": IMU_RANGE_ACC_G, "gyroscope_deg_s": IMU_RANGE_GYRO_DEG_S}),
