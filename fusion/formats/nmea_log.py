@@ -30,6 +30,7 @@ from fusion.formats.imu_log.spec import SPEC_FIELDS, ImuLogSpec
 from fusion.formats.registry import FileRole, FormatEntry, MetadataField, register
 from fusion.io import ImuLog, NmeaLog, TimeTag, read_imu_csv, read_nmea, read_timetag
 from fusion.io._json import load_json_object
+from fusion.io.imu_csv import check_imu_range
 from fusion.io.run import check_relative_name
 from fusion.results import Preprocessed
 
@@ -120,6 +121,8 @@ def read_nmea_bundle(folder: Path | str,
     imu = read_imu_csv(imu_path, columns=spec.columns, acc_unit=spec.acc_unit,
                        gyro_unit=spec.gyro_unit, delimiter=spec.delimiter,
                        has_header=spec.has_header, display_name=names.get(imu_file, imu_file))
+    check_imu_range(imu, accelerometer_g=spec.sensor_range[0],
+                    gyroscope_deg_s=spec.sensor_range[1], key=f"{shown_json} sensor_range")
     nmea = read_nmea(folder / nmea_file, display_name=names.get(nmea_file, nmea_file),
                      strict=strict)
     tag = None if tag_file is None else read_timetag(

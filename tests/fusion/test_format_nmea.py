@@ -232,6 +232,13 @@ def test_nmea_errors_name_the_uploaded_file(tmp_path: Path) -> None:
         load_recording(tmp_path, {"gnss.nmea": "my receiver.nmea"})
     e = info.value
     assert (e.file, e.line, e.field) == ("my receiver.nmea", 2, "GGA N/S"), str(e)
+    # the IMU side is checked as the imu-log's: a sample beyond the declared full scale
+    (tmp_path / "imu.csv").write_text("0,0,1,0,0,0,0\n0,0,1,0,0,300,0.01\n")
+    (tmp_path / BUNDLE_FILE).write_text(json.dumps(_doc(sensor_range={"gyroscope_deg_s": 250})))
+    with pytest.raises(InputFormatError) as info:
+        load_recording(tmp_path)
+    assert (info.value.file, info.value.line, info.value.field) == ("imu.csv", 2, "gz")
+    assert f"{BUNDLE_FILE} sensor_range" in info.value.message
     # strict: the first corrupt line is refused, not skipped
     lines = [good, good.replace("*", "0*"), _s(good[1:good.rfind("*")].replace("120000", "120002"))]
     (tmp_path / "gnss.nmea").write_text("\n".join(lines) + "\n")
