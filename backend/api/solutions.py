@@ -62,7 +62,8 @@ def create_solution(rec_id: str, body: SolutionCreate, p: CurrentUser, db: DbDep
                     settings: SettingsDep) -> SolutionPublic:
     auth.require(db, p, "recording", rec_id, "write")
     items = _validated([body], batch=False)
-    sols, job_ids = store.create_many(db, settings, rec_id, items, code_version(), p.user_id)
+    sols, job_ids = store.create_many(db, settings, rec_id, items, code_version(), p.user_id,
+                                      field_prefix="config.")
     notify(settings, job_ids)
     return store.get(db, sols[0].id)
 

@@ -11,11 +11,12 @@ from sqlalchemy.orm import Session
 
 from backend.config import Settings
 from backend.db import Database
-from backend.errors import AppError, conflict, not_found
+from backend.errors import AppError, conflict, fusion_error_body, not_found
 from backend.models import Job, JobKind, JobStatus, Recording, RecordingStatus, Solution
 from backend.schemas import Page, SolutionPublic
 from backend.store.convert import solution_public
 from backend.store.shares import forget_shares
+from fusion.errors import ConfigError
 
 METRIC_KEY = re.compile(r"\w+")  # as the documented sort pattern
 
@@ -45,14 +46,19 @@ def get(db: Database, sol_id: str) -> SolutionPublic:
 
 def create_many(db: Database, settings: Settings, rec_id: str,
                 items: list[tuple[str, dict[str, Any]]], code_version: str,
-                owner_id: str | None = None) -> tuple[list[SolutionPublic], list[str]]:
-    """Create solutions (validated configs) and their solve jobs; returns them and job ids."""
+                owner_id: str | None = None, field_prefix: str | None = None,
+                ) -> tuple[list[SolutionPublic], list[str]]:
+    """Create solutions (validated configs) and their solve jobs; returns them and job ids.
+
+    A configuration asking for a GPS solution the processed recording does not have is
+    refused (422 naming ``<field_prefix>gps_solution``; default prefix ``configs[i].``)."""
     with db.session() as s:
         rec = s.get(Recording, rec_id)
         if rec is None:
             raise not_found("recording", rec_id)
         if rec.status == RecordingStatus.failed:
             raise conflict(f"recording {rec_id!r} failed processing; fix or retry it first")
+        _check_gps_solutions(rec, items, field_prefix)
         out, job_ids = [], []
         n = s.scalar(select(func.count()).select_from(Solution)
                      .where(Solution.recording_id == rec_id)) or 0
@@ -69,6 +75,21 @@ def create_many(db: Database, settings: Settings, rec_id: str,
             job_ids.append(job.id)
             out.append(solution_public(s, sol))
     return out, job_ids
+
+
+def _check_gps_solutions(rec: Recording, items: list[tuple[str, dict[str, Any]]],
+                         field_prefix: str | None) -> None:
+    have = ((rec.report or {}).get("recording") or {}).get("gps_solutions")
+    if not have:  # not processed yet: the solve job checks it
+        return
+    for i, (_, cfg) in enumerate(items):
+        want = cfg.get("gps_solution", "carrier_phase")
+        if want not in have:
+            exc = ConfigError("gps_solution", f"{want!r}: the recording has no such solution "
+                              f"(it has: {', '.join(have)})")
+            inner = fusion_error_body(exc, prefix=field_prefix if field_prefix is not None
+                                      else f"configs[{i}].")
+            raise AppError(422, inner["code"], inner["message"], inner["details"])
 
 
 def list_(db: Database, limit: int, offset: int, sort: str, recording_id: str | None,
