@@ -87,3 +87,22 @@ describe('a comparison that tells the truth', () => {
     expect(rows.get('heading')).toContain('single antenna');
   });
 });
+
+describe('parallel coordinates of any chosen solutions', () => {
+  it('one axis per differing setting and per metric', async () => {
+    const { solutionsAsSweep } = await import('../src/lib/metrics_table');
+    const { parcoordsDimensions } = await import('../src/lib/sweep');
+    const sols = [
+      { id: 'a', metrics: { horizontal_rms_m: 0.1, diagnostics: { nis: { mean_nis_over_dof: 1.2 } } } },
+      { id: 'b', metrics: { horizontal_rms_m: 0.3, diagnostics: { nis: { mean_nis_over_dof: 0.8 } } } },
+      { id: 'c', metrics: { horizontal_rms_m: 0.2 } },
+    ];
+    const diff = configDiff([{ model: 'paper_lkf', update: { every_s: 1 } }, { model: 'augmented', update: { every_s: 4 } }, { model: 'augmented', update: { every_s: 1 } }]);
+    const doc = solutionsAsSweep(sols as never, diff);
+    expect(doc.params).toEqual(['model', 'update.every_s']);
+    const { dims } = parcoordsDimensions(doc, doc.metrics);
+    expect(dims.map((d) => d.label)).toEqual(['model', 'update.every_s', 'horizontal_rms_m', 'nis_mean_over_dof']);
+    expect(dims[0]!.ticktext).toEqual(['"augmented"', '"paper_lkf"']);
+    expect(dims[3]!.values[2]).toBeNaN();
+  });
+});

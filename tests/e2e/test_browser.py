@@ -499,6 +499,13 @@ def test_compare_differences_only(page, solved: dict[str, str]) -> None:  # type
     keys = page.eval_on_selector_all("#config-table tbody tr", "rs => rs.map(r => r.dataset.key)")
     assert {"model", "smoother", "update.every_s"} <= set(keys)
     assert not any(k.startswith("augmented.") for k in keys), keys
+    # parallel coordinates of the chosen solutions: the differing settings, then the metrics
+    page.wait_for_function("() => document.querySelector('[data-plot=\"compare_parcoords\"]')"
+                           "?.data?.length === 1")
+    labels = page.evaluate("""() => document.querySelector('[data-plot="compare_parcoords"]')
+        .data[0].dimensions.map((d) => d.label)""")
+    assert labels[:3] == ["model", "smoother", "update.every_s"], labels
+    assert "horizontal_rms_m" in labels
     page.check("#config-all")
     page.wait_for_function("() => document.querySelector('#config-table')"
                            "?.innerText.includes('augmented.acc_bias_tau_s')")

@@ -1,5 +1,5 @@
 /** Side-by-side metrics with the difference to a baseline solution. Pure. */
-import type { Metrics } from '../api/types';
+import type { Json, Metrics, SweepResultDoc } from '../api/types';
 import { metricAt } from './diagnostics';
 
 /**
@@ -97,4 +97,39 @@ export function metricsMatrix(
       }),
     }))
     .filter((row) => row.cells.some((c) => c.value !== null));
+}
+
+/** The metrics a parallel-coordinates plot of solutions shows (the sweep page's names). */
+const PARCOORDS_METRICS: [string, string][] = [
+  ['withheld_rms_m', 'withheld.fused.rms_m'],
+  ['horizontal_rms_m', 'horizontal_rms_m'],
+  ['heading_rms_deg', 'heading_rms_deg'],
+  ['within_2_sigma', 'diagnostics.sigma_honesty.within_2_sigma'],
+  ['nis_mean_over_dof', 'diagnostics.nis.mean_nis_over_dof'],
+];
+
+/**
+ * Any chosen solutions as the rows of a sweep result (for the sweep page's parallel
+ * coordinates): one axis per configuration key that differs, one per metric.
+ */
+export function solutionsAsSweep(
+  sols: { id: string; metrics: Metrics | null }[],
+  diff: { key: string; values: unknown[]; differs: boolean }[],
+): SweepResultDoc {
+  const params = diff.filter((r) => r.differs).map((r) => r.key);
+  return {
+    kind: 'grid', params, metrics: PARCOORDS_METRICS.map(([k]) => k), metric_goal: {}, reference: '',
+    base: {}, n_runs: sols.length, n_failed: 0, elapsed_s: 0, prepare_s: 0, configs_per_s: 0,
+    rows: sols.map((s, index) => ({
+      index,
+      values: Object.fromEntries(diff.filter((r) => r.differs).map((r) => [r.key, (r.values[index] ?? null) as Json])),
+      config: {},
+      metrics: Object.fromEntries(PARCOORDS_METRICS.map(([name, path]) => {
+        const v = metricAt(s.metrics, path);
+        return [name, typeof v === 'number' && Number.isFinite(v) ? v : null];
+      })),
+      elapsed_s: 0,
+      error: null,
+    })),
+  };
 }

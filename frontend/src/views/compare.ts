@@ -6,7 +6,8 @@
 import { api } from '../api/client';
 import type { Recording, Solution } from '../api/types';
 import { configDiff, formatValue } from '../lib/diff';
-import { deltaClass, metricsMatrix } from '../lib/metrics_table';
+import { deltaClass, metricsMatrix, solutionsAsSweep } from '../lib/metrics_table';
+import { parcoordsSpec } from '../plots/sweep';
 import { assignColors } from '../plots/colors';
 import { compareColumnSpec, compareTrajectorySpec, distanceToBaselineSpec, type CompareEntry } from '../plots/compare';
 import type { PlotSpec } from '../plots/types';
@@ -107,6 +108,16 @@ export async function compareView(root: HTMLElement, query: URLSearchParams, sig
       h('div', { class: 'table-scroll' }, h('table', { class: 'data', id: 'config-table' },
         h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'key'), sols.map((s) => h('th', { scope: 'col' }, label(s))))),
         h('tbody', {}, shown.map((r) => h('tr', { class: r.differs ? 'differs' : '', 'data-key': r.key }, h('th', { scope: 'row' }, r.key), r.values.map((v) => h('td', {}, formatValue(v))))))))));
+
+  // parallel coordinates of any chosen solutions: the differing settings and the metrics
+  const pc = sols.length >= 2 ? parcoordsSpec(solutionsAsSweep(sols, rows), currentTheme()) : null;
+  if (pc) {
+    pc.name = 'compare_parcoords';
+    pc.layout.title = { text: `${sols.length} solutions: the settings that differ and the metrics`, font: { size: 14 } };
+    const pcPanel = new PlotPanel(pc);
+    root.append(section('Parallel coordinates', pcPanel.el));
+    await pcPanel.render();
+  }
 
   // plots: each requests only its columns, at its pixel width
   const range = (r: Range) => (r ? { t0: r[0] + t0, t1: r[1] + t0 } : {});
