@@ -8,7 +8,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench bench-service demo clean
+.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench bench-service demo matrix clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -65,6 +65,15 @@ bench: install-dev
 bench-service: install-dev frontend
 	$(PY) scripts/bench_service.py
 	$(PY) scripts/load_test.py
+
+## The configuration matrix (tests/fusion/test_config_matrix.py, tests/backend/
+## test_config_matrix_api.py) with many more drawn combinations than CI runs; hypothesis prints
+## the examples run per test. MATRIX_EXAMPLES / MATRIX_CLI_EXAMPLES / MATRIX_API_EXAMPLES.
+matrix: install-dev
+	MATRIX_EXAMPLES=$${MATRIX_EXAMPLES:-2000} MATRIX_CLI_EXAMPLES=$${MATRIX_CLI_EXAMPLES:-40} \
+	MATRIX_API_EXAMPLES=$${MATRIX_API_EXAMPLES:-40} $(BIN)/pytest -q -ra \
+	  --hypothesis-show-statistics tests/fusion/test_config_matrix.py \
+	  tests/backend/test_config_matrix_api.py
 
 demo: install
 	$(PY) -m fusion.simulate data/demo-run --seed 7
