@@ -34,7 +34,9 @@ def filter_inputs(pre: Preprocessed, cfg: FilterConfig,
 
 def run_paper_lkf(inp: FilterInputs, cfg: FilterConfig) -> NDArray[np.float64]:
     """The paper's LKF on the same inputs: (n, 5) nav."""
-    return run_lkf(*inp.args(), closed_loop=cfg.loop == "closed").nav
+    nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R = inp.args()
+    return run_lkf(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
+                   closed_loop=cfg.loop == "closed").nav
 
 
 def score(pre: Preprocessed, truth: Truth, nav: NDArray, P_diag: NDArray | None,
