@@ -101,6 +101,14 @@ def _summary_lines(m: dict[str, Any]) -> list[str]:
             lines.append(f"{label} at the {w['n_epochs']:,} {w['reference']}: "
                          f"{w['rms_m']:.3f} m RMS (95% {w['p95_m']:.3f} m, max "
                          f"{w['max_m']:.3f} m){_not_scored(w.get('coverage'))}")
+    sc = m.get("self_checks") or {}
+    for key, b in (sc.get("gnss_baseline") or {}).items():
+        if b.get("rms_m") is not None and b.get("baseline_rms_m") is not None:
+            lines.append(f"self-check {key}: {b['rms_m']:.3f} m RMS at {b['n_epochs']:,} "
+                         f"withheld epochs, GNSS alone ({b['baseline']}) "
+                         f"{b['baseline_rms_m']:.3f} m")
+    for w in sc.get("warnings") or []:
+        lines.append(f"warning [{w['code']}]: {w['message']}")
     return lines
 
 

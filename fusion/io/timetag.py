@@ -4,6 +4,10 @@ Layout (little-endian): a 60-byte ASCII header ``TIMETAG RTKLIB <version>`` zero
 uint32 ``tick_f`` (the logger's millisecond tick at the start), uint32 start time (Unix
 seconds read on the GPS time scale), float64 fraction of a second, then records of
 (uint32 ms since the log start, uint32 bytes of the log written by then).
+
+The version after ``TIMETAG RTKLIB`` names the build that wrote the file (``demo5``, ``EX``
+of RTKLIB-EX, ``2.4.3 b34``, ...); the layout is the same for all of them, so any version is
+read alike and kept in ``TimeTag.header`` / ``TimeTag.version``.
 """
 
 from __future__ import annotations
@@ -34,6 +38,11 @@ class TimeTag:
     tick_ms: npt.NDArray[np.uint32]
     byte_offset: npt.NDArray[np.uint64]
     header: str = ""
+
+    @property
+    def version(self) -> str:
+        """The RTKLIB build named in the header (``demo5``, ``EX``, ...)."""
+        return self.header[len(MAGIC):].strip()
 
     @property
     def t_gps_s(self) -> npt.NDArray[np.float64]:

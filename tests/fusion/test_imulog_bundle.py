@@ -132,3 +132,10 @@ def test_cli_on_the_drive_bundle_with_default_settings(real_drive_dir: Path, tmp
     assert w["fused"]["n_epochs"] > 1500
     out = capsys.readouterr().out
     assert "forward filter at the" in out and "withheld epochs" in out
+    # self-checks without truth: the fused track beats the GNSS alone, the recording's own
+    # figures agree with its settings (no warning), and the CLI prints them
+    sc = json.loads((tmp_path / "out" / "metrics.json").read_text())["self_checks"]
+    assert sc["gnss_baseline"]["smoothed"]["ratio"] < 0.2
+    assert sc["gnss_baseline"]["forward"]["ratio"] < 1.0
+    assert sc["warnings"] == []
+    assert "self-check smoothed:" in out and "warning [" not in out

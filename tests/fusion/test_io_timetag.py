@@ -82,3 +82,21 @@ def test_errors(tmp_path: Path, raises_at) -> None:
     raises_at(lambda: read_timetag(p, display_name="t"), file="t", epoch=2, field="byte_offset")
     p = _tag(tmp_path, [(0, 0)], fraction=1.5)
     raises_at(lambda: read_timetag(p, display_name="t"), file="t", field="start time")
+
+
+def test_any_rtklib_build_is_read_alike(tmp_path: Path) -> None:
+    """RTKLIB-EX writes 'TIMETAG RTKLIB EX' (walk_0827): the same layout as demo5."""
+    records = [(0, 0), (10, 44), (31, 200)]
+    demo5 = read_timetag(_tag(tmp_path, records, magic=b"TIMETAG RTKLIB demo5"))
+    ex = read_timetag(_tag(tmp_path, records, magic=b"TIMETAG RTKLIB EX"))
+    assert (demo5.version, ex.version) == ("demo5", "EX")
+    assert ex.start_t_gps_s == demo5.start_t_gps_s and ex.tick_f == demo5.tick_f
+    np.testing.assert_array_equal(ex.byte_offset, demo5.byte_offset)
+
+
+def test_real_walk_tag_ex(real_walk_dir: Path) -> None:
+    tag = read_timetag(real_walk_dir / "imu_1730.csv.tag")
+    assert tag.version == "EX" and tag.tick_ms.size == (76_556 - 76) // 8
+    start = gpst_calendar_to_t_gps_s(datetime(2025, 8, 28, 17, 30, 40, 961000, tzinfo=UTC))
+    assert abs(tag.start_t_gps_s - start) < 1e-6
+    assert int(tag.byte_offset[-1]) == 1_001_983  # of the original CRLF file (PROVENANCE)
