@@ -102,7 +102,9 @@ def test_recording_checks_on_the_real_walk(real_walk_dir: Path, tmp_path: Path) 
     mounting rotation, the IMU upside down) and a wrong unit each say so with the number."""
     ok = recording_checks(_walk(real_walk_dir, tmp_path / "ok"))
     assert [w["code"] for w in ok if w["code"].startswith(("rest", "attitude", "mounting"))] == []
-    flat = recording_checks(_walk(real_walk_dir, tmp_path / "flat", mounting_rpy_deg=[]))
+    flat_report = _walk(real_walk_dir, tmp_path / "flat", mounting_rpy_deg=[])
+    flat = recording_checks(flat_report)
+    assert flat_report["warnings"] == flat  # the recording's report carries them too
     roll = next(w for w in flat if w["code"] == "rest_roll")
     assert abs(roll["value"]) > 170.0 and roll["limit"] == 20.0
     units = recording_checks(_walk(real_walk_dir, tmp_path / "units", acc_unit="m_s2"))

@@ -43,6 +43,7 @@ import numpy.typing as npt
 
 from fusion import __version__
 from fusion.errors import ConfigError, InputFormatError, ProcessingError
+from fusion.evaluation.selfcheck import recording_checks
 from fusion.formats.imu_log.platform import platform_report, speed_of_solution
 from fusion.formats.imu_log.spec import PLATFORMS, ImuLogSpec
 from fusion.gnss.lever_arm import lever_arm_to_imu
@@ -447,6 +448,9 @@ def load_imu_log_recording(
         imu_series["pitch_deg"] = np.degrees(attitude.pitch_rad)
     series: dict[str, dict[str, FloatArray]] = {"imu": imu_series,
                                                 "gps_carrier_phase": track_series(tr)}
+    # the recording's own figures against its settings (the same checks every solution
+    # repeats in metrics.self_checks): shown on the recording page before any solution
+    report["warnings"] = recording_checks(report)
     return Preprocessed(run=run, sync=sync,
                         t_gps_s=t_gps_s, imu=imu, tracks=tracks, report=report, series=series)
 
