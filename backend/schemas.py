@@ -51,9 +51,28 @@ class Info(BaseModel):
     max_upload_mb: float
 
 
+class ConfigKeyInfo(BaseModel):
+    """One configuration key as the core's parser checks it (fusion.config.config_schema)."""
+
+    key: str = Field(description="dotted key, e.g. 'update.every_s', 'augmented.nhc'")
+    type: str = Field(description="number | integer | boolean | choice | multichoice | one_of | "
+                      "intervals | vector | json")
+    default: Any = None
+    description: str
+    choices: list[Any] | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+    exclusive_minimum: bool | None = Field(default=None, description="true: the minimum itself "
+                                           "is refused")
+    length: int | None = Field(default=None, description="the number of components (vector)")
+
+
 class ConfigDefaults(BaseModel):
     config: dict[str, Any]
     descriptions: dict[str, str]
+    keys: list[ConfigKeyInfo] = Field(
+        description="every key: type, default, choices or range, description (a submitted "
+        "configuration is judged by the core's parser, whose messages the API returns)")
 
 
 JobStatusLit = Literal["queued", "running", "succeeded", "failed", "cancelled"]

@@ -31,6 +31,13 @@ from fusion.validation import config_number as _num
 OBSERVATIONS = ("position", "velocity", "heading")
 MODELS = ("paper_lkf", "augmented")
 GPS_SOLUTIONS = ("carrier_phase", "pseudorange")
+LOOPS = ("closed", "open")
+VELOCITY_METHODS = ("central", "spline", "backward")
+#: ranges the parser checks: update intervals (0, 3600] s, noise values (0, 1e4], GPS seconds
+#: of week [0, 604800]
+UPDATE_RANGE_S = (0.0, 3600.0)
+NOISE_RANGE = (0.0, 1e4)
+SOW_RANGE = (0.0, 604800.0)
 
 
 @dataclass(frozen=True)
@@ -135,14 +142,14 @@ def _parse_update(doc: Any) -> UpdateSchedule:
     if "every_s" in doc:
         if "seed" in doc:
             raise ConfigError("update.seed", "only with random_sigma_s")
-        return UpdateSchedule(every_s=_num("update.every_s", doc["every_s"], 0.0, 3600.0))
+        return UpdateSchedule(every_s=_num("update.every_s", doc["every_s"], *UPDATE_RANGE_S))
     if "random_sigma_s" in doc:
         seed = doc.get("seed", 1)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ConfigError("update.seed", f"must be a non-negative integer, got {seed!r}")
         return UpdateSchedule(
             every_s=None,
-            random_sigma_s=_num("update.random_sigma_s", doc["random_sigma_s"], 0.0, 3600.0),
+            random_sigma_s=_num("update.random_sigma_s", doc["random_sigma_s"], *UPDATE_RANGE_S),
             seed=seed,
         )
     if doc["all_epochs"] is not True:
@@ -191,8 +198,8 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
             key = f"outages_gps_sow[{i}]"
             if not isinstance(o, list | tuple) or len(o) != 2:
                 raise ConfigError(key, f"must be [start, end], got {o!r}")
-            a = _num(key, o[0], 0.0, 604800.0, lo_open=False)
-            b = _num(key, o[1], 0.0, 604800.0, lo_open=False)
+            a = _num(key, o[0], *SOW_RANGE, lo_open=False)
+            b = _num(key, o[1], *SOW_RANGE, lo_open=False)
             if b <= a:
                 raise ConfigError(key, f"end {b:g} must be after start {a:g}")
             parsed.append((a, b))
@@ -208,11 +215,11 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
             raise ConfigError("window_gps_sow", f"end {b:g} must be after start {a:g}")
         kw["window_gps_sow"] = (a, b)
     if "loop" in doc:
-        if doc["loop"] not in ("closed", "open"):
+        if doc["loop"] not in LOOPS:
             raise ConfigError("loop", f"must be 'closed' or 'open', got {doc['loop']!r}")
         kw["loop"] = doc["loop"]
     if "velocity_method" in doc:
-        if doc["velocity_method"] not in ("central", "spline", "backward"):
+        if doc["velocity_method"] not in VELOCITY_METHODS:
             raise ConfigError("velocity_method", "must be 'central', 'spline' or 'backward'")
         kw["velocity_method"] = doc["velocity_method"]
     for key in ("use_reported_sd", "smoother", "interval_mean_inputs"):
@@ -228,7 +235,7 @@ def parse_config(doc: dict[str, Any] | None) -> FilterConfig:
         for k, v in nd.items():
             if k not in NOISE_HELP:
                 raise ConfigError(f"noise.{k}", f"unknown key (allowed: {', '.join(NOISE_HELP)})")
-            nk[k] = _num(f"noise.{k}", v, 0.0, 1e4)
+            nk[k] = _num(f"noise.{k}", v, *NOISE_RANGE)
         kw["noise"] = NoiseConfig(**nk)
     if "augmented" in doc:
         ad = doc["augmented"]
@@ -273,3 +280,52 @@ def default_config_dict() -> dict[str, Any]:
         **{f"noise.{k}": v for k, v in NOISE_HELP.items()},
     }
     return d
+
+
+def config_schema() -> list[dict[str, Any]]:
+    """Every configuration key (dotted): type, default, choices or range (the ones
+    ``parse_config`` checks) and description, for forms. ``parse_config`` stays the judge."""
+    d = default_config_dict()
+    help_ = d.pop("_help")
+    dflt = FilterConfig()
+
+    def num(key: str, default: Any, lo: float, hi: float, *, lo_open: bool = True,
+            kind: str = "number") -> dict[str, Any]:
+        return {"key": key, "type": kind, "default": default, "minimum": lo, "maximum": hi,
+                "exclusive_minimum": lo_open, "description": help_.get(key, "")}
+
+    def choice(key: str, choices: tuple[str, ...], default: Any) -> dict[str, Any]:
+        return {"key": key, "type": "choice", "choices": list(choices), "default": default,
+                "description": help_.get(key, "")}
+
+    def boolean(key: str) -> dict[str, Any]:
+        return {"key": key, "type": "boolean", "default": d[key],
+                "description": help_.get(key, "")}
+
+    upd = help_.get("update", "")
+    out: list[dict[str, Any]] = [
+        choice("model", MODELS, dflt.model),
+        choice("gps_solution", GPS_SOLUTIONS, dflt.gps_solution),
+        {"key": "update", "type": "one_of", "choices": ["every_s", "random_sigma_s",
+                                                        "all_epochs"],
+         "default": d["update"], "description": upd},
+        {**num("update.every_s", dflt.update.every_s, *UPDATE_RANGE_S), "description": upd},
+        {**num("update.random_sigma_s", 4.0, *UPDATE_RANGE_S), "description": upd},
+        {"key": "update.seed", "type": "integer", "default": 1, "minimum": 0,
+         "exclusive_minimum": False, "description": "seed of the random update intervals"},
+        {"key": "update.all_epochs", "type": "boolean", "default": False, "description": upd},
+        {"key": "observations", "type": "multichoice", "choices": list(OBSERVATIONS),
+         "default": d["observations"], "description": help_.get("observations", "")},
+        {**num("outages_gps_sow", None, *SOW_RANGE, lo_open=False, kind="intervals"),
+         "default": d["outages_gps_sow"]},
+        choice("loop", LOOPS, dflt.loop),
+        choice("velocity_method", VELOCITY_METHODS, dflt.velocity_method),
+        boolean("use_reported_sd"), boolean("smoother"), boolean("interval_mean_inputs"),
+    ]
+    out += [num(f"noise.{k}", v, *NOISE_RANGE) for k, v in d["noise"].items()]
+    out += [{**e, "key": f"augmented.{e['key']}"} for e in AugmentedSettings.schema()]
+    shown = {e["key"].split(".")[0] for e in out}
+    for k, v in d.items():  # keys without a form type of their own: JSON
+        if k not in shown:
+            out.append({"key": k, "type": "json", "default": v, "description": help_.get(k, "")})
+    return out

@@ -9,7 +9,7 @@ import fusion
 from backend.api.deps import DbDep, SettingsDep, err
 from backend.auth import public
 from backend.jobs.tasks import code_version
-from backend.schemas import ConfigDefaults, Health, Info
+from backend.schemas import ConfigDefaults, ConfigKeyInfo, Health, Info
 
 router = APIRouter(tags=["service"])
 
@@ -36,6 +36,9 @@ def info(settings: SettingsDep) -> Info:
 def config_defaults() -> ConfigDefaults:
     from fusion.config import default_config_dict
 
+    from fusion.config import config_schema
+
     d = default_config_dict()
     help_ = d.pop("_help", {}) or {}
-    return ConfigDefaults(config=d, descriptions={str(k): str(v) for k, v in help_.items()})
+    return ConfigDefaults(config=d, descriptions={str(k): str(v) for k, v in help_.items()},
+                          keys=[ConfigKeyInfo.model_validate(e) for e in config_schema()])

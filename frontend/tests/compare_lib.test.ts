@@ -87,7 +87,8 @@ describe('configure helpers', () => {
     const m = merge({ update: { every_s: 1 }, noise: { a: 1, b: 2 } }, { update: { random_sigma_s: 4, seed: 1 }, noise: { b: 3 } });
     expect(m).toEqual({ update: { random_sigma_s: 4, seed: 1 }, noise: { a: 1, b: 3 } });
     expect(parseOutages('100 - 130\n\n200,260').outages).toEqual([[100, 130], [200, 260]]);
-    expect(parseOutages('5 - 1').errors[0]).toContain('line 1');
+    expect(parseOutages('5 to x').errors[0]).toContain('line 1');
+    expect(parseOutages('5 - 1')).toEqual({ outages: [[5, 1]], errors: [] }); // the core judges the order
   });
 
   it('PPS marks at integer seconds inside the window; Q counts', () => {

@@ -4,8 +4,9 @@
  * GET /config/defaults returns it; metrics_augmented_rts.json is the metrics of an augmented + RTS
  * solution of the shared sample (4 s updates, one 30 s configured outage). Regenerate after a
  * change of the core (from the repository root):
- *   .venv/bin/python -c "import json; from fusion.config import default_config_dict as f; d = f();
- *     h = d.pop('_help'); print(json.dumps({'config': d, 'descriptions': h}, indent=1))"
+ *   .venv/bin/python -c "import json; from fusion.config import default_config_dict as f,
+ *     config_schema as cs; d = f(); h = d.pop('_help');
+ *     print(json.dumps({'config': d, 'descriptions': h, 'keys': cs()}, indent=1))"
  *     > frontend/tests/fixtures/config_defaults.json
  *   metrics: fusion.pipeline solve(preprocess(load_recording(sample)), parse_config({"model":
  *     "augmented", "smoother": true, "update": {"every_s": 4}, "outages_gps_sow": [[a, a + 30]]}),
@@ -13,7 +14,7 @@
  */
 import { readFileSync } from 'node:fs';
 import { describe, expect, it } from 'vitest';
-import type { JsonObject, Metrics } from '../src/api/types';
+import type { ConfigDefaults, JsonObject, Metrics } from '../src/api/types';
 import { buildConfig, merge, PRESETS, unitOf, valueText, type ConfigFormValues } from '../src/lib/configform';
 import {
   chi2Bounds95, forwardVsSmoothed, fractionOutside, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows, withheldRows,
@@ -24,7 +25,7 @@ import { biasSpec, forwardMinusSmoothedSpec, nisSpec, whitenessSpec } from '../s
 import { componentSpec, fusedLabel, sigmaSpec, trajectorySpec, type SolutionData } from '../src/plots/solution';
 
 const fixture = (name: string) => JSON.parse(readFileSync(new URL(`./fixtures/${name}`, import.meta.url), 'utf8')) as unknown;
-const DEFAULTS = fixture('config_defaults.json') as { config: JsonObject; descriptions: Record<string, string> };
+const DEFAULTS = fixture('config_defaults.json') as ConfigDefaults;
 const METRICS = fixture('metrics_augmented_rts.json') as Metrics;
 
 /** Form values as a card shows them for a configuration (every input holding its value's text). */
@@ -71,21 +72,31 @@ describe('configuration building', () => {
     expect(typeof aug.nhc).toBe('boolean');
   });
 
-  it('errors name the dotted key; lever arm parsed from "x, y"', () => {
+  it('unreadable inputs name the dotted key; ranges are left to the core; lever arm parsed from "x, y"', () => {
     const v = formValues(merge(DEFAULTS.config, { model: 'augmented' }));
     v.augmented.lever_arm_b_m = '0.5; -0.25';
     v.augmented.acc_bias_tau_s = 'abc';
     v.augmented.nhc_sigma_m_s = '-1';
-    v.every_s = '0';
+    v.every_s = '5000';
     v.observations = [];
     const { config, errors } = buildConfig(v, DEFAULTS.config);
     expect((config.augmented as JsonObject).lever_arm_b_m).toEqual([0.5, -0.25]);
-    expect(errors.some((e) => e.startsWith('augmented.acc_bias_tau_s: not a number'))).toBe(true);
-    expect(errors).toContain('augmented.nhc_sigma_m_s: must be >= 0');
-    expect(errors).toContain('update.every_s: must be > 0');
-    expect(errors).toContain('observations: choose at least one');
-    v.augmented.lever_arm_b_m = '1';
-    expect(buildConfig(v, DEFAULTS.config).errors.some((e) => e.startsWith('augmented.lever_arm_b_m: expected 2 numbers'))).toBe(true);
+    expect(errors).toHaveLength(1);
+    expect(errors[0]).toMatch(/^augmented\.acc_bias_tau_s: not a number/);
+    // sent as typed: the core's parser refuses them with its own messages
+    expect((config.augmented as JsonObject).nhc_sigma_m_s).toBe(-1);
+    expect(config.update).toEqual({ every_s: 5000 });
+    expect(config.observations).toEqual([]);
+  });
+
+  it('the choices, ranges and help of the inputs come from GET /config/defaults', () => {
+    const key = (k: string) => DEFAULTS.keys.find((x) => x.key === k);
+    expect(key('update.every_s')).toMatchObject({ minimum: 0, maximum: 3600, exclusive_minimum: true });
+    expect(key('model')?.choices).toEqual(['paper_lkf', 'augmented']);
+    expect(key('augmented.bias_model')?.choices).toEqual(['gauss_markov', 'random_walk']);
+    expect(key('observations')?.choices).toEqual(['position', 'velocity', 'heading']);
+    expect(key('augmented.nhc')?.description).toContain('non-holonomic');
+    for (const [k] of Object.entries(DEFAULTS.config.augmented as JsonObject)) expect(key(`augmented.${k}`)?.description, k).toBeTruthy();
   });
 
   it('units from the key names', () => {

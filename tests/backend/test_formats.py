@@ -7,6 +7,7 @@ import json
 import pickle
 from pathlib import Path
 
+import pytest
 from backend_testutil import folder_files
 from fastapi.testclient import TestClient
 from sqlalchemy import select
@@ -121,3 +122,53 @@ def test_job_kind_filter_takes_the_job_kinds(client: TestClient, sim_dir: Path) 
     assert "kind" in json.dumps(bad.json())
     schema = client.get("/api/v1/openapi.json").json()["components"]["schemas"]
     assert schema["JobKind"]["enum"] == [k.value for k in JobKind]
+
+
+def _doc_with(key: str, value: object) -> dict:
+    """A configuration document setting one dotted key (augmented keys with the model)."""
+    doc: dict = {"model": "augmented"} if key.startswith("augmented.") else {}
+    cur = doc
+    parts = key.split(".")
+    for p in parts[:-1]:
+        cur = cur.setdefault(p, {})
+    cur[parts[-1]] = value
+    return doc
+
+
+def test_config_keys_are_the_parsers_rules(client: TestClient) -> None:
+    """GET /config/defaults lists each key's choices and range; the core's parser refuses just
+    outside them and accepts the edges (the dashboard takes them from here, the API's 422 is
+    the parser's message)."""
+    from fusion.config import parse_config
+    from fusion.errors import ConfigError
+
+    body = client.get("/api/v1/config/defaults").json()
+    keys = {k["key"]: k for k in body["keys"]}
+    assert {"model", "update.every_s", "noise.q_position_m", "augmented.nhc"} <= set(keys)
+    assert all(k["description"] for k in keys.values())
+    checked = 0
+    for key, k in keys.items():
+        if k["type"] == "number" and not key.startswith("update."):
+            hi, lo = k["maximum"], k["minimum"]
+            parse_config(_doc_with(key, hi))
+            with pytest.raises(ConfigError) as e:
+                parse_config(_doc_with(key, hi * 1.5 + 1))
+            assert e.value.key == key
+            if k["exclusive_minimum"]:
+                with pytest.raises(ConfigError):
+                    parse_config(_doc_with(key, lo))
+            else:
+                parse_config(_doc_with(key, lo))
+            checked += 1
+        elif k["type"] == "choice":
+            for c in k["choices"]:
+                parse_config(_doc_with(key, c))
+            with pytest.raises(ConfigError):
+                parse_config(_doc_with(key, "no-such-choice"))
+            checked += 1
+    assert checked > 30
+    every = keys["update.every_s"]
+    parse_config({"update": {"every_s": every["maximum"]}})
+    with pytest.raises(ConfigError) as e:
+        parse_config({"update": {"every_s": every["maximum"] + 1}})
+    assert e.value.key == "update.every_s"

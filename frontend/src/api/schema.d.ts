@@ -1240,6 +1240,47 @@ export interface components {
             descriptions: {
                 [key: string]: string;
             };
+            /**
+             * Keys
+             * @description every key: type, default, choices or range, description (a submitted configuration is judged by the core's parser, whose messages the API returns)
+             */
+            keys: components["schemas"]["ConfigKeyInfo"][];
+        };
+        /**
+         * ConfigKeyInfo
+         * @description One configuration key as the core's parser checks it (fusion.config.config_schema).
+         */
+        ConfigKeyInfo: {
+            /** Choices */
+            choices?: unknown[] | null;
+            /** Default */
+            default?: unknown;
+            /** Description */
+            description: string;
+            /**
+             * Exclusive Minimum
+             * @description true: the minimum itself is refused
+             */
+            exclusive_minimum?: boolean | null;
+            /**
+             * Key
+             * @description dotted key, e.g. 'update.every_s', 'augmented.nhc'
+             */
+            key: string;
+            /**
+             * Length
+             * @description the number of components (vector)
+             */
+            length?: number | null;
+            /** Maximum */
+            maximum?: number | null;
+            /** Minimum */
+            minimum?: number | null;
+            /**
+             * Type
+             * @description number | integer | boolean | choice | multichoice | one_of | intervals | vector | json
+             */
+            type: string;
         };
         /** ErrorBody */
         ErrorBody: {

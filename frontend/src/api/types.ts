@@ -89,6 +89,9 @@ export type Info = Schemas['Info'];
 
 export type ConfigDefaults = Narrow<Schemas['ConfigDefaults'], { config: JsonObject }>;
 
+/** One configuration key: type, default, choices or range, description (GET /config/defaults). */
+export type ConfigKey = Schemas['ConfigKeyInfo'];
+
 /** A recording format of the core's registry (GET /formats): metadata file, file roles, fields. */
 export type FormatInfo = Schemas['FormatInfo'];
 

@@ -19,46 +19,6 @@ export const PRESETS: ConfigPreset[] = [
   { name: 'augmented, pr 1 s', patch: { model: 'augmented', smoother: false, gps_solution: 'pseudorange', update: { every_s: 1 } } },
 ];
 
-export const MODELS: { value: string; label: string }[] = [
-  { value: 'paper_lkf', label: "paper's 5-state LKF" },
-  { value: 'augmented', label: 'augmented (biases, NHC, ZUPT)' },
-];
-
-/**
- * Help for the augmented model's settings (fusion/nav/models/settings.py; /config/defaults gives the
- * values but describes "augmented" only as a whole).
- */
-export const AUGMENTED_HELP: Record<string, string> = {
-  formulation: 'ekf: closed loop, relinearised about the corrected estimate each step; lkf: open loop about the free INS (the paper)',
-  bias_model: 'in-run biases as first-order Gauss-Markov processes or random walks',
-  acc_bias_sigma_m_s2: 'accelerometer bias: steady-state sigma (GM) / sigma reached after tau (RW)',
-  acc_bias_tau_s: 'accelerometer bias correlation time',
-  gyro_bias_sigma_rad_s: 'gyro z bias: steady-state sigma (GM) / sigma after tau (RW)',
-  gyro_bias_tau_s: 'gyro z bias correlation time',
-  scale_factors: 'add scale-factor error states of gyro z and acc x (random constants)',
-  acc_scale_sigma: 'initial sigma of the acc x scale factor (dimensionless)',
-  gyro_scale_sigma: 'initial sigma of the gyro z scale factor (dimensionless)',
-  acc_noise_m_s2_sqrt_hz: 'accelerometer white noise (velocity random walk)',
-  gyro_noise_rad_s_sqrt_hz: 'gyro white noise (angle random walk)',
-  pos_noise_m_sqrt_hz: 'small process-noise floor on position',
-  nhc: 'non-holonomic constraint: zero lateral body velocity while moving',
-  nhc_sigma_m_s: 'sigma of the NHC pseudo-measurement',
-  nhc_every_s: 'interval of NHC updates',
-  nhc_min_speed_m_s: 'NHC only above this speed',
-  zupt: 'zero-velocity (and zero yaw-rate) updates while standing',
-  zupt_sigma_m_s: 'sigma of the ZUPT pseudo-measurement',
-  zupt_yaw_rate: 'also a zero yaw-rate update at standstill',
-  zupt_every_s: 'interval of ZUPT updates',
-  zupt_window_s: 'window of the standstill test (variance / mean of gyro z and acc x/y)',
-  zupt_acc_std_m_s2: 'standstill: max std of acc x/y in the window',
-  zupt_gyro_std_rad_s: 'standstill: max std of gyro z in the window',
-  zupt_acc_mean_m_s2: 'standstill: max |mean| of acc x/y in the window',
-  zupt_gyro_mean_rad_s: 'standstill: max |mean| of gyro z in the window',
-  zupt_max_speed_m_s: "standstill: the filter's own speed must be below this",
-  noise_floor_from_rest: "raise the noise, ZUPT thresholds (and, after gyro-attitude levelling, the acc bias) to what the recording's rest phase shows; never lowers them (the solution's metrics list what was raised)",
-  lever_arm_b_m: 'antenna centre minus IMU in the body frame: x (forward), y (right)',
-};
-
 /** The unit a key's name carries (names end in their unit: _m_s2, _rad_s, _s, ...). */
 export function unitOf(key: string): string {
   const table: [RegExp, string][] = [
@@ -97,7 +57,9 @@ function parseNumber(key: string, s: string, errors: string[]): number {
 /**
  * Form values -> a configuration document for POST solutions:batch. The shapes follow the
  * defaults (boolean, string, number, number list); "augmented" is sent only with the augmented
- * model (the backend refuses nothing else, but the paper's LKF ignores it).
+ * model (the paper's LKF ignores it). Only what cannot be read is an error here (a number that is
+ * not a number): ranges, choices and required entries are judged by the core's parser, whose
+ * messages the API returns (GET /config/defaults lists them for the inputs).
  */
 export function buildConfig(v: ConfigFormValues, defaults: JsonObject): { config: JsonObject; errors: string[] } {
   const errors: string[] = [];
@@ -106,10 +68,6 @@ export function buildConfig(v: ConfigFormValues, defaults: JsonObject): { config
     : v.update_mode === 'random_sigma_s'
       ? { random_sigma_s: parseNumber('update.random_sigma_s', v.random_sigma_s, errors), seed: Math.round(parseNumber('update.seed', v.seed, errors)) }
       : { every_s: parseNumber('update.every_s', v.every_s, errors) };
-  const upd = config.update as JsonObject;
-  for (const k of ['every_s', 'random_sigma_s'])
-    if (typeof upd[k] === 'number' && !((upd[k] as number) > 0)) errors.push(`update.${k}: must be > 0`);
-  if (v.observations.length === 0) errors.push('observations: choose at least one');
   config.observations = [...v.observations];
   const out = parseOutages(v.outages);
   errors.push(...out.errors);
@@ -135,13 +93,9 @@ export function buildConfig(v: ConfigFormValues, defaults: JsonObject): { config
       if (typeof raw === 'boolean') aug[k] = raw;
       else if (typeof d === 'string') aug[k] = raw;
       else if (Array.isArray(d)) {
-        const parts = raw.split(/[\s,;]+/).filter(Boolean);
-        if (parts.length !== d.length) errors.push(`${key}: expected ${d.length} numbers, got "${raw}"`);
-        aug[k] = parts.map((p) => parseNumber(key, p, errors));
+        aug[k] = raw.split(/[\s,;]+/).filter(Boolean).map((p) => parseNumber(key, p, errors));
       } else {
-        const x = parseNumber(key, raw, errors);
-        if (Number.isFinite(x) && x < 0) errors.push(`${key}: must be >= 0`);
-        aug[k] = x;
+        aug[k] = parseNumber(key, raw, errors);
       }
     }
     config.augmented = aug;
@@ -175,7 +129,7 @@ export function merge(base: JsonObject, patch: JsonObject): JsonObject {
   return out;
 }
 
-/** "start-end" per line (GPS seconds of week) -> [[start, end], ...]; errors name the line. */
+/** "start-end" per line (GPS seconds of week) -> [[start, end], ...]; unreadable lines are named. */
 export function parseOutages(text: string): { outages: [number, number][]; errors: string[] } {
   const outages: [number, number][] = [];
   const errors: string[] = [];
@@ -184,10 +138,7 @@ export function parseOutages(text: string): { outages: [number, number][]; error
     if (!s) return;
     const m = s.match(/^([-+]?\d+(?:\.\d+)?)\s*(?:-|–|,|\s)\s*([-+]?\d+(?:\.\d+)?)$/);
     if (!m) { errors.push(`outages line ${i + 1}: expected "start - end" in GPS seconds of week, got "${s}"`); return; }
-    const a = Number(m[1]);
-    const b = Number(m[2]);
-    if (!(b > a)) { errors.push(`outages line ${i + 1}: end ${b} must be after start ${a}`); return; }
-    outages.push([a, b]);
+    outages.push([Number(m[1]), Number(m[2])]); // the order is the core's to judge
   });
   return { outages, errors };
 }

@@ -1,8 +1,8 @@
 /** The configure form: one card per configuration, started together with solutions:batch. */
 import { api } from '../api/client';
-import type { ConfigDefaults, Json, JsonObject } from '../api/types';
+import type { ConfigDefaults, ConfigKey, Json, JsonObject } from '../api/types';
 import {
-  AUGMENTED_HELP, buildConfig, formatOutages, merge, MODELS, PRESETS, unitOf, updateMode, valueText,
+  buildConfig, formatOutages, merge, PRESETS, unitOf, updateMode, valueText,
   type ConfigFormValues, type UpdateMode,
 } from '../lib/configform';
 import { clear, errorBox, h } from '../ui/dom';
@@ -10,15 +10,24 @@ import { errorOf } from './common';
 
 let cardSeq = 0;
 
-const OBS = ['position', 'velocity', 'heading'];
-const ENUMS: Record<string, string[]> = {
-  loop: ['closed', 'open'],
-  velocity_method: ['central', 'spline', 'backward'],
-};
-const AUG_ENUMS: Record<string, string[]> = {
-  formulation: ['ekf', 'lkf'],
-  bias_model: ['gauss_markov', 'random_walk'],
-};
+/** Choices, ranges and help of a configuration key: GET /config/defaults (fusion.config.config_schema). */
+function keyInfo(defaults: ConfigDefaults, key: string): ConfigKey | undefined {
+  return defaults.keys.find((k) => k.key === key);
+}
+
+function choicesOf(defaults: ConfigDefaults, key: string, fallback: string): string[] {
+  const c = keyInfo(defaults, key)?.choices;
+  return c && c.length ? c.map(String) : [fallback];
+}
+
+/** min / max attributes of a number input (the browser's hints; the core judges). */
+function rangeAttrs(defaults: ConfigDefaults, key: string): { min?: string; max?: string } {
+  const k = keyInfo(defaults, key);
+  return {
+    ...(k?.minimum != null ? { min: String(k.minimum) } : {}),
+    ...(k?.maximum != null ? { max: String(k.maximum) } : {}),
+  };
+}
 
 class ConfigCard {
   readonly el: HTMLElement;
@@ -33,7 +42,7 @@ class ConfigCard {
     onRemove: (c: ConfigCard) => void,
   ) {
     const id = (k: string) => `cfg${this.n}-${k.replace(/\./g, '-')}`;
-    const desc = (k: string) => this.defaults.descriptions[k] ?? this.defaults.descriptions[k.split('.').pop() ?? ''];
+    const desc = (k: string) => keyInfo(this.defaults, k)?.description || this.defaults.descriptions[k];
     const field = (key: string, label: string, input: HTMLInputElement | HTMLSelectElement | HTMLTextAreaElement, hint?: string) => {
       input.id = id(key);
       input.dataset.key = key;
@@ -42,15 +51,16 @@ class ConfigCard {
     };
     const dflt = this.defaults.config;
     const nameIn = h('input', { type: 'text', value: name, class: 'cfg-name' });
-    const kindSel = h('select', {}, (gpsKinds.length ? gpsKinds : ['carrier_phase', 'pseudorange']).map((k) => h('option', { value: k, selected: k === initial.gps_solution }, k)));
+    const kinds = choicesOf(this.defaults, 'gps_solution', String(dflt.gps_solution)).filter((k) => gpsKinds.length === 0 || gpsKinds.includes(k));
+    const kindSel = h('select', {}, kinds.map((k) => h('option', { value: k, selected: k === initial.gps_solution }, k)));
     const upd = (initial.update ?? {}) as Record<string, Json>;
     const mode = updateMode(upd);
     const modeSel = h('select', {}, [['every_s', 'every N s'], ['random_sigma_s', 'random (σ s)'], ['all_epochs', 'all epochs']].map(([v, l]) => h('option', { value: v, selected: v === mode }, l)));
-    const every = h('input', { type: 'number', step: 'any', min: '0', value: String(typeof upd.every_s === 'number' ? upd.every_s : 1) });
-    const sigma = h('input', { type: 'number', step: 'any', min: '0', value: String(typeof upd.random_sigma_s === 'number' ? upd.random_sigma_s : 4) });
-    const seed = h('input', { type: 'number', step: '1', value: String(typeof upd.seed === 'number' ? upd.seed : 1) });
+    const every = h('input', { type: 'number', step: 'any', ...rangeAttrs(this.defaults, 'update.every_s'), value: String(typeof upd.every_s === 'number' ? upd.every_s : keyInfo(this.defaults, 'update.every_s')?.default ?? 1) });
+    const sigma = h('input', { type: 'number', step: 'any', ...rangeAttrs(this.defaults, 'update.random_sigma_s'), value: String(typeof upd.random_sigma_s === 'number' ? upd.random_sigma_s : keyInfo(this.defaults, 'update.random_sigma_s')?.default ?? 4) });
+    const seed = h('input', { type: 'number', step: '1', ...rangeAttrs(this.defaults, 'update.seed'), value: String(typeof upd.seed === 'number' ? upd.seed : 1) });
     const obs = Array.isArray(initial.observations) ? (initial.observations as string[]) : ['position'];
-    const obsBoxes = OBS.map((o) => {
+    const obsBoxes = choicesOf(this.defaults, 'observations', 'position').map((o) => {
       const cb = h('input', { type: 'checkbox', id: id(`obs-${o}`), value: o, checked: obs.includes(o) });
       this.inputs.set(`observations.${o}`, cb);
       return h('label', { class: 'check', for: cb.id }, cb, ` ${o}`);
@@ -64,8 +74,8 @@ class ConfigCard {
       if (typeof v === 'boolean') {
         const cb = h('input', { type: 'checkbox', checked: cur === true });
         extra.push(field(k, k, cb, desc(k)));
-      } else if (ENUMS[k] || typeof v === 'string') {
-        const opts = ENUMS[k] ?? [String(v)];
+      } else if (typeof v === 'string') {
+        const opts = choicesOf(this.defaults, k, v);
         extra.push(field(k, k, h('select', {}, opts.map((o) => h('option', { value: o, selected: o === cur }, o))), desc(k)));
       } else {
         const inp = h('input', { type: 'text', value: JSON.stringify(cur) });
@@ -73,7 +83,7 @@ class ConfigCard {
         extra.push(field(k, k, inp, desc(k)));
       }
     }
-    const modelSel = h('select', { class: 'cfg-model' }, MODELS.map((m) => h('option', { value: m.value, selected: m.value === (initial.model ?? 'paper_lkf') }, m.label)));
+    const modelSel = h('select', { class: 'cfg-model' }, choicesOf(this.defaults, 'model', String(dflt.model)).map((m) => h('option', { value: m, selected: m === (initial.model ?? dflt.model) }, m)));
     const smootherCb = h('input', { type: 'checkbox', class: 'cfg-smoother', checked: initial.smoother === true });
     const augD = (dflt.augmented ?? {}) as Record<string, Json>;
     const augI = (initial.augmented ?? {}) as Record<string, Json>;
@@ -81,15 +91,15 @@ class ConfigCard {
       const cur = augI[k] ?? v;
       const unit = unitOf(k);
       const label = `${k}${unit ? ` (${unit})` : ''}`;
-      const text = this.defaults.descriptions[`augmented.${k}`] ?? AUGMENTED_HELP[k]; // the server's text first
+      const text = desc(`augmented.${k}`);
       const help = `default ${valueText(v)}${text ? ' — ' + text : ''}`;
       if (typeof v === 'boolean') return field(`augmented.${k}`, label, h('input', { type: 'checkbox', checked: cur === true }), help);
       if (typeof v === 'string') {
-        const opts = AUG_ENUMS[k] ?? [v];
+        const opts = choicesOf(this.defaults, `augmented.${k}`, v);
         return field(`augmented.${k}`, label, h('select', {}, opts.map((o) => h('option', { value: o, selected: o === cur }, o))), help);
       }
       if (Array.isArray(v)) return field(`augmented.${k}`, label, h('input', { type: 'text', value: valueText(cur) }), help);
-      return field(`augmented.${k}`, label, h('input', { type: 'number', step: 'any', min: '0', value: valueText(cur) }), help);
+      return field(`augmented.${k}`, label, h('input', { type: 'number', step: 'any', ...rangeAttrs(this.defaults, `augmented.${k}`), value: valueText(cur) }), help);
     });
     const augBox = h('details', { class: 'augmented-settings' },
       h('summary', {}, 'Augmented model settings (defaults shown)'),
@@ -101,7 +111,7 @@ class ConfigCard {
     const noiseD = (dflt.noise ?? {}) as Record<string, Json>;
     const noiseI = (initial.noise ?? {}) as Record<string, Json>;
     const noise = Object.entries(noiseD).map(([k, v]) => {
-      const inp = h('input', { type: 'number', step: 'any', min: '0', value: String(noiseI[k] ?? v) });
+      const inp = h('input', { type: 'number', step: 'any', ...rangeAttrs(this.defaults, `noise.${k}`), value: String(noiseI[k] ?? v) });
       const unit = k.endsWith('_m_s') ? 'm/s' : k.endsWith('_m') ? 'm' : k.endsWith('_rad') ? 'rad' : '';
       return field(`noise.${k}`, `${k}${unit ? ` (${unit})` : ''}`, inp, `default ${v}${desc(`noise.${k}`) ? ' — ' + desc(`noise.${k}`) : ''}`);
     });
@@ -134,7 +144,7 @@ class ConfigCard {
     const v: ConfigFormValues = {
       model: val('model'), gps_solution: val('gps_solution'), update_mode: val('update.mode') as UpdateMode,
       every_s: val('update.every_s'), random_sigma_s: val('update.random_sigma_s'), seed: val('update.seed'),
-      observations: OBS.filter((o) => (get(`observations.${o}`) as HTMLInputElement | undefined)?.checked),
+      observations: choicesOf(this.defaults, 'observations', 'position').filter((o) => (get(`observations.${o}`) as HTMLInputElement | undefined)?.checked),
       outages: val('outages_gps_sow'), smoother: (get('smoother') as HTMLInputElement | undefined)?.checked === true,
       extra: {}, noise: {}, augmented: {},
     };

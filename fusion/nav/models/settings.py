@@ -37,6 +37,54 @@ TURN_ON_BIAS_PRIORS: dict[str, tuple[float, float]] = {
 }
 # keys whose value may be 0 (0 = the steady-state sigma: the rest phase measured the biases)
 _ZERO_ALLOWED = ("acc_bias_p0_m_s2", "gyro_bias_p0_rad_s")
+#: the range of every numeric setting ((0, 1e6]; [0, 1e6] for those that may be 0) and of the
+#: lever arm's components, in the units of the key's name
+NUMBER_RANGE = (0.0, 1e6)
+LEVER_ARM_RANGE_M = (-10.0, 10.0)
+#: what each setting does (the dashboard shows these next to the inputs)
+HELP: dict[str, str] = {
+    "formulation": "ekf: closed loop, relinearised about the corrected estimate each step; "
+    "lkf: open loop about the free INS (the paper)",
+    "bias_model": "in-run biases as first-order Gauss-Markov processes or random walks",
+    "acc_bias_sigma_m_s2": "accelerometer bias: steady-state sigma (GM) / sigma reached after "
+    "tau (RW)",
+    "acc_bias_tau_s": "accelerometer bias correlation time",
+    "gyro_bias_sigma_rad_s": "gyro z bias: steady-state sigma (GM) / sigma after tau (RW)",
+    "gyro_bias_tau_s": "gyro z bias correlation time",
+    "acc_bias_p0_m_s2": "initial sigma of the accelerometer bias states (0: the steady-state "
+    "sigma; widened to the sensor class's turn-on bias without a rest phase)",
+    "gyro_bias_p0_rad_s": "initial sigma of the gyro z bias state (0: the steady-state sigma; "
+    "widened to the sensor class's turn-on bias without a rest phase)",
+    "scale_factors": "add scale-factor error states of gyro z and acc x (random constants)",
+    "acc_scale_sigma": "initial sigma of the acc x scale factor (dimensionless)",
+    "gyro_scale_sigma": "initial sigma of the gyro z scale factor (dimensionless)",
+    "acc_noise_m_s2_sqrt_hz": "accelerometer white noise (velocity random walk)",
+    "gyro_noise_rad_s_sqrt_hz": "gyro white noise (angle random walk)",
+    "pos_noise_m_sqrt_hz": "small process-noise floor on position",
+    "nhc": "non-holonomic constraint: zero lateral body velocity while moving",
+    "nhc_sigma_m_s": "sigma of the NHC pseudo-measurement",
+    "nhc_every_s": "interval of NHC updates",
+    "nhc_min_speed_m_s": "NHC only above this speed",
+    "zupt": "zero-velocity (and zero yaw-rate) updates while standing",
+    "zupt_sigma_m_s": "sigma of the ZUPT pseudo-measurement",
+    "zupt_yaw_rate": "also a zero yaw-rate update at standstill",
+    "zupt_every_s": "interval of ZUPT updates",
+    "zupt_window_s": "window of the standstill test (variance / mean of gyro z and acc x/y)",
+    "zupt_acc_std_m_s2": "standstill: max std of acc x/y in the window",
+    "zupt_gyro_std_rad_s": "standstill: max std of gyro z in the window",
+    "zupt_acc_mean_m_s2": "standstill: max |mean| of acc x/y in the window",
+    "zupt_gyro_mean_rad_s": "standstill: max |mean| of gyro z in the window",
+    "zupt_max_speed_m_s": "standstill: the filter's own speed must be below this",
+    "noise_floor_from_rest": "raise the noise, ZUPT thresholds (and, after gyro-attitude "
+    "levelling, the acc bias) to what the recording's rest phase shows; never lowers them (the "
+    "solution's metrics list what was raised)",
+    "lever_arm_b_m": "antenna centre minus IMU in the body frame: x (forward), y (right)",
+}
+
+
+def zero_allowed(key: str) -> bool:
+    """Settings whose value may be 0 (the position noise floor, the bias states' p0)."""
+    return key.startswith("pos_noise") or key in _ZERO_ALLOWED
 
 
 @dataclass(frozen=True)
@@ -97,6 +145,31 @@ class AugmentedSettings:
         return d
 
     @classmethod
+    def schema(cls) -> list[dict[str, Any]]:
+        """Every setting: type, default, choices or range, description (for the dashboard; the
+        ranges are the ones ``from_dict`` checks)."""
+        out: list[dict[str, Any]] = []
+        dflt = cls()
+        for f in fields(cls):
+            v = getattr(dflt, f.name)
+            d: dict[str, Any] = {"key": f.name, "description": HELP.get(f.name, "")}
+            if f.name == "lever_arm_b_m":
+                lo, hi = LEVER_ARM_RANGE_M
+                d.update(type="vector", length=2, default=list(v), minimum=lo, maximum=hi,
+                         exclusive_minimum=False)
+            elif isinstance(v, bool):
+                d.update(type="boolean", default=v)
+            elif isinstance(v, str):
+                d.update(type="choice", default=v,
+                         choices=list(BIAS_MODELS if f.name == "bias_model" else FORMULATIONS))
+            else:
+                lo, hi = NUMBER_RANGE
+                d.update(type="number", default=v, minimum=lo, maximum=hi,
+                         exclusive_minimum=not zero_allowed(f.name))
+            out.append(d)
+        return out
+
+    @classmethod
     def from_dict(cls, doc: dict[str, Any] | None) -> AugmentedSettings:
         """Validate a settings document (None or {} -> the defaults)."""
         if doc is None:
@@ -112,8 +185,8 @@ class AugmentedSettings:
             if key == "lever_arm_b_m":
                 if not isinstance(v, list | tuple) or len(v) != 2:
                     raise ConfigError(key, f"must be [x_m, y_m], got {v!r}")
-                kw[key] = (_num(f"{key}[0]", v[0], -10.0, 10.0),
-                           _num(f"{key}[1]", v[1], -10.0, 10.0))
+                kw[key] = (_num(f"{key}[0]", v[0], *LEVER_ARM_RANGE_M, lo_open=False),
+                           _num(f"{key}[1]", v[1], *LEVER_ARM_RANGE_M, lo_open=False))
             elif isinstance(default, bool):
                 if not isinstance(v, bool):
                     raise ConfigError(key, f"must be true or false, got {v!r}")
@@ -124,6 +197,5 @@ class AugmentedSettings:
                     raise ConfigError(key, f"must be one of {', '.join(allowed)}, got {v!r}")
                 kw[key] = v
             else:
-                kw[key] = _num(key, v, 0.0, 1e6, lo_open=not (key.startswith("pos_noise")
-                                                              or key in _ZERO_ALLOWED))
+                kw[key] = _num(key, v, *NUMBER_RANGE, lo_open=not zero_allowed(key))
         return cls(**kw)
