@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
 from fastapi.responses import HTMLResponse
@@ -25,7 +25,7 @@ def create_comparison(body: ComparisonCreate, p: CurrentUser, db: DbDep) -> Comp
     return store.create(db, body.solution_ids, body.baseline_id, p.user_id)
 
 
-HTML = {200: {"content": {"text/html": {}}}}
+HTML: dict[int | str, dict[str, Any]] = {200: {"content": {"text/html": {}}}}
 
 
 def _report(db: DbDep, settings: SettingsDep, ids: list[str], baseline: str | None,
