@@ -226,6 +226,37 @@ def test_from_120_s_within_2x_of_the_full_run_after_convergence(
     assert r["forward"]["rms_m"] <= 2.0 * FULL_RUN_FORWARD_M
 
 
+def test_from_120_s_through_the_window_key(drive: Preprocessed) -> None:
+    """The same bar through ``window_gps_sow`` (the recording preprocessed whole, then cut at
+    120 s in the preparation stage: the rest phase is outside the window, so the filter aligns
+    in motion; the turn-on biases are the whole recording's, their P0 still widened).
+    Measured: converged after 12.2 s; smoothed 0.028 m, forward 0.317 m."""
+    from fusion.evaluation.withheld import withheld_errors
+
+    sow0 = float(drive.report["recording"]["start_gps_sow"])
+    doc: dict[str, Any] = {"model": "augmented", "update": {"every_s": 4},
+                           "observations": ["position"], "smoother": True,
+                           "augmented": dict(AUGMENTED),
+                           "window_gps_sow": [sow0 + 120.0, sow0 + 3600.0]}
+    sol = solve(drive, parse_config(doc))
+    al = sol.metrics["alignment"]
+    assert al["mode"] == "in_motion" and al["rest_phase"]["found"] is False
+    assert al["t_gps_s"] >= float(drive.t_gps_s[0]) + 120.0
+    conv = al["convergence"]
+    assert conv["t_gps_s"] is not None and conv["after_alignment_s"] < 60.0
+    s = sol.series
+    used = sol.gps["t_gps_s"][sol.gps["used"] > 0.5]
+    r = {est: withheld_errors(drive.tracks["carrier_phase"], used, s["t_gps_s"],
+                              s[f"{est}_north_m"], s[f"{est}_east_m"], float(conv["t_gps_s"]),
+                              ins_north_m=s["ins_north_m"], ins_east_m=s["ins_east_m"])
+         for est in ("fused", "forward")}
+    print("drive_0708, window from 120 s: converged after", round(conv["after_alignment_s"], 1),
+          "s;", {k: round(v["rms_m"], 3) for k, v in r.items()})
+    assert r["fused"]["n_epochs"] > 1000
+    assert r["fused"]["rms_m"] <= 2.0 * FULL_RUN_SMOOTHED_M
+    assert r["forward"]["rms_m"] <= 2.0 * FULL_RUN_FORWARD_M
+
+
 def test_from_120_s_the_papers_lkf_warns(drive_from_120s: Preprocessed) -> None:
     sol = solve(drive_from_120s, parse_config({"update": {"every_s": 4}}))
     assert any("turn-on biases are unestimated" in w
