@@ -5,8 +5,10 @@ every response must match the documented status codes, content types and schemas
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote, unquote
 
 import pytest
 from fastapi.testclient import TestClient
@@ -28,11 +30,39 @@ EXAMPLES_PER_OPERATION = 8
 CONTENT_CHECKED = {"POST /api/v1/recordings"}
 
 
+_NOT_TEXT = re.compile(r"[\x00-\x1f\x7f\ud800-\udfff]")
+
+
+def _printable(value: Any) -> Any:
+    """Strings with control characters and surrogates replaced (same length): the API refuses
+    those everywhere (docs/reliability.md "Limits"; tested in test_boundary.py), a rule the
+    OpenAPI document does not repeat on every string."""
+    if isinstance(value, str):
+        return _NOT_TEXT.sub("_", value)
+    if isinstance(value, dict):
+        return {_printable(k): _printable(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_printable(v) for v in value]
+    return value
+
+
+def _printable_case(case: Any) -> Any:
+    if case.path_parameters:  # already percent-encoded by the generator
+        case.path_parameters = {k: quote(_printable(unquote(v)), safe="")
+                                if isinstance(v, str) else v
+                                for k, v in case.path_parameters.items()}
+    for attr in ("query", "body"):
+        v = getattr(case, attr, None)
+        if isinstance(v, dict | list | str):
+            setattr(case, attr, _printable(v))
+    return case
+
+
 def fuzz_operation(op: Any) -> str | None:
     """Run the generated cases of one operation; the failure text or None."""
     excluded = [positive_data_acceptance] if op.label in CONTENT_CHECKED else []
 
-    @given(case=op.as_strategy())
+    @given(case=op.as_strategy().map(_printable_case))
     @hsettings(max_examples=EXAMPLES_PER_OPERATION, deadline=None, derandomize=True,
                phases=[Phase.explicit, Phase.generate], database=None,
                suppress_health_check=list(HealthCheck))
