@@ -274,9 +274,10 @@ def _build(
         data_idx = [d for d, k in zip(data_idx, keep, strict=True) if k]
         t = times[key]
     steps = np.diff(t)
-    med = float(np.median(steps)) if steps.size else float("nan")
+    med = float(np.median(steps)) if steps.size else 0.0
     gaps = np.flatnonzero(steps > GAP_FACTOR * med) if steps.size else np.zeros(0, np.int64)
-    timing.update(median_interval=med, n_gaps=int(gaps.size), longest_gap=None,
+    timing.update(median_interval=med if steps.size else None, n_gaps=int(gaps.size),
+                  longest_gap=None,
                   longest_gap_at_line=None)
     if gaps.size:
         j = int(gaps[np.argmax(steps[gaps])])
