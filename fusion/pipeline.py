@@ -236,6 +236,7 @@ def solve(
     metrics["self_checks"] = self_checks(
         pre.report, pre.tracks.get("carrier_phase"), tr, k_ep, t, series, float(t[i0]),
         all_outages, inp.notes)
+    metrics["self_checks"]["warnings"] += metrics["alignment"]["warnings"]
     progress("done", 1.0)
     return Solution(config=cfg.to_dict(), series=series, gps=gps, innovations=innov,
                     metrics=metrics, lkf=out.lkf)

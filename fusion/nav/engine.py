@@ -66,6 +66,11 @@ def run_filter(cfg: FilterConfig, nav0: FloatArray, i0: int, f_b: FloatArray,
 
 
 
+def _warn(code: str, message: str, value: float | None, limit: float | None
+          ) -> dict[str, Any]:
+    return {"code": code, "message": message, "value": value, "limit": limit}
+
+
 #: the heading sigma below which a solution counts as converged (deg)
 HEADING_CONVERGED_DEG = 1.0
 #: and, with bias states, each bias sigma within this factor of its steady-state sigma (the
@@ -83,7 +88,8 @@ def alignment_metrics(align: Alignment, t_gps_s: FloatArray, out: FilterOutput,
     ``sigma_threshold_deg`` and (augmented model) the forward sigma of each bias state is
     within ``BIAS_CONVERGED_FACTOR`` of its steady-state sigma. ``warnings``: what the
     software cannot vouch for, each with its number: biases that no state estimates (the
-    paper's LKF without a rest phase), a solution that never converged.
+    paper's LKF without a rest phase), a solution that never converged; each
+    ``{"code", "message", "value", "limit"}`` as ``metrics.self_checks.warnings``.
     """
     i0 = int(align.start_idx)
     t0 = float(t_gps_s[i0])
@@ -123,7 +129,8 @@ def alignment_metrics(align: Alignment, t_gps_s: FloatArray, out: FilterOutput,
         why = (f"never converged ({criterion}); smallest heading sigma "
                f"{float(np.min(sd_psi_deg)):.2f} deg")
         conv.update({"t_gps_s": None, "after_alignment_s": None, "reason": why})
-        res["warnings"].append(f"the solution {why}")
+        res["warnings"].append(_warn("not_converged", f"the solution {why}",
+                                     float(np.min(sd_psi_deg)), sigma_threshold_deg))
     if not found:
         if cfg.model == "augmented":
             st = cfg.augmented
@@ -133,8 +140,10 @@ def alignment_metrics(align: Alignment, t_gps_s: FloatArray, out: FilterOutput,
                                                            st.gyro_bias_sigma_rad_s))),
                 "source": "sensor class (no rest phase)"}
         else:
-            res["warnings"].append(
+            res["warnings"].append(_warn(
+                "turn_on_biases_unestimated",
                 "no rest phase and the paper's LKF has no bias states: the turn-on biases are "
                 "unestimated (the gyro z bias is the calibration file's or zero; each 0.1 deg/s "
-                "turns the heading 0.4 deg between updates 4 s apart): use model 'augmented'")
+                "turns the heading 0.4 deg between updates 4 s apart): use model 'augmented'",
+                None, None))
     return res

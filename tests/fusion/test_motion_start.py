@@ -159,5 +159,8 @@ def test_the_papers_lkf_without_rest_warns_that_the_biases_are_unestimated(
     p = drive_at_speed_params(duration_s=120.0, stops=0)
     r = _run(tmp_path / "lkf", p, {"model": "paper_lkf", "update": {"every_s": 4}})
     warnings = r.sol.metrics["alignment"]["warnings"]
-    assert any("turn-on biases are unestimated" in w for w in warnings), warnings
+    assert any(w["code"] == "turn_on_biases_unestimated" for w in warnings), warnings
+    # and at the top of the solution's checks, where the pages show them
+    assert any(w["code"] == "turn_on_biases_unestimated"
+               for w in r.sol.metrics["self_checks"]["warnings"])
     assert "bias_prior" not in r.sol.metrics["alignment"]

@@ -259,5 +259,5 @@ def test_from_120_s_through_the_window_key(drive: Preprocessed) -> None:
 
 def test_from_120_s_the_papers_lkf_warns(drive_from_120s: Preprocessed) -> None:
     sol = solve(drive_from_120s, parse_config({"update": {"every_s": 4}}))
-    assert any("turn-on biases are unestimated" in w
+    assert any("turn-on biases are unestimated" in w["message"]
                for w in sol.metrics["alignment"]["warnings"])
