@@ -406,3 +406,24 @@ def test_strict_json_check_catches_non_finite(tmp_path: Path, json_output_proble
     assert len(problems) == 1 and "metrics.json" in problems[0]
     (out / "metrics.json").write_text('{"a": null, "a_null_reason": "not finite: nan"}')
     assert json_output_problems(tmp_path) == []
+
+
+def test_strict_dump_turns_non_finite_into_null_with_a_reason(tmp_path: Path) -> None:
+    """sync.json's time_offset_estimates.positions.sigma_s was NaN and crashed the writer."""
+    from fusion.jsonout import dumps, finite_json, write_json
+
+    doc = {"time_offset_estimates": {"positions": {"sigma_s": float("nan"), "offset_s": 0.1}},
+           "series": np.array([1.0, np.inf, -np.inf]), "n": np.int64(3), "ok": np.bool_(True),
+           "t": (np.float32(2.5), float("-inf")), "given": {"x": math.nan, "x_null_reason": "k"}}
+    back = loads_strict(dumps(doc))
+    pos = back["time_offset_estimates"]["positions"]
+    assert pos == {"sigma_s": None, "sigma_s_null_reason": "not finite: nan", "offset_s": 0.1}
+    assert back["series"] == [1.0, None, None] and back["n"] == 3 and back["ok"] is True
+    assert back["t"] == [2.5, None] and back["given"] == {"x": None, "x_null_reason": "k"}
+    assert finite_json({"a": np.float64(np.inf)}) == {"a": None, "a_null_reason":
+                                                      "not finite: +inf"}
+    write_json(tmp_path / "s.json", doc)
+    assert loads_strict((tmp_path / "s.json").read_text()) == back
+    assert [p.name for p in tmp_path.iterdir()] == ["s.json"]  # no temp file left
+    with pytest.raises(ValueError):
+        loads_strict('{"a": NaN}')
