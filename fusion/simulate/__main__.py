@@ -3,14 +3,22 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from datetime import UTC, datetime
 from pathlib import Path
 
 from fusion.errors import ConfigError
-from fusion.simulate.params import ENCODINGS, SimParams
+from fusion.simulate.params import ENCODINGS, SimParams, drive_at_speed_params, walk_params
 from fusion.simulate.run import simulate_run
+
+#: --scenario: the circuit with the paper's rest phase (the default), or a start in motion
+SCENARIOS = {
+    "drive-at-speed": lambda: drive_at_speed_params(),
+    "walk": lambda: walk_params(),
+    "walk-moving": lambda: walk_params(start_at_speed=True, rest0_s=0.0, duration_s=240.0),
+}
 
 
 def _parse_date(text: str) -> datetime:
@@ -68,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"final rest, s (default {d.rest1_s}, less for short runs)")
     ap.add_argument("--missing-pps", type=int, default=d.missing_pps)
     ap.add_argument("--marker-swallows-pps", action="store_true")
+    ap.add_argument("--scenario", choices=("circuit", *SCENARIOS), default="circuit",
+                    help="circuit: the options above; drive-at-speed: starts at 12 m/s with no "
+                         "rest phase; walk: a handheld walk after a rest phase; walk-moving: "
+                         "the walk started walking (fusion.simulate.params); with a scenario "
+                         "only the seed, date, base, clock, rate, encoding, outages, missing "
+                         "PPS and --minutes apply")
     return ap
 
 
@@ -99,6 +113,14 @@ def main(argv: list[str] | None = None) -> int:
         missing_pps=args.missing_pps,
         marker_swallows_pps=args.marker_swallows_pps,
     )
+    if args.scenario != "circuit":
+        base = SCENARIOS[args.scenario]()
+        params = dataclasses.replace(
+            base, seed=args.seed, start_utc=args.date, base_lat_deg=args.lat,
+            base_lon_deg=args.lon, base_h_m=args.height, clock_ppm=args.clock_ppm,
+            outages=params.outages, encoding=args.encoding, sample_rate_hz=args.rate_hz,
+            missing_pps=args.missing_pps, marker_swallows_pps=args.marker_swallows_pps,
+            duration_s=base.duration_s if duration_s is None else duration_s)
     try:
         result = simulate_run(args.out_dir, params)
     except ConfigError as exc:

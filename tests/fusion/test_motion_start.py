@@ -164,3 +164,14 @@ def test_the_papers_lkf_without_rest_warns_that_the_biases_are_unestimated(
     assert any(w["code"] == "turn_on_biases_unestimated"
                for w in r.sol.metrics["self_checks"]["warnings"])
     assert "bias_prior" not in r.sol.metrics["alignment"]
+
+
+def test_the_cli_writes_the_scenarios(tmp_path: Path) -> None:
+    from fusion.simulate.__main__ import main
+
+    assert main([str(tmp_path / "walk"), "--scenario", "walk-moving", "--minutes", "1.5",
+                 "--seed", "3"]) == 0
+    truth = read_truth_csv(tmp_path / "walk" / "truth.csv")
+    assert np.hypot(truth.v_north_m_s[0], truth.v_east_m_s[0]) > 1.3  # walking from the start
+    assert truth.t_gps_s[-1] - truth.t_gps_s[0] == pytest.approx(90.0, abs=0.1)
+
