@@ -251,6 +251,20 @@ ALIGNED_AT_REST = "rest phase"
 ALIGNED_IN_MOTION = "in motion"
 
 
+def _track_velocities(tr: GpsTrack) -> FloatArray:
+    """(m, 2) the track's velocity where finite, else central differences of its positions."""
+    t = tr.t_gps_s
+    v = np.zeros((t.size, 2))
+    if t.size >= 2:
+        with np.errstate(invalid="ignore"):
+            v = np.column_stack([np.gradient(tr.p_ned_m[:, 0], t),
+                                 np.gradient(tr.p_ned_m[:, 1], t)])
+    if tr.v_ned_m_s is not None:
+        good = np.all(np.isfinite(tr.v_ned_m_s[:, :2]), axis=1)
+        v[good] = tr.v_ned_m_s[good, :2]
+    return np.where(np.isfinite(v), v, 0.0)
+
+
 def _epoch_velocity(tr: GpsTrack, k: int) -> FloatArray:
     """The track's velocity at epoch k, else central differences of its positions."""
     if tr.v_ned_m_s is not None and np.all(np.isfinite(tr.v_ned_m_s[k, :2])):
@@ -304,8 +318,7 @@ def initial_state(pre: Preprocessed, tr: GpsTrack) -> Alignment:
     course = tr.ant2_ned_m is None  # one antenna: the heading is the course over ground
     speed = np.full(tr.t_gps_s.size, np.inf)
     if course:
-        speed = np.array([float(np.hypot(*_epoch_velocity(tr, k))) if ok[k] else 0.0
-                          for k in range(tr.t_gps_s.size)])
+        speed = np.where(ok, np.hypot(*_track_velocities(tr).T), 0.0)
     after = ok & np.isfinite(tr.psi_rad) & (tr.t_gps_s >= t_end) & (speed >= ALIGN_MIN_SPEED_M_S)
     after &= tr.t_gps_s >= pre.t_gps_s[0]
     if not np.any(after):
