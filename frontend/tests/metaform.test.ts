@@ -97,7 +97,7 @@ describe('field widgets and raw inputs', () => {
     const raw = rawOf(rot, 'rotations', [[180, 0, 180], [0, -6.79, 5.35]]);
     expect(raw).toEqual(['180', '0', '180', '0', '-6.79', '5.35']);
     expect(parseRaw(rot, 'rotations', raw ?? [])).toEqual({ ok: true, value: [[180, 0, 180], [0, -6.79, 5.35]] });
-    expect(parseRaw(rot, 'rotations', ['1', '', '3'])).toEqual({ ok: false, problem: 'mounting_rpy_deg[0][1]: empty (give all three values)' });
+    expect(parseRaw(rot, 'rotations', ['1', '', '3'])).toEqual({ ok: false, problem: 'mounting_rpy_deg[0][1]: empty (give all 3 values)' });
     expect(parseRaw(rot, 'rotations', ['1', 'x', '3'])).toMatchObject({ ok: false, problem: expect.stringContaining('mounting_rpy_deg[0][1]: not a number') as unknown });
     const res = field(IMU, 'residual_offset');
     expect(parseRaw(res, 'number_or', ['estimate'])).toEqual({ ok: true, value: 'estimate' });
@@ -172,5 +172,47 @@ describe('the document built from the form', () => {
     expect(inputOfDetail(DAQ, 'gps_files.carrier_phase.antenna_2')).toBe('gps_files.carrier_phase.antenna_2');
     expect(inputOfDetail(IMU, 'nothing')).toBeNull();
     expect(inputOfDetail(IMU, null)).toBeNull();
+  });
+});
+
+describe('a format the form has never seen', () => {
+  // what a new module under fusion/formats/ would declare: no dashboard code for it
+  const NEW: FormatDesc = {
+    name: 'lidar-log', title: 'Lidar log', description: 'a made-up format', metadata_file: 'lidar.json', format: 'lidar-log/1',
+    roles: [
+      { key: 'scans.front', description: 'front scanner', required: true, extensions: ['.pcap'] },
+      { key: 'scans.rear', description: 'rear scanner', required: false, extensions: ['.pcap'] },
+      { key: 'gnss_file', description: 'GNSS', required: true, extensions: ['.nmea'] },
+    ],
+    fields: [
+      { name: 'rate_hz', type: 'integer', description: 'scan rate', required: true, default: null, minimum: 1, maximum: 50, unit: 'Hz' },
+      { name: 'origin', type: 'vector2', description: 'origin', required: false, default: [0, 0] },
+      { name: 'mask', type: 'polygon', description: 'area', required: false, default: null },
+      { name: 'mode', type: 'choice', description: 'mode', required: false, default: 1, choices: [1, 2, 'auto'] },
+    ],
+  };
+  const names = ['front_lidar.pcap', 'rear_lidar.pcap', 'gnss.nmea', 'imu_1934.csv'];
+
+  it('is found, guessed, shown and built like the registered ones', () => {
+    expect(guessFormat([...FORMATS, NEW], names)?.name).toBe('lidar-log');
+    const roles = guessRoles(NEW, names);
+    expect(roles).toEqual({ 'scans.front': 'front_lidar.pcap', 'scans.rear': 'rear_lidar.pcap', gnss_file: 'gnss.nmea' });
+    const st = initialState(NEW, names, null);
+    expect(st.fields.origin?.widget).toBe('vector');
+    expect(st.fields.origin?.raw).toEqual(['0', '0']);
+    expect(st.fields.mask?.widget).toBe('json');
+    let s2 = typed(st, 'rate_hz', ['10']);
+    s2 = typed(s2, 'mask', ['[[0, 0], [1, 0], [1, 1]]']);
+    s2 = typed(s2, 'mode', ['2']);
+    const { doc, problems } = buildDocument(s2);
+    expect(problems).toEqual([]);
+    expect(doc).toEqual({
+      format: 'lidar-log/1', scans: { front: 'front_lidar.pcap', rear: 'rear_lidar.pcap' }, gnss_file: 'gnss.nmea',
+      rate_hz: 10, mask: [[0, 0], [1, 0], [1, 1]], mode: 'auto',
+    });
+    expect(buildDocument(typed(s2, 'rate_hz', ['2.5'])).problems).toEqual(['rate_hz: not a whole number: 2.5']);
+    expect(buildDocument(typed(s2, 'mask', ['[[0, 0'])).problems[0]).toContain('mask: not valid JSON');
+    const dropped = findMetadata([...FORMATS, NEW], [{ name: 'site3.lidar.json', text: JSON.stringify(doc) }]);
+    expect(dropped.found?.format.name).toBe('lidar-log');
   });
 });

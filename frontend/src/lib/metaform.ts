@@ -40,7 +40,7 @@ export interface FormatDesc {
 }
 
 /** How a field is shown: the widget kind and its raw inputs (strings, one per input). */
-export type Widget = 'number' | 'integer' | 'text' | 'boolean' | 'choice' | 'vector3' | 'rotations' | 'columns' | 'number_or' | 'json';
+export type Widget = 'number' | 'integer' | 'text' | 'boolean' | 'choice' | 'vector' | 'rotations' | 'columns' | 'number_or' | 'json';
 
 export function widgetOf(f: FieldDesc): Widget {
   switch (f.type) {
@@ -49,11 +49,17 @@ export function widgetOf(f: FieldDesc): Widget {
     case 'string': return 'text';
     case 'boolean': return 'boolean';
     case 'choice': return f.choices && f.choices.length ? 'choice' : 'json';
-    case 'vector3': return 'vector3';
     case 'rotations': return 'rotations';
     case 'columns': return f.choices && f.choices.length ? 'columns' : 'json';
-    default: return /^number_or_\w+$/.test(f.type) ? 'number_or' : 'json';
+    default:
+      if (/^vector[1-9]$/.test(f.type)) return 'vector';
+      return /^number_or_\w+$/.test(f.type) ? 'number_or' : 'json';
   }
+}
+
+/** The number of components of a 'vector<N>' field (vector3: 3). */
+export function vectorLength(f: FieldDesc): number {
+  return Number(f.type.replace(/^vector/, '')) || 3;
 }
 
 /** The word a 'number_or_<word>' field takes besides a number ('estimate'). */
@@ -132,9 +138,11 @@ export function rawOf(f: FieldDesc, w: Widget, value: unknown): string[] | null 
       const i = (f.choices ?? []).findIndex((c) => deepEqual(c, value));
       return i < 0 ? null : [String(i)];
     }
-    case 'vector3':
-      if (none) return ['', '', ''];
-      return Array.isArray(value) && value.length === 3 && value.every(num) ? value.map(numText) : null;
+    case 'vector': {
+      const n = vectorLength(f);
+      if (none) return Array.from({ length: n }, () => '');
+      return Array.isArray(value) && value.length === n && value.every(num) ? value.map(numText) : null;
+    }
     case 'rotations':
       if (none) return [];
       if (!Array.isArray(value) || !value.every((r) => Array.isArray(r) && r.length === 3 && r.every(num))) return null;
@@ -177,23 +185,24 @@ export function parseRaw(f: FieldDesc, w: Widget, raw: string[]): Parsed {
       const c = (f.choices ?? [])[Number(first)];
       return c === undefined ? { ok: false, problem: `${f.name}: no choice ${first}` } : { ok: true, value: c as Json };
     }
-    case 'vector3':
+    case 'vector':
     case 'rotations': {
       const rows: number[][] = [];
-      for (let i = 0; i < raw.length; i += 3) {
-        const cells = raw.slice(i, i + 3).map((s) => s.trim());
+      const n = w === 'vector' ? vectorLength(f) : 3;
+      for (let i = 0; i < raw.length; i += n) {
+        const cells = raw.slice(i, i + n).map((s) => s.trim());
         if (cells.every((c) => c === '')) continue;
-        const label = w === 'vector3' ? f.name : `${f.name}[${rows.length}]`;
+        const label = w === 'vector' ? f.name : `${f.name}[${rows.length}]`;
         const row: number[] = [];
         for (const [j, c] of cells.entries()) {
           const p = parseNumber(`${label}[${j}]`, c, false);
           if (!p.ok) return p;
-          if (p.value === undefined) return { ok: false, problem: `${label}[${j}]: empty (give all three values)` };
+          if (p.value === undefined) return { ok: false, problem: `${label}[${j}]: empty (give all ${n} values)` };
           row.push(p.value as number);
         }
         rows.push(row);
       }
-      if (w === 'vector3') return { ok: true, value: rows[0] };
+      if (w === 'vector') return { ok: true, value: rows[0] };
       return { ok: true, value: rows.length ? rows : undefined };
     }
     case 'columns': {

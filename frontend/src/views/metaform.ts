@@ -3,7 +3,7 @@
  * file role, one input (or row of inputs) per metadata field with its description, unit and default,
  * and the keys of a dropped document the form does not show (kept as written).
  */
-import { buildDocument, type FieldDesc, type FieldState, type MetaFormState, orWord } from '../lib/metaform';
+import { buildDocument, type FieldDesc, type FieldState, type MetaFormState, orWord, vectorLength } from '../lib/metaform';
 import { clear, h } from '../ui/dom';
 
 export const idOf = (key: string): string => key.replace(/[^A-Za-z0-9_-]/g, '-');
@@ -59,8 +59,8 @@ function fieldInputs(f: FieldDesc, fs: FieldState): { el: HTMLElement; read: () 
       sel.value = fs.raw[0] ?? '';
       return { el: sel, read: () => [sel.value] };
     }
-    case 'vector3': {
-      const ins = [0, 1, 2].map((i) => h('input', numAttrs(i, fs.raw[i] ?? '')));
+    case 'vector': {
+      const ins = Array.from({ length: vectorLength(f) }, (_, i) => h('input', numAttrs(i, fs.raw[i] ?? '')));
       return { el: h('div', { class: 'vec3' }, ins), read: () => ins.map((x) => x.value) };
     }
     case 'columns': {
@@ -117,7 +117,7 @@ export function metaFieldset(st: MetaFormState, names: ReadonlyArray<string>): M
     return {
       f, fs, w,
       el: h('div', { class: 'field', 'data-field': f.name },
-        h('label', { for: `meta-field-${idOf(f.name)}` + (['vector3', 'columns', 'rotations'].includes(fs.widget) ? '-0' : '') }, label(f)),
+        h('label', { for: `meta-field-${idOf(f.name)}` + (fs.widget === 'vector' ? '-0' : fs.widget === 'columns' ? `-${idOf(String((f.choices ?? [])[0] ?? ''))}` : fs.widget === 'rotations' ? '-0-0' : '') }, label(f)),
         w.el, h('small', { class: 'muted' }, help(f)), errLine(f.name)),
     };
   });
