@@ -175,3 +175,18 @@ def test_the_cli_writes_the_scenarios(tmp_path: Path) -> None:
     assert np.hypot(truth.v_north_m_s[0], truth.v_east_m_s[0]) > 1.3  # walking from the start
     assert truth.t_gps_s[-1] - truth.t_gps_s[0] == pytest.approx(90.0, abs=0.1)
 
+
+
+def test_a_minute_of_highway_at_30_m_s_is_not_a_rest_phase(tmp_path: Path) -> None:
+    """The issue's case: 60 s logged at 30 m/s on a smooth highway (gentle 1 km curves). The
+    IMU is as quiet as at rest; the GNSS says 30 m/s, so there is no rest phase, the filter
+    aligns at the first epochs and the track moves with the car (it sat still for 57 s).
+    Measured: the IMU alone looked at rest for 32 s; smoothed 0.018 m, forward 0.029 m."""
+    p = drive_at_speed_params(speed_m_s=30.0, l1_m=2000.0, l2_m=1000.0, radius_m=1000.0,
+                              transition_m=50.0, duration_s=60.0, stops=0, rest1_s=0.0)
+    r = _run(tmp_path / "highway", p)
+    rest = r.pre.report["calibration"]["rest"]
+    assert rest["found"] is False and "GNSS speed is 30.0 m/s" in rest["reason"]
+    al = r.sol.metrics["alignment"]
+    assert al["mode"] == "in_motion" and al["t_gps_s"] - r.sim.t0_gps_s < 5.0
+    assert r.sol.metrics["horizontal_rms_m"] < 0.1  # against the truth, from the alignment on
