@@ -133,12 +133,62 @@ def check_secret_key(settings: Settings) -> None:
             "Generate one with: python -c \"import secrets; print(secrets.token_urlsafe(48))\"")
 
 
-def validate_password(password: str, field: str = "password") -> None:
+# the most common passwords of at least MIN_PASSWORD_LEN characters in public breach corpora
+# (and the obvious ones of this service); compared without case, digits and symbols at the ends
+COMMON_PASSWORDS = frozenset(("password", "password1", "password12", "password123",
+    "password1234", "passw0rd", "qwertyuiop", "qwertyuiop123", "1234567890", "0987654321",
+    "1q2w3e4r5t", "1qaz2wsx3edc", "qazwsxedc", "qazwsxedcrfv", "zaq12wsx", "iloveyou",
+    "iloveyou123", "princess123", "sunshine123", "football123", "baseball123", "superman123",
+    "welcome123", "welcome1234", "letmein123", "trustno1234", "monkey1234", "dragon1234",
+    "changeme123", "administrator", "admin12345", "adminadmin", "rootroot12", "abcdefghij",
+    "abcdefghijk", "abc1234567", "aaaaaaaaaa", "qwerty1234", "qwerty12345", "asdfghjkl",
+    "asdfghjkl123", "zxcvbnm123", "starwars123", "whatever123", "michael123", "jennifer123",
+    "computer123", "internet123", "fieldrun123", "fieldrunfieldrun"))
+_KEYBOARD_RUNS = ("1234567890", "0987654321", "qwertyuiop", "poiuytrewq", "asdfghjkl",
+                  "lkjhgfdsa", "zxcvbnm", "mnbvcxz", "abcdefghijklmnopqrstuvwxyz")
+MIN_DISTINCT_CHARS = 5
+
+
+def _mostly_run(low: str) -> bool:
+    """A keyboard row or the alphabet covers all but at most 3 of the characters."""
+    shortest = max(3, len(low) - 3)
+    for run in _KEYBOARD_RUNS:
+        for n in range(len(low), shortest - 1, -1):
+            if any(run[k:k + n] in low for k in range(len(run) - n + 1)):
+                return True
+    return False
+
+
+def password_weakness(password: str, email: str | None = None) -> str | None:
+    """Why ``password`` is too weak, or None. Beyond the length: at least 5 different
+    characters, not one of the common passwords, not mostly a keyboard or alphabet run or a
+    repetition of a short piece, not the account's e-mail or its name part."""
     if len(password) < MIN_PASSWORD_LEN:
-        raise AppError(422, "validation_error",
-                       f"{field}: at least {MIN_PASSWORD_LEN} characters",
-                       [{"field": field,
-                         "message": f"at least {MIN_PASSWORD_LEN} characters"}])
+        return f"at least {MIN_PASSWORD_LEN} characters"
+    low = password.lower()
+    if len(set(low)) < MIN_DISTINCT_CHARS:
+        return f"at least {MIN_DISTINCT_CHARS} different characters"
+    core = low.strip("0123456789!@#$%^&*()_-+=.,;:?~ ")
+    if low in COMMON_PASSWORDS or core in COMMON_PASSWORDS:
+        return "one of the most common passwords"
+    for n in range(1, len(low) // 2 + 1):
+        if len(low) % n == 0 and low[:n] * (len(low) // n) == low:
+            return "a repeated piece"
+    if _mostly_run(low):
+        return "mostly a keyboard or alphabet run"
+    if email:
+        name = email.lower().split("@", 1)[0]
+        if low in (email.lower(), name) or (len(name) >= 4 and name in low
+                                             and len(low) - len(name) < 6):
+            return "too close to the e-mail address"
+    return None
+
+
+def validate_password(password: str, field: str = "password",
+                      email: str | None = None) -> None:
+    if why := password_weakness(password, email):
+        raise AppError(422, "validation_error", f"{field}: {why}",
+                       [{"field": field, "message": why}])
 
 
 # --- users at start ----------------------------------------------------------------------------
@@ -180,8 +230,8 @@ def bootstrap_admin(db: Database, settings: Settings) -> str | None:
         log.warning("AUTH_MODE=accounts and no admin account yet: set ADMIN_EMAIL and "
                     "ADMIN_PASSWORD for the first start to create one")
         return None
-    if len(settings.ADMIN_PASSWORD) < MIN_PASSWORD_LEN:
-        raise InsecureConfigError(f"ADMIN_PASSWORD: at least {MIN_PASSWORD_LEN} characters")
+    if why := password_weakness(settings.ADMIN_PASSWORD, settings.ADMIN_EMAIL):
+        raise InsecureConfigError(f"ADMIN_PASSWORD: {why}")
     email = normalise_email(settings.ADMIN_EMAIL)
     uid, created = _get_or_create_user(db, email, hash_password(settings.ADMIN_PASSWORD),
                                        is_admin=True)

@@ -75,6 +75,12 @@ class PasswordReset(BaseModel):
 
 class PasswordChanged(BaseModel):
     sessions_ended: int = Field(description="browser sessions signed out (all but the caller's)")
+    tokens_revoked: int = Field(0, description="API tokens revoked (an administrator's reset "
+                                "revokes all of the user's tokens; a change keeps them)")
+
+
+class TokensRevoked(BaseModel):
+    tokens_revoked: int
 
 
 class TokenCreate(BaseModel):
@@ -184,7 +190,7 @@ def me(p: AnyPrincipal, db: DbDep) -> Me:
 def create_user(body: UserCreate, p: AdminUser, db: DbDep, settings: SettingsDep) -> UserPublic:
     _accounts_only(settings)
     email = auth.normalise_email(body.email)
-    auth.validate_password(body.password)
+    auth.validate_password(body.password, email=email)
     try:
         with db.session() as s:
             u = User(email=email, password_hash=auth.hash_password(body.password),
@@ -246,6 +252,11 @@ def revoke_token(token_id: str, p: CurrentUser, db: DbDep) -> Response:
     return Response(status_code=204)
 
 
+def _revoke_tokens(s: Session, user_id: str) -> int:
+    q = s.query(ApiToken).filter(ApiToken.user_id == user_id, ApiToken.revoked_at.is_(None))
+    return int(q.update({ApiToken.revoked_at: datetime.now(UTC)}, synchronize_session=False))
+
+
 def _end_sessions(s: Session, user_id: str, keep_id: str | None) -> int:
     q = s.query(AuthSession).filter(AuthSession.user_id == user_id)
     if keep_id is not None:
@@ -271,7 +282,7 @@ def change_password(body: PasswordChange, p: CurrentUser, db: DbDep, settings: S
             throttle.failed(key)
             raise AppError(422, "validation_error", "current_password: wrong password",
                            [{"field": "current_password", "message": "wrong password"}])
-        auth.validate_password(body.new_password, field="new_password")
+        auth.validate_password(body.new_password, field="new_password", email=u.email)
         u.password_hash = auth.hash_password(body.new_password)
         keep = p.credential_id if p.via == "session" else None
         ended = _end_sessions(s, u.id, keep)
@@ -285,17 +296,37 @@ def change_password(body: PasswordChange, p: CurrentUser, db: DbDep, settings: S
 def reset_password(user_id: str, body: PasswordReset, p: AdminUser, db: DbDep,
                    settings: SettingsDep, request: Request) -> PasswordChanged:
     """An administrator sets a user's password (no e-mail here: tell them out of band). All of
-    that user's browser sessions end and the account's sign-in throttle starts again."""
+    that user's browser sessions end, all of their API tokens are revoked and the account's
+    sign-in throttle starts again."""
     _accounts_only(settings)
-    auth.validate_password(body.new_password, field="new_password")
     with db.session() as s:
         u = s.get(User, user_id)
         if u is None or u.email == auth.LOCAL_EMAIL:
             raise not_found("user", user_id)
+        auth.validate_password(body.new_password, field="new_password", email=u.email)
         u.password_hash = auth.hash_password(body.new_password)
         ended = _end_sessions(s, u.id, None)
+        revoked = _revoke_tokens(s, u.id)
         email = u.email
     request.app.state.login_limiter.reset_account(email)
     request.app.state.password_limiter.clear(("user", user_id))
-    log.info("password of %s reset by %s; %d sessions ended", email, p.email, ended)
-    return PasswordChanged(sessions_ended=ended)
+    log.info("password of %s reset by %s; %d sessions ended, %d tokens revoked", email,
+             p.email, ended, revoked)
+    return PasswordChanged(sessions_ended=ended, tokens_revoked=revoked)
+
+
+@router.delete("/users/{user_id}/tokens", response_model=TokensRevoked,
+               responses=err(401, 403, 404, 409))
+def revoke_user_tokens(user_id: str, p: AdminUser, db: DbDep,
+                       settings: SettingsDep) -> TokensRevoked:
+    """An administrator revokes every API token of a user (a lost laptop, a leaving member);
+    the user's data stays out of the administrator's reach."""
+    _accounts_only(settings)
+    with db.session() as s:
+        u = s.get(User, user_id)
+        if u is None or u.email == auth.LOCAL_EMAIL:
+            raise not_found("user", user_id)
+        n = _revoke_tokens(s, u.id)
+        email = u.email
+    log.info("%d API tokens of %s revoked by %s", n, email, p.email)
+    return TokensRevoked(tokens_revoked=n)

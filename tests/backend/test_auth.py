@@ -362,6 +362,65 @@ def test_password_change_and_admin_reset(ac: TestClient) -> None:
     login(ac, "a@example.org", PW)
 
 
+def test_password_rule_refuses_weak_and_common_passwords(ac: TestClient) -> None:
+    ta = bearer(new_token(ac, *ADMIN))
+    weak = {"aaaaaaaaaa": "different characters", "Password123!": "common",
+            "1234567890": "common", "qwertyuiopas": "keyboard", "abababababab": "different",
+            "carol@example.org": "e-mail", "carol2024!": "e-mail", "short": "10 characters"}
+    for pw, why in weak.items():
+        r = ac.post(f"{API}/auth/users", json={"email": "carol@example.org", "password": pw},
+                    headers=ta)
+        assert r.status_code == 422, (pw, r.text)
+        assert why in r.json()["error"]["message"] and \
+            r.json()["error"]["details"][0]["field"] == "password", (pw, r.text)
+    r = ac.post(f"{API}/auth/users", json={"email": "carol@example.org",
+                                           "password": "plum orbit 7 lantern"}, headers=ta)
+    assert r.status_code == 201
+    # the same rule on a change and on an administrator's reset
+    h = {"X-CSRF-Token": login(ac, "carol@example.org", "plum orbit 7 lantern")}
+    r = ac.post(f"{API}/auth/password", json={"current_password": "plum orbit 7 lantern",
+                                              "new_password": "aaaaaaaaaaaa"}, headers=h)
+    assert r.status_code == 422 and r.json()["error"]["details"][0]["field"] == "new_password"
+    ac.cookies.clear()
+    carol = _user_id(ac, ta, "carol@example.org")
+    r = ac.post(f"{API}/auth/users/{carol}/password", json={"new_password": "password1234"},
+                headers=ta)
+    assert r.status_code == 422
+
+
+def _user_id(c: TestClient, admin: dict[str, str], email: str) -> str:
+    return str(next(u["id"] for u in c.get(f"{API}/auth/users", headers=admin).json()["items"]
+                    if u["email"] == email))
+
+
+def test_admin_reset_revokes_tokens_and_admin_can_revoke_them(ac: TestClient) -> None:
+    ta = bearer(new_token(ac, *ADMIN))
+    a_id = _user_id(ac, ta, "a@example.org")
+    tok = bearer(new_token(ac, "a@example.org", PW))
+    r = ac.post(f"{API}/auth/users/{a_id}/password", json={"new_password": "a fresh passw0rd"},
+                headers=ta)
+    assert r.status_code == 200 and r.json()["tokens_revoked"] == 1
+    assert ac.get(f"{API}/auth/me", headers=tok).status_code == 401
+    # a change of one's own password keeps the tokens (revoked separately)
+    t1, t2 = (bearer(new_token(ac, "a@example.org", "a fresh passw0rd")) for _ in range(2))
+    h = {"X-CSRF-Token": login(ac, "a@example.org", "a fresh passw0rd")}
+    r = ac.post(f"{API}/auth/password", json={"current_password": "a fresh passw0rd",
+                                              "new_password": PW}, headers=h)
+    assert r.status_code == 200 and r.json()["tokens_revoked"] == 0
+    ac.cookies.clear()
+    assert ac.get(f"{API}/auth/me", headers=t1).status_code == 200
+    # the administrator revokes all of them; nobody else may
+    tb = bearer(new_token(ac, "b@example.org", PW))
+    assert ac.delete(f"{API}/auth/users/{a_id}/tokens", headers=tb).status_code == 403
+    assert ac.delete(f"{API}/auth/users/{a_id}/tokens", headers=t1).status_code == 403
+    r = ac.delete(f"{API}/auth/users/{a_id}/tokens", headers=ta)
+    assert r.status_code == 200 and r.json() == {"tokens_revoked": 2}
+    assert ac.get(f"{API}/auth/me", headers=t1).status_code == 401
+    assert ac.get(f"{API}/auth/me", headers=t2).status_code == 401
+    assert ac.get(f"{API}/auth/me", headers=tb).status_code == 200  # B's stay
+    assert ac.delete(f"{API}/auth/users/nope/tokens", headers=ta).status_code == 404
+
+
 # --- teams, shares, links ------------------------------------------------------------------------
 
 def test_team_shares_read_then_write_then_revoked(ac: TestClient, sim_dir: Path) -> None:
