@@ -26,7 +26,7 @@ import copy
 import math
 import multiprocessing
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -196,6 +196,7 @@ def sweep(pre: Preprocessed | PreparedRecording, base: FilterConfig | None,
     if base is not None:
         space = space.rebase(base)
     prep = pre if isinstance(pre, PreparedRecording) else PreparedRecording(pre, truth)
+    prep = prep.windowed(_one_window(cfg.window_gps_sow for cfg in space.configs))
     progress("prepare", 0.0)
     for cfg in space.configs:  # the measurement arrays, once per schedule/observation key
         try:
@@ -233,6 +234,15 @@ def sweep(pre: Preprocessed | PreparedRecording, base: FilterConfig | None,
                        rows=tuple(r for r in rows if r is not None), reference=prep.ref_kind,
                        elapsed_s=time.perf_counter() - t_start, prepare_s=prepare_s,
                        n_jobs=jobs, base=copy.deepcopy(space.base))
+
+
+def _one_window(windows: Iterable[tuple[float, float] | None]) -> tuple[float, float] | None:
+    """The sweep's processing window: one for every configuration (set in the base)."""
+    found = set(windows)
+    if len(found) > 1:
+        raise ConfigError("window_gps_sow", "a sweep runs on one processing window: set it in "
+                          "the base configuration, not in the grid or the random space")
+    return found.pop() if found else None
 
 
 # --------------------------------------------------------------------------- autotune
@@ -359,6 +369,7 @@ def autotune(
     params = tuple(x0)
     base_doc = base.to_dict()
     prep = pre if isinstance(pre, PreparedRecording) else PreparedRecording(pre, truth)
+    prep = prep.windowed(base.window_gps_sow)
     keys = tuple(params)
     lb = np.log10([bnd[k][0] for k in keys])
     ub = np.log10([bnd[k][1] for k in keys])

@@ -31,7 +31,7 @@ from fusion.nav.engine import run_filter
 from fusion.nav.kalman import run_lkf
 from fusion.nav.measurements import Measurements
 from fusion.nav.strapdown import integrate
-from fusion.preparation import FilterInputs, Preparation
+from fusion.preparation import FilterInputs, Preparation, window_cut
 from fusion.results import Alignment, FilterOutput, Preprocessed
 
 FloatArray = npt.NDArray[np.float64]
@@ -80,6 +80,7 @@ class PreparedRecording:
 
     def __init__(self, pre: Preprocessed, truth: Truth | None = None) -> None:
         self.pre = pre
+        self.truth = truth
         self.prep = Preparation(pre)
         self.t = pre.t_gps_s
         self.dt = self.prep.dt_s
@@ -88,6 +89,18 @@ class PreparedRecording:
         self._ins: dict[tuple[str, bool], FloatArray] = {}
         self._cache: dict[str, Any] = {}
         self._chi2: dict[float, tuple[float, float]] = {}
+
+    def windowed(self, window_gps_sow: tuple[float, float] | None) -> PreparedRecording:
+        """The same on the recording cut to a processing window (``window_gps_sow``), so the
+        reference, the scored samples and the INS alone cover what the filter runs on."""
+        if window_gps_sow is None:
+            return self
+        key = f"window:{window_gps_sow}"
+        if key not in self._cache:
+            self._cache[key] = PreparedRecording(window_cut(self.pre, window_gps_sow)[0],
+                                                 self.truth)
+        sub: PreparedRecording = self._cache[key]
+        return sub
 
     @property
     def measurement_builds(self) -> int:
@@ -175,7 +188,7 @@ class PreparedRecording:
 
     def score(self, cfg: FilterConfig) -> dict[str, Any]:
         """The sweep's figures of one configuration: the numbers of ``solve().metrics``
-        (``fusion.evaluation.metrics.error_metrics`` / ``sigma_honesty`` / ``nis_diagnostics``), computed
+        (``error_metrics`` / ``sigma_honesty`` / ``nis_diagnostics``), computed
         on the scored samples only."""
         out = self.run(cfg)
         meas = self.measurements(cfg)

@@ -81,3 +81,28 @@ def test_the_preparation_caches_per_schedule_not_per_noise(sample):
     assert prep.measurement_builds == 1
     prep.inputs(parse_config({"update": {"every_s": 4}}))
     assert prep.measurement_builds == 2
+
+
+@pytest.mark.parametrize("model", ["paper_lkf", "augmented"])
+def test_a_windowed_sweep_row_is_the_windowed_solve(sample, model):
+    pre, truth = sample
+    sow0 = pre.report["recording"]["start_gps_sow"]
+    doc = {"model": model, "update": {"every_s": 4}, "window_gps_sow": [sow0 + 60, sow0 + 500]}
+    res = sweep(pre, parse_config(doc), parse_sweep({"grid": {"noise.q_heading_rad": [0.01]}}),
+                truth=truth)
+    (row,) = res.rows
+    assert row.error is None
+    m = solve(pre, parse_config(row.config), truth=truth).metrics
+    assert row.metrics["horizontal_rms_m"] == pytest.approx(m["horizontal_rms_m"], rel=1e-12)
+    assert row.metrics["n_updates"] == m["n_updates"]
+
+
+def test_a_sweep_over_windows_is_refused_by_key(sample):
+    from fusion.errors import ConfigError
+
+    pre, _ = sample
+    sow0 = pre.report["recording"]["start_gps_sow"]
+    space = parse_sweep({"grid": {"window_gps_sow": [[sow0, sow0 + 300], [sow0, sow0 + 400]]}})
+    with pytest.raises(ConfigError) as ei:
+        sweep(pre, parse_config({}), space)
+    assert ei.value.key == "window_gps_sow"
