@@ -150,10 +150,32 @@ export interface paths {
         /**
          * Reset Password
          * @description An administrator sets a user's password (no e-mail here: tell them out of band). All of
-         *     that user's browser sessions end and the account's sign-in throttle starts again.
+         *     that user's browser sessions end, all of their API tokens are revoked and the account's
+         *     sign-in throttle starts again.
          */
         post: operations["reset_password_api_v1_auth_users__user_id__password_post"];
         delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/api/v1/auth/users/{user_id}/tokens": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        post?: never;
+        /**
+         * Revoke User Tokens
+         * @description An administrator revokes every API token of a user (a lost laptop, a leaving member);
+         *     the user's data stays out of the administrator's reach.
+         */
+        delete: operations["revoke_user_tokens_api_v1_auth_users__user_id__tokens_delete"];
         options?: never;
         head?: never;
         patch?: never;
@@ -1622,6 +1644,12 @@ export interface components {
              * @description browser sessions signed out (all but the caller's)
              */
             sessions_ended: number;
+            /**
+             * Tokens Revoked
+             * @description API tokens revoked (an administrator's reset revokes all of the user's tokens; a change keeps them)
+             * @default 0
+             */
+            tokens_revoked: number;
         };
         /** PasswordReset */
         PasswordReset: {
@@ -1959,6 +1987,11 @@ export interface components {
             read_only: boolean;
             /** Revoked At */
             revoked_at: string | null;
+        };
+        /** TokensRevoked */
+        TokensRevoked: {
+            /** Tokens Revoked */
+            tokens_revoked: number;
         };
         /** UserCreate */
         UserCreate: {
@@ -2517,6 +2550,73 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+        };
+    };
+    revoke_user_tokens_api_v1_auth_users__user_id__tokens_delete: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path: {
+                user_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["TokensRevoked"];
+                };
+            };
+            /** @description Unauthorized */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Forbidden */
+            403: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Conflict */
+            409: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Validation Error */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["HTTPValidationError"];
                 };
             };
         };
