@@ -76,7 +76,9 @@ def _write_outputs(out: Path, write: Callable[[Path], None]) -> None:
 def _not_scored(cov: dict[str, Any] | None) -> str:
     """'; 65 s of outages, 12 s of float epochs not scored (no reference)' or ''."""
     un = (cov or {}).get("unscored_s") or {}
-    parts = [f"{v:,.0f} s of {k.replace('_', ' ')}" for k, v in un.items()
+    labels = {"outages": "outages", "float_epochs": "float epochs",
+              "segment_ends": "reference segment ends", "no_reference": "time outside the truth"}
+    parts = [f"{v:,.0f} s of {labels.get(k, k.replace('_', ' '))}" for k, v in un.items()
              if isinstance(v, int | float) and v >= 0.5]
     return f"; {', '.join(parts)} not scored (no reference)" if parts else ""
 

@@ -5,10 +5,11 @@ second once compiled.
 
 DAQ runs (``fusion.simulate``): text with a separate marker, float32 with a marker that
 swallows a PPS pulse, float64 with a GPS outage and missing PPS pulses, text on a date after the
-2017 leap second. IMU logs: the calibrated sensors of a simulated DAQ run written as a
-timestamped CSV in g and deg/s, the carrier-phase solution of antenna 1 as the single-antenna
-.pos (its lever arm declared), timed by an RTKLIB .tag written as a logger would (lines
-arriving 20-30 ms after sampling, flushed every 10 ms) or by a constant offset.
+2017 leap second, text starting seconds after the 1999-01-01 leap second. IMU logs: the
+calibrated sensors of a simulated DAQ run written as a timestamped CSV in g and deg/s, the
+carrier-phase solution of antenna 1 as the single-antenna .pos (its lever arm declared), timed
+by an RTKLIB .tag written as a logger would (lines arriving 20-30 ms after sampling, flushed
+every 10 ms) or by a constant offset.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ import numpy as np
 
 from fusion.simulate import SimParams, simulate_run
 
-DAQ_KINDS = ("daq_text", "daq_float32_swallow", "daq_float64_outage", "daq_leap_2017")
+DAQ_KINDS = ("daq_text", "daq_float32_swallow", "daq_float64_outage", "daq_leap_2017",
+             "daq_leap_step_1999")
 IMU_LOG_KINDS = ("imulog_tag", "imulog_offset")
 KINDS = DAQ_KINDS + IMU_LOG_KINDS
 UNIX_AT_GPS_EPOCH_S = 315964800  # 1980-01-06 in Unix seconds (the .tag's GPS time scale)
@@ -43,6 +45,9 @@ def sim_params(kind: str) -> SimParams:
     if kind == "daq_leap_2017":
         return base.with_(seed=24, start_utc=datetime(2019, 6, 3, 7, 45, 12, 300000, tzinfo=UTC),
                           base_lat_deg=-33.9, base_lon_deg=18.4, base_h_m=20.0)
+    if kind == "daq_leap_step_1999":  # starts seconds after the 12 -> 13 s leap second
+        return base.with_(seed=26, start_utc=datetime(1999, 1, 1, 0, 0, 3, 700000, tzinfo=UTC),
+                          clock_ppm=-12.0)
     return base
 
 

@@ -4,8 +4,8 @@ outputs, or is refused before the filter runs (ConfigError / exit code 2) naming
 
 Input kinds (tests/matrix_recordings.py, simulated once per session): DAQ runs as text with a
 separate marker, float32 with a marker swallowing a PPS pulse, float64 with a GPS outage and
-missing PPS pulses, text after the 2017 leap second; IMU logs timed by a .tag and by a
-constant offset.
+missing PPS pulses, text after the 2017 leap second and just after the 1999 one; IMU logs
+timed by a .tag and by a constant offset.
 
 Combinations are drawn by hypothesis (derandomized: the same examples on every run;
 ``MATRIX_EXAMPLES`` sets how many, ``make matrix`` runs many more), plus a fixed grid of the
@@ -48,7 +48,7 @@ from fusion.pipeline import (
 )
 from fusion.timing.timebase import t_gps_s_to_week_sow
 
-MAX_EXAMPLES = int(os.environ.get("MATRIX_EXAMPLES", "150"))
+MAX_EXAMPLES = int(os.environ.get("MATRIX_EXAMPLES", "300"))
 CLI_EXAMPLES = int(os.environ.get("MATRIX_CLI_EXAMPLES", "6"))
 REPO = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.filterwarnings("ignore::hypothesis.errors.HypothesisWarning")
