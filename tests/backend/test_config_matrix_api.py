@@ -161,3 +161,24 @@ def test_invalid_settings_refused_with_422_naming_them(client: TestClient, db: D
         assert r.status_code == 422, r.text
         assert strict(r)["error"]["details"][0]["field"] == f"configs[1].{key}"
     assert strict(client.get("/api/v1/jobs"))["total"] == n_jobs  # no job was queued
+
+
+def test_57_volts_refused_at_upload_naming_line_and_channel(client: TestClient,
+                                                            api_recordings,
+                                                            tmp_path: Path) -> None:
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(api_recordings["daq_text"], run)
+    lines = (run / "daq.txt").read_text().split("\n")
+    tokens = lines[2000].split()
+    tokens[0] = "57.0"
+    lines[2000] = " ".join(tokens)
+    (run / "daq.txt").write_text("\n".join(lines))
+    r = client.post("/api/v1/recordings", files=folder_files(run))
+    assert r.status_code == 422, r.text
+    err = strict(r)["error"]
+    assert err["code"] == "input_format"
+    d = err["details"][0]
+    assert (d["file"], d["line"], d["field"]) == ("daq.txt", 2001, "acc_x")
+    assert "57" in err["message"] and "daq_range_v" in err["message"]
