@@ -49,3 +49,8 @@ export function progressBar(fraction: number, label: string): HTMLElement {
   return h('div', { class: 'progress', role: 'progressbar', 'aria-valuemin': 0, 'aria-valuemax': 100, 'aria-valuenow': pct, 'aria-label': label },
     h('div', { class: 'progress-fill', style: `width:${pct}%` }), h('span', { class: 'progress-text' }, `${label} ${pct} %`));
 }
+
+/** Let the browser paint and handle input: one plot per task, no long task for a page of plots. */
+export function nextTask(): Promise<void> {
+  return new Promise((resolve) => setTimeout(resolve, 0));
+}

@@ -13,7 +13,7 @@ import { compareColumnSpec, compareTrajectorySpec, distanceToBaselineSpec, type 
 import type { PlotSpec } from '../plots/types';
 import { fmt, fmtCount, fmtDelta, plotWidth, pointsFor } from '../plots/util';
 import { href, idsParam } from '../router';
-import { h } from '../ui/dom';
+import { h, nextTask } from '../ui/dom';
 import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme } from '../ui/theme';
@@ -165,6 +165,7 @@ export async function compareView(root: HTMLElement, query: URLSearchParams, sig
     if (!spec) continue;
     const p = new PlotPanel(spec);
     timeHost.append(p.el);
+    await nextTask();
     await p.render();
     link.add(p);
     panels.push({ p, fields: d.fields, build: d.build });

@@ -14,7 +14,7 @@ import {
 } from '../plots/solution';
 import type { Columns, PlotSpec } from '../plots/types';
 import { fmt, fmtCount, plotWidth, pointsFor } from '../plots/util';
-import { clear, errorBox, fmtDate, h } from '../ui/dom';
+import { clear, errorBox, fmtDate, h, nextTask } from '../ui/dom';
 import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme, onThemeChange } from '../ui/theme';
@@ -182,6 +182,8 @@ export function outageTable(sol: Solution, t0: number): HTMLElement | null {
 export async function solutionView(root: HTMLElement, id: string, signal: AbortSignal, opts: { readOnly?: boolean; recordingHref?: (id: string) => string } = {}): Promise<void> {
   let sol: Solution;
   try { sol = await api.solution(id); } catch (e) { showError(root, e); return; }
+  // the recording and the solution's table columns in parallel (columns only once solved)
+  const loaderP = sol.status === 'succeeded' ? SeriesLoader.open(sol.id) : null;
   const rec = await api.recording(sol.recording_id).catch(() => null);
   const badge = statusBadge(sol.status);
   root.append(h('h1', {}, sol.name || sol.id.slice(0, 8), ' ', badge),
@@ -201,7 +203,7 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     href: url,
     onclick: authState.shareToken ? (e: Event) => { e.preventDefault(); void downloadWithHeaders(url, file); } : undefined,
   }, text);
-  const loader = await SeriesLoader.open(sol.id);
+  const loader = await (loaderP ?? SeriesLoader.open(sol.id));
   if (signal.aborted) return;
 
   root.append(section('Metrics', kvTable(metricsRows(sol)),
@@ -291,6 +293,7 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     if (!spec) continue;
     const p = new PlotPanel(spec);
     host.append(p.el);
+    await nextTask();
     await p.render();
     link.add(p);
     panels.push({ p, build, need: NEEDS[name] ?? {}, data });
