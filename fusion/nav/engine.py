@@ -88,7 +88,7 @@ def alignment_metrics(align: Alignment, t_gps_s: FloatArray, out: FilterOutput,
     ``sigma_threshold_deg`` and (augmented model) the forward sigma of each bias state is
     within ``BIAS_CONVERGED_FACTOR`` of its steady-state sigma. ``warnings``: what the
     software cannot vouch for, each with its number: biases that no state estimates (the
-    paper's LKF without a rest phase), a solution that never converged; each
+    paper's LKF without a rest phase), a solution aligned in motion that never converged; each
     ``{"code", "message", "value", "limit"}`` as ``metrics.self_checks.warnings``.
     """
     i0 = int(align.start_idx)
@@ -129,8 +129,10 @@ def alignment_metrics(align: Alignment, t_gps_s: FloatArray, out: FilterOutput,
         why = (f"never converged ({criterion}); smallest heading sigma "
                f"{float(np.min(sd_psi_deg)):.2f} deg")
         conv.update({"t_gps_s": None, "after_alignment_s": None, "reason": why})
-        res["warnings"].append(_warn("not_converged", f"the solution {why}",
-                                     float(np.min(sd_psi_deg)), sigma_threshold_deg))
+        if in_motion:  # aligned at rest the filter starts converged; its sigmas are the figures
+            res["warnings"].append(_warn(
+                "not_converged", f"aligned in motion, the solution {why}",
+                float(np.min(sd_psi_deg)), sigma_threshold_deg))
     if not found:
         if cfg.model == "augmented":
             st = cfg.augmented
