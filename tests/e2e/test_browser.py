@@ -178,9 +178,11 @@ def test_solution_and_comparison(  # type: ignore[no-untyped-def]
     page.check("#relative-toggle")
     dist = _points(page, "distance_to_baseline")
     assert len(dist) == 1 and next(iter(dist.values())) > 100
-    if screenshot_dir is not None:
-        page.uncheck("#relative-toggle")
-        _points(page, "compare_trajectory")
+    if screenshot_dir is not None:  # a fresh load of the default view, every plot drawn
+        page.goto(f"/#/compare?ids={ids[0]},{ids[1]}&baseline={ids[0]}")
+        page.reload()
+        page.wait_for_selector(".view[data-ready='1']", timeout=60_000)
+        _points(page, "compare_error")
         page.wait_for_timeout(500)
         page.screenshot(path=str(screenshot_dir / "compare.png"), full_page=True)
     # all three: diagnostics and forward-vs-smoothed rows in the metrics table
