@@ -141,7 +141,7 @@ class RecordingFile(Base):
     name: Mapped[str] = mapped_column(String(255))
     sha256: Mapped[str] = mapped_column(String(64), index=True)
     size_bytes: Mapped[int] = mapped_column(Integer)
-    role: Mapped[str] = mapped_column(String(16))
+    role: Mapped[str] = mapped_column(String(128))  # "metadata", a role key of the format, "other"
 
     recording: Mapped[Recording] = relationship(back_populates="files")
 
