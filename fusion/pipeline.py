@@ -237,6 +237,15 @@ def solve(
         pre.report, pre.tracks.get("carrier_phase"), tr, k_ep, t, series, float(t[i0]),
         all_outages, inp.notes)
     metrics["self_checks"]["warnings"] += metrics["alignment"]["warnings"]
+    if "position" not in cfg.observations:
+        rms = metrics.get("horizontal_rms_m")
+        metrics["self_checks"]["warnings"].append({
+            "code": "position_unobserved",
+            "message": (f"observations {', '.join(cfg.observations)} without position: the "
+                        "position is the strapdown's alone, drifting without bound"
+                        + (f" ({rms:.3g} m RMS against the {ref_kind})" if rms is not None
+                           else "")),
+            "value": rms, "limit": None})
     progress("done", 1.0)
     return Solution(config=cfg.to_dict(), series=series, gps=gps, innovations=innov,
                     metrics=metrics, lkf=out.lkf)

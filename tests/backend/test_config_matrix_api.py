@@ -29,7 +29,7 @@ from fusion.jsonout import loads_strict
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "fusion"))
 from test_config_matrix import INVALID, configs  # noqa: E402  (the fusion matrix's strategy)
 
-API_EXAMPLES = int(os.environ.get("MATRIX_API_EXAMPLES", "6"))
+API_EXAMPLES = max(1, int(os.environ.get("MATRIX_API_EXAMPLES", "6")))
 API_KINDS = ("daq_text", "daq_float64_outage", "imulog_tag")
 TRAJ = ["gps_week", "gps_sow", "north_m", "east_m", "v_north_m_s", "v_east_m_s", "heading_deg",
         "sd_north_m", "sd_east_m", "sd_heading_deg"]

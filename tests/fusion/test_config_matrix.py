@@ -49,7 +49,7 @@ from fusion.pipeline import (
 from fusion.timing.timebase import t_gps_s_to_week_sow
 
 MAX_EXAMPLES = int(os.environ.get("MATRIX_EXAMPLES", "300"))
-CLI_EXAMPLES = int(os.environ.get("MATRIX_CLI_EXAMPLES", "6"))
+CLI_EXAMPLES = max(1, int(os.environ.get("MATRIX_CLI_EXAMPLES", "6")))
 REPO = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.filterwarnings("ignore::hypothesis.errors.HypothesisWarning")
 
@@ -186,15 +186,20 @@ def check_solution(sol: Any, pre: Preprocessed, cfg_doc: dict[str, Any], truth: 
         assert cov["scored_epochs"] > 0
     assert back["horizontal_rms_m"] is not None and back["horizontal_rms_m"] >= 0.0
     # not garbage: within the size of the circuit (a pseudorange-aligned heading through a
-    # long drawn outage drifts by tens of metres, honestly reported)
-    assert back["horizontal_rms_m"] < 300.0, back["horizontal_rms_m"]
+    # long drawn outage drifts by tens of metres, honestly reported), or said out loud
+    codes = {w["code"] for w in back["self_checks"]["warnings"]}
+    if "position" not in cfg_doc.get("observations", ["position"]):
+        assert "position_unobserved" in codes
+    else:
+        assert back["horizontal_rms_m"] < 300.0, back["horizontal_rms_m"]
     if not truth:
         w = back["withheld"]["fused"]
         assert w["coverage"]["scored_epochs"] == w["n_epochs"]
         if cfg_doc.get("gps_solution") == "pseudorange":  # no carrier-phase epoch used
             assert w["n_reference_epochs_used"] == 0 and w["n_epochs"] > 0
         if w["n_epochs"]:
-            assert 0.0 <= w["rms_m"] < 300.0
+            assert 0.0 <= w["rms_m"] < (300.0 if "position_unobserved" not in codes
+                                        else math.inf)
         else:  # every fixed epoch was used: nothing withheld, and it says so
             assert w["rms_m"] is None and w["why_none"]
     for o in back["outages"]:
