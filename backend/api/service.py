@@ -34,9 +34,7 @@ def info(settings: SettingsDep) -> Info:
 @router.get("/config/defaults", response_model=ConfigDefaults)
 @public
 def config_defaults() -> ConfigDefaults:
-    from fusion.config import default_config_dict
-
-    from fusion.config import config_schema
+    from fusion.config import config_schema, default_config_dict
 
     d = default_config_dict()
     help_ = d.pop("_help", {}) or {}
