@@ -1,5 +1,6 @@
 """Command line: ``python -m fusion process RUN_DIR --out OUT_DIR [--config C] [--truth T]``
-and ``python -m fusion report OUT_DIR [--html FILE]`` (a self-contained HTML report)."""
+``python -m fusion report OUT_DIR [--html FILE]`` (a self-contained HTML report) and
+``python -m fusion warmup`` (compile the numba kernels into the cache)."""
 
 from __future__ import annotations
 
@@ -160,10 +161,15 @@ def main(argv: list[str] | None = None) -> int:
     r = sub.add_parser("report", help="write a self-contained HTML report of a process output")
     r.add_argument("out_dir", help="the folder `process --out` wrote")
     r.add_argument("--html", help="report file (default: OUT_DIR/report.html)")
+    sub.add_parser("warmup", help="compile every numba kernel into the cache before a run needs it")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "report":
             return cmd_report(args)
+        if args.cmd == "warmup":
+            from fusion.warmup import main as warmup_main
+
+            return warmup_main()
         return cmd_process(args)
     except FusionError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -7,7 +7,7 @@ import os
 import socket
 from functools import lru_cache
 
-from celery import Celery
+from celery import Celery, signals
 
 from backend.config import get_settings
 from backend.db import Database
@@ -24,6 +24,15 @@ app.conf.update(
     broker_connection_retry_on_startup=True,
     task_default_queue=os.environ.get("CELERY_QUEUE", "fieldrun"),
 )
+
+
+@signals.worker_process_init.connect
+def _warm_kernels(**_: object) -> None:
+    """Every worker process (prefork child or solo) loads or compiles the numba kernels
+    before its first job, so no solution pays for compilation."""
+    from fusion.warmup import warmup
+
+    warmup()
 
 
 @lru_cache(maxsize=1)

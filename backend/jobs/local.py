@@ -107,6 +107,9 @@ def _worker_main(settings_doc: dict[str, Any], stop: Any, parent_pid: int | None
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
     os.environ["OMP_NUM_THREADS"] = "1"
     logging.basicConfig(level=logging.INFO)
+    from fusion.warmup import warmup
+
+    warmup()  # the numba kernels loaded (or compiled) before the first job, not during it
     worker_loop(Settings(**settings_doc), stop, parent_pid=parent_pid)
 
 

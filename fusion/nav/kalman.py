@@ -203,14 +203,19 @@ def _lkf_core(nav0, start, f_b, omega, dt, P0, qc, meas_idx, meas_shift, meas_z,
               closed_loop, store, nav_out, ref_out, Pd_out, innov, S_diag, nis, applied,
               nav_prior, P_prior, P_post, Phi_out) -> int:
     """Returns -1 on success, else the index of the measurement whose S was not PD."""
+    # explicit loops instead of whole-row slice assignments and np.eye: numba compiles each
+    # array-expression assignment into its own broadcasting loop nest, which made this kernel
+    # take seconds longer to compile (same arithmetic, same results)
     n = f_b.shape[0]
     m = meas_idx.shape[0]
-    ref = nav0.copy()
+    ref = np.empty(5)
     dx = np.zeros(5)
     P = np.zeros((5, 5))
+    Phi = np.zeros((5, 5))
     for i in range(5):
+        ref[i] = nav0[i]
         P[i, i] = P0[i]
-    Phi = np.eye(5)
+        Phi[i, i] = 1.0
     Q = np.zeros((5, 5))
     A = np.zeros((5, 5))
     IKH = np.zeros((5, 5))
@@ -225,14 +230,17 @@ def _lkf_core(nav0, start, f_b, omega, dt, P0, qc, meas_idx, meas_shift, meas_z,
     est = np.zeros(5)
 
     for k in range(min(start, n)):
-        nav_out[k, :] = nav0
-        ref_out[k, :] = nav0
-        Pd_out[k, :] = P0
+        for i in range(5):
+            nav_out[k, i] = nav0[i]
+            ref_out[k, i] = nav0[i]
+            Pd_out[k, i] = P0[i]
         if store:
-            nav_prior[k, :] = nav0
-            P_prior[k, :, :] = P
-            P_post[k, :, :] = P
-            Phi_out[k, :, :] = np.eye(5)
+            for i in range(5):
+                nav_prior[k, i] = nav0[i]
+                for p in range(5):
+                    P_prior[k, i, p] = P[i, p]
+                    P_post[k, i, p] = P[i, p]
+                    Phi_out[k, i, p] = 1.0 if i == p else 0.0
 
     j = 0
     while j < m and meas_idx[j] < start:
@@ -242,7 +250,8 @@ def _lkf_core(nav0, start, f_b, omega, dt, P0, qc, meas_idx, meas_shift, meas_z,
         if store:
             for i in range(5):
                 nav_prior[k, i] = ref[i] + dx[i]
-            P_prior[k, :, :] = P
+                for p in range(5):
+                    P_prior[k, i, p] = P[i, p]
         # ---- updates at sample k (eq. 18, 19 and the update equations of section V)
         while j < m and meas_idx[j] == k:
             mo = 0
@@ -329,10 +338,14 @@ def _lkf_core(nav0, start, f_b, omega, dt, P0, qc, meas_idx, meas_shift, meas_z,
             ref_out[k, i] = ref[i]
             Pd_out[k, i] = P[i, i]
         if store:
-            P_post[k, :, :] = P
+            for i in range(5):
+                for p in range(5):
+                    P_post[k, i, p] = P[i, p]
         if k == n - 1:
             if store:
-                Phi_out[k, :, :] = np.eye(5)
+                for i in range(5):
+                    for p in range(5):
+                        Phi_out[k, i, p] = 1.0 if i == p else 0.0
             break
         # ---- predict to k+1: eq. (16), (17), van Loan Q
         h = dt[k]
@@ -366,7 +379,9 @@ def _lkf_core(nav0, start, f_b, omega, dt, P0, qc, meas_idx, meas_shift, meas_z,
             P[i, 4] = A[i, 4] + Q[i, 4]
         _symmetrise(P)
         if store:
-            Phi_out[k, :, :] = Phi
+            for i in range(5):
+                for p in range(5):
+                    Phi_out[k, i, p] = Phi[i, p]
         mechanise_step(ref, f_b[k, 0], f_b[k, 1], omega[k], h)
     return -1
 

@@ -25,6 +25,8 @@ second order). ``body_acceleration`` gives eq. (3)'s ``a^b`` for display.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
@@ -45,8 +47,8 @@ def mechanise_step(nav: NDArray[np.float64], f_x: float, f_y: float, omega_z: fl
     """
     psi = nav[4]
     psi_mid = psi + 0.5 * omega_z * dt
-    c = np.cos(psi_mid)
-    s = np.sin(psi_mid)
+    c = math.cos(psi_mid)
+    s = math.sin(psi_mid)
     # eq. (14): C_b^n(psi) f^b, at the mid-interval heading
     f_n = c * f_x - s * f_y
     f_e = s * f_x + c * f_y
@@ -68,10 +70,12 @@ def _integrate_core(nav0: NDArray[np.float64], f_b: NDArray[np.float64],
     n = out.shape[0]
     nav = nav0.copy()
     for k in range(min(start + 1, n)):
-        out[k, :] = nav
+        for i in range(5):
+            out[k, i] = nav[i]
     for k in range(start, n - 1):
         mechanise_step(nav, f_b[k, 0], f_b[k, 1], omega_z[k], dt[k])
-        out[k + 1, :] = nav
+        for i in range(5):
+            out[k + 1, i] = nav[i]
 
 
 def _as_inputs(f_b_m_s2: NDArray, omega_z_rad_s: NDArray, dt_s: NDArray

@@ -23,7 +23,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("fusion.results",),
     ("fusion.preparation", "fusion.evaluation", "fusion.nav.engine"),
     ("fusion.formats",),
-    ("fusion.pipeline", "fusion.tuning", "fusion.simulate", "fusion.report"),
+    ("fusion.pipeline", "fusion.tuning", "fusion.simulate", "fusion.report",
+     "fusion.warmup"),
     ("fusion.cli", "fusion.__main__"),
 )
 #: what the numerical core must never import
