@@ -263,6 +263,12 @@ class JobReaper:
         self.db = db
         self.settings = settings
         self.interval_s = reap_interval_s(settings.HEARTBEAT_STALE_S)
+        from backend.jobs.tasks import HEARTBEAT_EVERY_S
+
+        if settings.HEARTBEAT_STALE_S < 2 * HEARTBEAT_EVERY_S:
+            log.warning("HEARTBEAT_STALE_S=%g s is less than twice the workers' heartbeat "
+                        "interval (%g s): running jobs may be taken for lost",
+                        settings.HEARTBEAT_STALE_S, HEARTBEAT_EVERY_S)
         self.passes = 0
         self.reaped: list[tuple[str, str | None]] = []
         self._stop = threading.Event()

@@ -37,7 +37,8 @@ from backend.main import create_app
 REPO = Path(__file__).resolve().parents[2]
 API = "/api/v1"
 # operations that never touch the database
-NO_DATABASE = {("get", f"{API}/info"), ("get", f"{API}/config/defaults")}
+NO_DATABASE = {("get", f"{API}/info"), ("get", f"{API}/config/defaults"),
+               ("get", f"{API}/formats")}
 
 
 def _pg_bin() -> Path | None:

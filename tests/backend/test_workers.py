@@ -199,7 +199,9 @@ def test_celery_worker_killed_mid_job_is_reaped_and_retried(
     from backend.main import create_app
 
     queue = f"test-reap-{os.getpid()}-{int(time.time())}"
-    stale_s = 3.0
+    from backend.jobs.tasks import HEARTBEAT_EVERY_S
+
+    stale_s = 2.5 * HEARTBEAT_EVERY_S  # a live job heartbeats well within it
     cset = settings.model_copy(update={"JOB_BACKEND": "celery", "REDIS_URL": redis_url,
                                        "HEARTBEAT_STALE_S": stale_s})
     env = {**os.environ, "DATABASE_URL": db_url, "DATA_DIR": str(settings.DATA_DIR),
