@@ -75,8 +75,9 @@ class PasswordReset(BaseModel):
 
 class PasswordChanged(BaseModel):
     sessions_ended: int = Field(description="browser sessions signed out (all but the caller's)")
-    tokens_revoked: int = Field(0, description="API tokens revoked (an administrator's reset "
-                                "revokes all of the user's tokens; a change keeps them)")
+    tokens_revoked: int = Field(default=0, description="API tokens revoked (an "
+                                "administrator's reset revokes all of the user's tokens; a "
+                                "change keeps them)")
 
 
 class TokensRevoked(BaseModel):
@@ -288,7 +289,7 @@ def change_password(body: PasswordChange, p: CurrentUser, db: DbDep, settings: S
         ended = _end_sessions(s, u.id, keep)
     throttle.clear(key)
     log.info("password of %s changed; %d other sessions ended", p.email, ended)
-    return PasswordChanged(sessions_ended=ended)
+    return PasswordChanged(sessions_ended=ended, tokens_revoked=0)
 
 
 @router.post("/users/{user_id}/password", response_model=PasswordChanged,
