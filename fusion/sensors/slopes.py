@@ -30,7 +30,12 @@ import numpy.typing as npt
 
 from fusion.errors import ConfigError
 from fusion.gnss.track import GpsTrack
-from fusion.sensors.attitude import RollPitch, estimate_roll_pitch, level_specific_force
+from fusion.sensors.attitude import (
+    RollPitch,
+    estimate_pitch_offset,
+    estimate_roll_pitch,
+    level_specific_force,
+)
 from fusion.sensors.calibration import CalibratedImu
 
 __all__ = [
@@ -45,6 +50,10 @@ FloatArray = npt.NDArray[np.float64]
 G_M_S2 = 9.80665
 
 PITCH_COMPENSATIONS = ("none", "gps_grade", "attitude")
+#: weight (s of driving) of the rest tilt in the running estimate of the body's pitch offset
+OFFSET_PRIOR_S = 30.0
+#: a body pitch against the road beyond this (deg) is noted in the calibration report
+PITCH_OFFSET_NOTE_DEG = 1.0
 
 
 def _thinned(tr: GpsTrack, every_s: float) -> npt.NDArray[np.int64]:
@@ -147,8 +156,11 @@ def compensate_attitude(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
     tilt where the car stood, which the attitude now carries): the raw specific force is
     rotated by the estimated roll and pitch, so x/y become the horizontal acceleration plus the
     accelerometer biases, and those are zero at rest by construction of the initial tilt.
-    Returns the levelled IMU (statistics in ``report['pitch_compensation']``), the same
-    statistics, and the roll/pitch series.
+    While moving the pitch is held to the GPS grade plus the body's pitch against the road
+    (``estimate_pitch_offset``: an undeclared mounting pitch or an x accelerometer bias, which
+    the grade does not see; held to the grade alone, 0.6 deg of mounting put 0.1 m/s^2 into the
+    levelled f_x for the whole drive). Returns the levelled IMU (statistics in
+    ``report['pitch_compensation']``), the same statistics, and the roll/pitch series.
     """
     if not np.all(np.isfinite(imu.omega_b_deg_s[:, :2])):
         raise ConfigError("pitch_compensation",
@@ -158,8 +170,17 @@ def compensate_attitude(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
     t = np.asarray(t_gps_s, np.float64)
     grade = gps_grade_rad(t, tr, every_s, causal=causal)
     speed = thinned_speed_m_s(t, tr, every_s, causal=causal)
-    att = estimate_roll_pitch(f_raw, np.radians(imu.omega_b_deg_s), t, imu.rest.end_idx,
-                              rest_g * G_M_S2, grade, speed, tau_s=tau_s)
+    start = imu.rest.end_idx
+    th0 = float(np.arctan2(rest_g[0], np.hypot(rest_g[1], rest_g[2])))
+    # the prior: the tilt at rest against the grade where the car drove off. Without a rest
+    # phase the initial tilt comes from a stretch of driving whose grade is not known here:
+    # no prior (0, the IMU taken as parallel to the road), the running estimate takes over
+    offset0 = th0 - float(grade[min(start, t.size - 1)]) if imu.rest.found else 0.0
+    offset = estimate_pitch_offset(f_raw[:, 0], t, start, grade, speed, offset0,
+                                   prior_s=OFFSET_PRIOR_S)
+    att = estimate_roll_pitch(f_raw, np.radians(imu.omega_b_deg_s), t, start,
+                              rest_g * G_M_S2, grade, speed, tau_s=tau_s,
+                              pitch_offset_rad=offset)
     f = imu.f_b_m_s2.copy()
     f[:, :2] = level_specific_force(f_raw, att)
     moving = np.nan_to_num(speed) > 1.0
@@ -174,13 +195,28 @@ def compensate_attitude(imu: CalibratedImu, t_gps_s: FloatArray, tr: GpsTrack,
         "grade_rms_deg": float(np.degrees(np.sqrt(np.mean(grade**2)))),
         "pitch_minus_grade_rms_deg": float(np.degrees(np.sqrt(np.mean(body_minus_road**2))))
         if body_minus_road.size else None,
+        "pitch_offset_deg": float(np.degrees(offset[-1])),
+        "pitch_offset_prior_deg": float(np.degrees(offset0)),
+        "pitch_offset_prior_s": float(OFFSET_PRIOR_S),
+        "roll_mean_moving_deg": float(np.degrees(np.mean(att.roll_rad[moving])))
+        if np.any(moving) else None,
         "removed_x_rms_m_s2": float(np.sqrt(np.mean((imu.f_b_m_s2[:, 0] - f[:, 0]) ** 2))),
         "removed_y_rms_m_s2": float(np.sqrt(np.mean((imu.f_b_m_s2[:, 1] - f[:, 1]) ** 2))),
         "note": "roll/pitch from the three gyros (Euler kinematics), held to the GPS grade of "
-                "epochs every grade_every_s and to the accelerometer (centripetal part removed) "
+                "epochs every grade_every_s plus the body's pitch against the road "
+                "(pitch_offset_deg: mounting pitch plus x accelerometer bias / g, a running "
+                "estimate from the specific force against the GPS speed and grade) and to the "
+                "accelerometer (centripetal part removed; in turns the gyros carry the roll) "
                 "with time constant tau_s; the raw specific force is rotated into the levelled "
                 "heading frame",
     }
     rep = dict(imu.report)
+    if abs(info["pitch_offset_deg"]) > PITCH_OFFSET_NOTE_DEG:
+        old_notes = rep.get("notes")
+        rep["notes"] = [*(old_notes if isinstance(old_notes, list) else []), (
+            f"the IMU is pitched {info['pitch_offset_deg']:+.2f} deg against the road while "
+            "driving (mounting pitch plus the x accelerometer bias / g, estimated from the x "
+            "specific force against the GPS speed and grade): the attitude levelling holds the "
+            "pitch to grade + this; if it is the mounting, declare it in mounting_rpy_deg")]
     rep["pitch_compensation"] = info
     return dataclasses.replace(imu, f_b_m_s2=f, f_b_g=f / G_M_S2, report=rep), info, att

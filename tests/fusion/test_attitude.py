@@ -178,3 +178,93 @@ def test_causal_grade_uses_only_received_epochs() -> None:
     assert not np.allclose(central[(t_imu > 56.5) & (t_imu < 60.0)], np.arctan(0.05))
     sp = thinned_speed_m_s(t_imu, track(p), 4.0, causal=True)
     assert np.allclose(sp[(t_imu > 4.0) & (t_imu < 116.0)], 8.0)
+
+
+def _stop_and_go_speed(t: np.ndarray) -> np.ndarray:
+    """Speed along the road (m/s): off at 5 s, stops and goes (smooth steps)."""
+    def step(t0: float, width: float) -> np.ndarray:
+        x = np.clip((t - t0) / width, 0.0, 1.0)
+        return x * x * (3 - 2 * x)
+    return 8.0 * step(5.0, 6.0) - 6.0 * step(60.0, 4.0) + 7.0 * step(80.0, 5.0) \
+        - 9.0 * step(150.0, 5.0) + 6.0 * step(170.0, 3.0)
+
+
+def _gps_like(t: np.ndarray, x: np.ndarray, every_s: float = 4.0) -> np.ndarray:
+    """x sampled every ``every_s`` and interpolated linearly, as the thinned GPS gives it."""
+    tk = t[:: int(round(every_s * RATE_HZ))]
+    return np.interp(t, tk, np.interp(tk, t, x))
+
+
+@pytest.mark.parametrize("mu_deg", [-0.6, 3.0])
+def test_pitch_offset_of_an_undeclared_tilt(mu_deg: float) -> None:
+    """The IMU pitched ``mu`` against the car, over stops and goes and a 6 % hill: the running
+    estimate forgets a wrong prior as ``prior_s / (prior_s + T)``; from the tilt at rest (the
+    car stood level) it holds ``mu``, and the pitch held to grade + offset levels f_x where the
+    pitch held to the grade alone leaves g sin(mu) in it."""
+    from fusion.sensors.attitude import estimate_pitch_offset
+
+    t = _t(240.0)
+    n = t.size
+    v_road = _stop_and_go_speed(t)
+    a_road = np.gradient(v_road, t)
+    grade = np.arctan(0.06) * np.clip((t - 100.0) / 20.0, 0.0, 1.0) * (t < 200.0)
+    mu = np.radians(mu_deg)
+    th = grade + mu
+    a_h = np.column_stack([a_road * np.cos(grade), np.zeros(n), -a_road * np.sin(grade)])
+    f_b, w = _motion(t, np.zeros(n), th, np.zeros(n), a_h)
+    speed = _gps_like(t, v_road * np.cos(grade))  # horizontal, between epochs interpolated
+    grade_gps = _gps_like(t, grade)
+    wrong = estimate_pitch_offset(f_b[:, 0], t, 0, grade_gps, speed, 0.0, prior_s=30.0)
+    assert wrong[0] == 0.0  # the prior before any driving
+    late = t > 30.0
+    bound = 30.0 / (30.0 + t[late]) * abs(mu) + np.radians(0.1)  # + the speed between epochs
+    assert np.all(np.abs(wrong[late] - mu) < bound)
+    off = estimate_pitch_offset(f_b[:, 0], t, 0, grade_gps, speed, float(th[0] - grade[0]),
+                                prior_s=30.0)
+    assert np.degrees(np.abs(off[late] - mu).max()) < 0.1
+    assert np.degrees(np.abs(off - mu).max()) < 0.3  # moving off: the speed between epochs
+    held = estimate_roll_pitch(f_b, w, t, 0, f_b[0], grade_gps, speed, pitch_offset_rad=off)
+    grade_only = estimate_roll_pitch(f_b, w, t, 0, f_b[0], grade_gps, speed)
+    err_held = level_specific_force(f_b, held)[late, 0] - a_road[late]
+    err_grade = level_specific_force(f_b, grade_only)[late, 0] - a_road[late]
+    assert abs(np.mean(err_grade)) > 0.8 * G * abs(np.sin(mu))  # g sin(mu) left in f_x
+    assert abs(np.mean(err_held)) < 0.1 * G * abs(np.sin(mu))
+
+
+def test_pitch_offset_holds_where_the_speed_is_unknown() -> None:
+    from fusion.sensors.attitude import estimate_pitch_offset
+
+    t = _t(60.0)
+    n = t.size
+    mu = np.radians(1.0)
+    f_x = np.full(n, G * np.sin(mu))
+    speed = np.full(n, 5.0)
+    speed[t > 40.0] = np.nan  # the GPS track ends
+    off = estimate_pitch_offset(f_x, t, 100, np.zeros(n), speed, 0.0, prior_s=10.0)
+    assert np.all(off[:100] == 0.0)  # before the start: the prior
+    assert np.all(np.diff(off[(t > 1.0) & (t <= 40.0)]) > 0.0)  # converging to mu
+    assert np.all(off[t > 40.0] == off[t <= 40.0][-1])  # held
+
+
+def test_roll_is_carried_by_the_gyros_in_a_turn() -> None:
+    """A 25 deg/s turn at 5 m/s with the speed read 26 % short (the chord of 8 s of turn): the
+    centripetal term the roll reference removes is 0.57 m/s^2 short. Held in turns by the
+    gyros, the roll stays within 0.15 deg; pulled to the reference it goes off by 0.6 deg."""
+    t = _t(40.0)
+    n = t.size
+    x = np.clip((t - 10.0) / 2.0, 0.0, 1.0)
+    y = np.clip((t - 16.0) / 2.0, 0.0, 1.0)
+    psi_dot = np.radians(25.0) * (x * x * (3 - 2 * x) - y * y * (3 - 2 * y))
+    v = 5.0
+    a_h = np.column_stack([np.zeros(n), v * psi_dot, np.zeros(n)])
+    phi = np.full(n, np.radians(0.5))
+    th = np.full(n, np.radians(-0.6))
+    f_b, w = _motion(t, phi, th, psi_dot, a_h)
+    speed = np.where(np.abs(psi_dot) > 0.0, 0.74 * v, v)
+    held = estimate_roll_pitch(f_b, w, t, 0, f_b[0], np.zeros(n), speed, pitch_offset_rad=th)
+    pulled = estimate_roll_pitch(f_b, w, t, 0, f_b[0], np.zeros(n), speed, pitch_offset_rad=th,
+                                 roll_hold_turn_rate_rad_s=np.inf)
+    print("roll error, held / pulled:", np.degrees(np.abs(held.roll_rad - phi).max()),
+          np.degrees(np.abs(pulled.roll_rad - phi).max()))
+    assert np.degrees(np.abs(held.roll_rad - phi).max()) < 0.15
+    assert np.degrees(np.abs(pulled.roll_rad - phi).max()) > 0.6

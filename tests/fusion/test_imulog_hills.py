@@ -36,6 +36,7 @@ RATE_HZ = 50.0
 T0_GPS_S = 1_400_000_000.0  # 2024-05-18
 BASE = (-33.8688, 151.2093, 40.0)  # southern hemisphere, east longitude
 MOUNT = [(180.0, 0.0, 90.0), (0.8, -1.5, 2.0)]
+ACC_BIAS_M_S2 = (0.03, -0.02, 0.05)
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -43,7 +44,9 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3 - 2 * x)
 
 
-def _drive() -> dict[str, np.ndarray]:
+def _drive(terrain: bool = True) -> dict[str, np.ndarray]:
+    """The motion; ``terrain=False``: the same drive on a flat, level road (suspension pitch
+    kept)."""
     t = np.arange(0.0, 260.0, 1.0 / RATE_HZ)
     # speed: rest 40 s, off, several stops and goes
     v = 6.0 * _smoothstep((t - 40) / 6) - 4.0 * _smoothstep((t - 90) / 4) \
@@ -62,11 +65,12 @@ def _drive() -> dict[str, np.ndarray]:
     ramp_slope = -0.10 * 6 * x * (1 - x)  # d/ds of -2.5 m * smoothstep((s - 30) / 25)
     k_h = 2 * np.pi / 400.0
     hill_slope = np.where(s > 120.0, 4.0 * k_h * np.cos(k_h * (s - 120.0)), 0.0)
-    dh_ds = ramp_slope + hill_slope
+    dh_ds = (ramp_slope + hill_slope) if terrain else np.zeros(t.size)
     grade = np.arctan(dh_ds)
     a_long = np.gradient(v, t)
     theta = grade + np.radians(0.5) * a_long  # + suspension pitch (squat / dive)
-    phi = np.radians(2.0) * np.sin(2 * np.pi * s / 300.0) + np.radians(1.0)
+    phi = (np.radians(2.0) * np.sin(2 * np.pi * s / 300.0) + np.radians(1.0)) if terrain \
+        else np.zeros(t.size)
     vz = -v * dh_ds  # down
     a = np.column_stack([a_long, v * r, np.gradient(vz, t)])
     dphi, dth = np.gradient(phi, t), np.gradient(theta, t)
@@ -88,16 +92,19 @@ def _drive() -> dict[str, np.ndarray]:
             "v": v, "theta": theta, "phi": phi}
 
 
-@pytest.fixture(scope="module")
-def hills(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, np.ndarray]]:
-    d = tmp_path_factory.mktemp("hills")
-    m = _drive()
-    rng = np.random.default_rng(7)
+def write_recording(d: Path, m: dict[str, np.ndarray],
+                    mounting_rpy_deg: list[tuple[float, float, float]], seed: int = 7) -> None:
+    """imu.csv (50 Hz, m/s^2 and rad/s, on the IMU's axes) and rover.pos (5 Hz RTK) of a drive.
+
+    The IMU is mounted with ``mounting_rpy_deg`` (``v_b = C v_imu``) whether or not the loader
+    is told; accelerometer biases (0.03, -0.02, 0.05) m/s^2, gyro biases (0.1, -0.2, 0.15) deg/s.
+    """
+    rng = np.random.default_rng(seed)
     n = m["t"].size
-    C = mounting_matrix(MOUNT)  # v_b = C v_imu
+    C = mounting_matrix(mounting_rpy_deg)  # v_b = C v_imu
     f_imu = m["f_b"] @ C  # = (C^T f_b^T)^T
     w_imu = m["w_b"] @ C
-    f_imu = f_imu + rng.normal(0, 0.02, (n, 3)) + np.array([0.03, -0.02, 0.05])
+    f_imu = f_imu + rng.normal(0, 0.02, (n, 3)) + np.array(ACC_BIAS_M_S2)
     w_imu = w_imu + rng.normal(0, np.radians(0.05), (n, 3)) + np.radians([0.1, -0.2, 0.15])
     time_s = m["t"] + 0.0002 * rng.standard_normal(n)
     table = np.column_stack([time_s, f_imu, w_imu])
@@ -113,20 +120,34 @@ def hills(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, np.
                    ns=np.full(k.size, 12, np.int64), sd_neu_m=np.full((k.size, 3), 0.01),
                    ratio=np.full(k.size, 50.0), mode="Kinematic")
     write_pos(d / "rover.pos", sol, BASE)
+
+
+@pytest.fixture(scope="module")
+def hills(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, np.ndarray]]:
+    d = tmp_path_factory.mktemp("hills")
+    m = _drive()
+    write_recording(d, m, MOUNT)
     return d, m
 
 
-def _load(d: Path, mode: str) -> Preprocessed:
+def _load(d: Path, mode: str,
+          mounting_rpy_deg: list[tuple[float, float, float]] | None = None) -> Preprocessed:
+    """The recording through the loader, declaring ``mounting_rpy_deg`` (default: MOUNT)."""
     return load_imu_log_recording(
         d / "imu.csv", d / "rover.pos",
         columns={"time_s": 0, "ax": 1, "ay": 2, "az": 3, "gx": 4, "gy": 5, "gz": 6},
-        acc_unit="m_s2", gyro_unit="rad_s", has_header=True, mounting_rpy_deg=MOUNT,
+        acc_unit="m_s2", gyro_unit="rad_s", has_header=True,
+        mounting_rpy_deg=MOUNT if mounting_rpy_deg is None else mounting_rpy_deg,
         time_offset_s=T0_GPS_S, pitch_compensation=mode)
 
 
-def _forward_rms(pre: Preprocessed, aug: dict[str, Any] | None = None) -> tuple[float, float]:
-    doc = {"model": "augmented", "update": {"every_s": 4}, "observations": ["position"],
-           "smoother": True, "augmented": dict(aug or {})}
+def _forward_rms(pre: Preprocessed, aug: dict[str, Any] | None = None,
+                 model: str = "augmented") -> tuple[float, float]:
+    """(forward, smoothed) RMS at the withheld epochs, positions every 4 s."""
+    doc: dict[str, Any] = {"model": model, "update": {"every_s": 4},
+                           "observations": ["position"], "smoother": True}
+    if model == "augmented":
+        doc["augmented"] = dict(aug or {})
     sol = solve(pre, parse_config(doc))
     fwd = score_withheld(pre, sol, estimate="forward")
     sm = score_withheld(pre, sol, estimate="fused")
@@ -161,8 +182,11 @@ def test_slope_modes_against_the_truth(hills: tuple[Path, dict[str, np.ndarray]]
     att_f, att_s = _forward_rms(_load(d, "attitude"))
     print(f"forward RMS: none {none_f:.3f}  gps_grade {grade_f:.3f}  attitude {att_f:.3f} m; "
           f"smoothed none {none_s:.3f}  attitude {att_s:.3f} m")
-    assert att_f < 0.5 * none_f
-    assert att_f < grade_f
+    # the gyro attitude held to grade + the body's pitch against the road (the x bias of the
+    # simulation, 0.18 deg): measured 0.23 m against 3.2 / 1.46 m (held to the grade alone,
+    # the bias stayed in f_x: 0.36 m)
+    assert att_f < 0.1 * none_f
+    assert att_f < 0.2 * grade_f
     assert att_s <= none_s
 
 
