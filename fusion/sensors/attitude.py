@@ -12,9 +12,12 @@ that the fast part of roll and pitch comes from the gyros (including the yaw rat
 the car turns on a banked or sloped ramp), and pulls the slow part towards references with a
 first-order complementary gain (time constant ``tau_s``):
 
-* pitch towards the road grade from the GPS heights (``gps_grade_rad``) while moving;
+* pitch towards the road grade from the GPS heights (``gps_grade_rad``) plus the IMU's pitch
+  against the road (``estimate_pitch_offset``: an undeclared mounting pitch and the x
+  accelerometer bias, which the grade cannot see) while moving;
 * roll towards the accelerometer's gravity direction, with the centripetal acceleration
-  ``v * omega_z`` taken out (``v`` the GPS speed), and both towards the accelerometer when the
+  ``v * omega_z`` taken out (``v`` the GPS speed; in turns the gyros carry the roll, since
+  ``v`` between GPS epochs is a chord there), and both towards the accelerometer when the
   car stands (no acceleration to take out then).
 
 It starts at the end of the rest phase from the tilt of the raw rest specific force.

@@ -10,8 +10,10 @@ IMU-log recording):
     apart. It sees only the mean slope between those epochs: a ramp entered within a few
     seconds, or the car pitching on its suspension, stays in f_x.
 ``"attitude"`` (``compensate_attitude``)
-    Roll and pitch from all three gyros (``fusion.sensors.attitude``), held to the same grade and to
-    the accelerometer's gravity direction with a time constant ``tau_s``; the raw specific force
+    Roll and pitch from all three gyros (``fusion.sensors.attitude``), held to the same grade
+    plus the IMU's pitch against the road (``pitch_offset_deg`` in the report: an undeclared
+    mounting pitch and the x accelerometer bias) and to the accelerometer's gravity direction
+    with a time constant ``tau_s``; the raw specific force
     is rotated into the levelled heading frame. Needs the x/y gyros (an IMU-log always has
     them). On drive_0708 (a parking-garage ramp of 9 deg at the start, a hill later) it halves
     the forward error of the 4 s-aided filter against ``gps_grade`` (docs/real-data.md).

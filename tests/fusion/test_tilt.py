@@ -17,6 +17,7 @@ the flat road, whatever the tilt, and still far better on the hills.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -51,8 +52,16 @@ def hills_large(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return _recording(tmp_path_factory, True, LARGE)
 
 
+@lru_cache(maxsize=16)
 def _undeclared(d: Path, mode: str) -> Preprocessed:
+    """The recording through the loader, no mounting declared (cached: the tests share it)."""
     return _load(d, mode, mounting_rpy_deg=[])
+
+
+@lru_cache(maxsize=32)
+def _rms(d: Path, mode: str, model: str = "augmented") -> tuple[float, float]:
+    """(forward, smoothed) RMS at the withheld epochs, positions every 4 s (cached)."""
+    return _forward_rms(_undeclared(d, mode), model=model)
 
 
 def _expected_offset_deg(tilt: tuple[float, float, float]) -> float:
@@ -68,12 +77,11 @@ def test_flat_road_attitude_at_least_as_good_as_the_others(
     pc = att.report["calibration"]["pitch_compensation"]
     # the body's pitch against the road: the undeclared tilt plus the x bias (0.18 deg)
     assert pc["pitch_offset_deg"] == pytest.approx(_expected_offset_deg(tilt), abs=0.1)
-    att_f, att_s = _forward_rms(att)
-    att_lkf, _ = _forward_rms(att, model="paper_lkf")
+    att_f, att_s = _rms(d, "attitude")
+    att_lkf, _ = _rms(d, "attitude", "paper_lkf")
     for mode in ("none", "gps_grade"):
-        pre = _undeclared(d, mode)
-        f, s = _forward_rms(pre)
-        lkf, _ = _forward_rms(pre, model="paper_lkf")
+        f, s = _rms(d, mode)
+        lkf, _ = _rms(d, mode, "paper_lkf")
         print(f"{name}: {mode} forward {f:.3f} smoothed {s:.3f} LKF {lkf:.3f} m; attitude "
               f"{att_f:.3f} / {att_s:.3f} / {att_lkf:.3f} m")
         assert att_f <= f
@@ -83,16 +91,16 @@ def test_flat_road_attitude_at_least_as_good_as_the_others(
 
 def test_the_tilt_does_not_matter_to_the_attitude_mode(flat_small: Path, flat_large: Path
                                                        ) -> None:
-    small_f, _ = _forward_rms(_undeclared(flat_small, "attitude"))
-    large_f, _ = _forward_rms(_undeclared(flat_large, "attitude"))
+    small_f, _ = _rms(flat_small, "attitude")
+    large_f, _ = _rms(flat_large, "attitude")
     assert large_f < 1.2 * small_f  # held to the grade alone: 0.17 vs 1.04 m
 
 
 def test_hills_with_an_undeclared_tilt(hills_large: Path) -> None:
-    none_f, _ = _forward_rms(_undeclared(hills_large, "none"))
-    grade_f, _ = _forward_rms(_undeclared(hills_large, "gps_grade"))
+    none_f, _ = _rms(hills_large, "none")
+    grade_f, _ = _rms(hills_large, "gps_grade")
+    att_f, _ = _rms(hills_large, "attitude")
     att = _undeclared(hills_large, "attitude")
-    att_f, _ = _forward_rms(att)
     print(f"hills, tilt {LARGE[:2]}: forward none {none_f:.3f} gps_grade {grade_f:.3f} "
           f"attitude {att_f:.3f} m")
     assert att_f < 0.1 * none_f
