@@ -23,7 +23,6 @@ from typing import Any, Literal
 import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import make_smoothing_spline
 
 from fusion.errors import ProcessingError
 
@@ -139,6 +138,8 @@ def velocity_spline(
     Segments are split at gaps (default 1.5 x the nominal interval); segments shorter than
     ``min_points`` get central differences.
     """
+    from scipy.interpolate import make_smoothing_spline  # here: slow to import
+
     tt, pp = _as_2d(t, p)
     v = np.full_like(pp, np.nan)
     w_all = None
@@ -174,6 +175,8 @@ def _cv_lambda(x: F64, y: F64, w: F64 | None, folds: int = 3) -> float | None:
     n = x.size
     if n < 8 * folds:
         return None  # short segment: scipy's GCV on the whole of it is cheap
+    from scipy.interpolate import make_smoothing_spline
+
     starts = [0] if n <= _CV_CHUNK else [(n - _CV_CHUNK) // 2]
     best = []
     for a in starts:

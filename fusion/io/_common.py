@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
 
 from fusion.errors import InputFormatError
 
@@ -101,6 +100,8 @@ def blank_comments(text: str) -> str:
 
 def _fast_table(text: str, sep: str) -> npt.NDArray[np.float64] | None:
     """pandas C parse of a comment-free text; None when anything is off."""
+    import pandas as pd  # here, not at import: ``import fusion`` does not load pandas
+
     try:
         frame = pd.read_csv(
             io.StringIO(text),

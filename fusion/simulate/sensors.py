@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import lfilter
 
 from fusion.simulate.params import SimParams
 from fusion.simulate.trajectory import Kinematics
@@ -205,6 +204,8 @@ def gauss_markov(
     phi = math.exp(-dt_s / tau_s)
     q = sigma * math.sqrt(1.0 - phi * phi)
     out = np.empty((n, shape))
+    from scipy.signal import lfilter  # here, not at import (slow to load)
+
     for j in range(shape):
         w = rng.standard_normal(n)
         x0 = sigma * rng.standard_normal()

@@ -19,7 +19,6 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.signal import welch
 
 from fusion.io import PosSolution
 
@@ -75,6 +74,8 @@ def detect_platform(t_gps_s: FloatArray, f_b_m_s2: FloatArray, t_epochs_s: Float
         out.update(platform="vehicle", why=f"only {out['moving_s']:.0f} s in motion: too "
                                            "little to tell a walk from a drive, vehicle assumed")
         return out
+    from scipy.signal import welch  # here, not at import (scipy.signal is slow to load)
+
     freq, psd = welch(x - x.mean(), fs=_RESAMPLE_HZ, nperseg=nper)
     full = (freq >= _FULL_BAND_HZ[0]) & (freq <= _FULL_BAND_HZ[1])
     band = (freq >= STEP_BAND_HZ[0]) & (freq <= STEP_BAND_HZ[1])
