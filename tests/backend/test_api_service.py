@@ -31,6 +31,8 @@ def test_config_defaults(client: TestClient) -> None:
     # the augmented model's defaults ride along for the form (a config carries them only
     # when "model" is "augmented")
     aug = doc["config"].pop("augmented")
+    # the processing window is unset by default; the form shows the key all the same
+    assert doc["config"].pop("window_gps_sow", None) is None
     assert doc["config"] == FilterConfig().to_dict()
     assert aug == FilterConfig(model="augmented").to_dict()["augmented"]
     assert "noise.q_position_m" in doc["descriptions"]

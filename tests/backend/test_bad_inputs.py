@@ -229,16 +229,6 @@ def c_daq_no_marker(f: Files) -> Expect:
     return Expect(422, "processing_error", daq_name(f), contains="marker")
 
 
-def c_daq_no_rest(f: Files) -> Expect:
-    # the IMU channels of the first 140 s are those of the drive: the vehicle moves at once
-    header, m = daq_matrix(f)
-    n = int(140 * 25)
-    src = int(150 * 25)
-    m[:n, :6] = m[src:src + n, :6]
-    write_daq(f, header, m)
-    return Expect(422, "processing_error", daq_name(f), contains="rest")
-
-
 def c_daq_stopped_before_marker(f: Files) -> Expect:
     header, m = daq_matrix(f)
     write_daq(f, header, m[: 30 * 25])  # 30 s: the marker (35 s after the start) is not in it
@@ -585,6 +575,31 @@ def test_bad_binary_recording_refused(case: str, client: TestClient, settings: S
     r = post_files(client, files)
     check_refusal(r, exp)
     assert_nothing_stored(db, settings)
+
+
+def test_a_run_that_starts_moving_is_accepted_and_says_so(client: TestClient, db: Database,
+                                                         settings: Settings,
+                                                         sim_files: Files) -> None:
+    """No rest phase is not an error: the IMU channels of the first 140 s are those of the
+    drive (the vehicle moves at once); the run is stored and its report says why no rest phase
+    was found instead of inventing one."""
+    files = dict(sim_files)
+    header, m = daq_matrix(files)
+    n, src = int(140 * 25), int(150 * 25)
+    m[:n, :6] = m[src:src + n, :6]
+    write_daq(files, header, m)
+    r = post_files(client, files)
+    assert r.status_code == 201, r.text
+    rec = r.json()
+    if rec["status"] != "ready":
+        from backend.jobs.tasks import execute
+
+        assert execute(db, settings, rec["job"]["id"]) == "succeeded"
+    rec = client.get(f"/api/v1/recordings/{rec['id']}").json()
+    assert rec["status"] == "ready", rec["error"]
+    rest = rec["report"]["calibration"]["rest"]
+    assert rest["found"] is False or rest["duration_s"] < 140.0, rest
+    assert rest.get("reason") or rest["found"], rest
 
 
 def test_good_binary_run_is_accepted(client: TestClient, sim_bin_files: Files) -> None:
