@@ -39,6 +39,7 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/health"): "public",
     ("GET", "/info"): "public",
     ("GET", "/config/defaults"): "public",
+    ("GET", "/formats"): "public",
     ("POST", "/auth/login"): "public",
     ("GET", "/shared/{token}"): "link",
     ("POST", "/auth/logout"): "self",
@@ -46,6 +47,7 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/auth/users"): "admin",
     ("POST", "/auth/users"): "admin",
     ("POST", "/auth/users/{user_id}/password"): "admin",
+    ("DELETE", "/auth/users/{user_id}/tokens"): "admin",
     ("POST", "/auth/password"): "self",
     ("GET", "/auth/tokens"): "list",
     ("POST", "/auth/tokens"): "self",
@@ -78,6 +80,14 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/solutions/{sol_id}/innovations"): "object",
     ("GET", "/solutions/{sol_id}/trajectory.csv"): "object",
     ("GET", "/solutions/{sol_id}/series.parquet"): "object",
+    ("GET", "/solutions/{sol_id}/series/columns"): "object",
+    ("GET", "/solutions/{sol_id}/gps/columns"): "object",
+    ("GET", "/solutions/{sol_id}/innovations/columns"): "object",
+    ("GET", "/solutions/{sol_id}/trajectory.geojson"): "object",
+    ("GET", "/solutions/{sol_id}/trajectory.kml"): "object",
+    ("GET", "/solutions/{sol_id}/report.html"): "object",
+    ("GET", "/comparisons/{comp_id}/report.html"): "object",
+    ("GET", "/comparisons/report.html"): "refs",
     ("GET", "/jobs"): "list",
     ("GET", "/jobs/{job_id}"): "object",
     ("POST", "/jobs/{job_id}/cancel"): "object",
@@ -215,6 +225,8 @@ def _body(method: str, path: str, w: World) -> dict[str, Any]:
         "/auth/password": {"current_password": PW, "new_password": PW},  # B's own, unchanged
         "/auth/login": {"email": "nobody@example.org", "password": "wrong password"},
     }
+    if path == "/comparisons/report.html":  # the query names A's solution
+        return {"params": {"solution_ids": w.ids["sol"]}}
     return {"json": bodies[path]} if path in bodies and method in UNSAFE else {}
 
 
@@ -285,7 +297,8 @@ def test_user_b_cannot_touch_user_a(world: World) -> None:
             assert r.status_code == 404
         elif rule == "public":
             assert r.status_code in (200, 401), f"{method} {path}: {r.status_code} {text}"
-        sent = url + json.dumps(kw.get("json"))  # a 404 may echo the id B asked for
+        # a 404 may echo the id B asked for
+        sent = url + json.dumps(kw.get("json")) + json.dumps(kw.get("params"))
         leaked = [s for s in a_secrets if s in text and s not in sent]
         assert not leaked, f"B: {method} {path} shows A's {leaked}"
         checked[rule] = checked.get(rule, 0) + 1
