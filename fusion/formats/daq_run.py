@@ -1,5 +1,5 @@
 """The paper's DAQ run: ``run.json`` + the DAQ file in volts + ``calibration.json`` + DGPS
-``.pos`` files of one or two antennas (formats README sections 1-5) -> ``Preprocessed``.
+``.pos`` files of one or two antennas (docs/formats.md) -> ``Preprocessed``.
 
 Preprocessing: PPS/marker time sync (``fusion.timing.timesync``), calibration with turn-on
 biases from the rest phase (``fusion.sensors.calibration``), and the GPS tracks

@@ -1,4 +1,4 @@
-"""Readers of the field-run formats (``/README`` of the field data, sections 1-6),
+"""Readers of the field-run formats (docs/formats.md, docs/real-data.md),
 and of NMEA 0183 GNSS logs (``read_nmea``: the same ``PosSolution`` as an RTKLIB ``.pos``).
 
 Each reader takes a path and ``display_name`` (the file's name as the user knows it, used in

@@ -1,5 +1,5 @@
 # ruff: noqa: N815  (field names are the JSON keys, units in the name: k0_V, scale_degC_per_V)
-"""Calibration file reader (``"format": "imu-calibration/1"``, README section 3).
+"""Calibration file reader (``"format": "imu-calibration/1"``, docs/formats.md).
 
 Accelerometer model, eq. (1) of the paper without dead zone and hysteresis:
 ``u = k0 + k01 t + k02 t^2 + k1 f + k2 f^2 + k3 f^3 + k_no . f_o + k_cc . f f_o + k41 T + k42 T^2``.

@@ -1,4 +1,4 @@
-"""DAQ file reader: scans of the sensor assembly in volts (README section 1).
+"""DAQ file reader: scans of the sensor assembly in volts (docs/formats.md).
 
 Text: one scan a line, numbers separated by blanks, tabs, commas or semicolons (mixed
 allowed), '.' decimal point; '#' or '%' start a comment (whole line or rest of line); blank

@@ -1,4 +1,4 @@
-"""``run.json`` reader (``"format": "field-run/1"``, README section 5).
+"""``run.json`` reader (``"format": "field-run/1"``, docs/formats.md).
 
 File names are relative to the folder of run.json; absolute names and '..' escapes are
 refused. Unknown top-level keys are refused (a misspelt optional key would otherwise be
