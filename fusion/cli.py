@@ -5,10 +5,9 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import json
-import math
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -16,6 +15,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from fusion.errors import FusionError
 from fusion.io import read_truth_csv
@@ -31,21 +32,31 @@ from fusion.pipeline import (
     trajectory_columns,
 )
 
+#: printf formats of TRAJECTORY_COLUMNS (gps_week is a whole number)
+_CSV_FORMATS = ("%.0f", "%.4f", "%.4f", "%.4f", "%.4f", "%.4f", "%.4f", "%.5f", "%.5f", "%.5f")
+#: a non-finite value as printf writes it, one whole field: written as an empty field
+_NON_FINITE = re.compile(r"(?<![^,\n])(?:nan|-?inf)(?=,|\r\n)")
+_CSV_CHUNK_ROWS = 8192
+
 
 def write_trajectory_csv(path: Path, sol: Solution, which: str) -> None:
+    """fused.csv / ins.csv: one printf of many rows at a time (C formatting, no Python work
+    per value); the same text as ``csv.writer`` with ``str.format`` per value wrote
+    (``\r\n`` line ends, empty fields where a value is not finite)."""
     cols = trajectory_columns(sol, which)
+    table = np.column_stack([np.asarray(cols[c], dtype=np.float64) for c in TRAJECTORY_COLUMNS])
+    row_fmt = ",".join(_CSV_FORMATS) + "\r\n"
     with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(TRAJECTORY_COLUMNS)
-        arrays = [cols[c] for c in TRAJECTORY_COLUMNS]
-        fmts = ["{:d}", "{:.4f}"] + ["{:.4f}"] * 5 + ["{:.5f}"] * 3
-        for row in zip(*arrays, strict=True):
-            out = []
-            for fmt, v in zip(fmts, row, strict=True):
-                fv = float(v)
-                out.append("" if not math.isfinite(fv) else fmt.format(int(v) if fmt == "{:d}"
-                                                                         else fv))
-            w.writerow(out)
+        fh.write(",".join(TRAJECTORY_COLUMNS) + "\r\n")
+        for a in range(0, table.shape[0], _CSV_CHUNK_ROWS):
+            chunk = table[a:a + _CSV_CHUNK_ROWS]
+            text = (row_fmt * chunk.shape[0]) % tuple(chunk.ravel().tolist())
+            if not np.isfinite(chunk).all():
+                # after a comma "nan" / "inf" / "-inf" is a whole field (no number starts so)
+                text = text.replace(",nan", ",").replace(",inf", ",").replace(",-inf", ",")
+                if not np.isfinite(chunk[:, 0]).all():
+                    text = _NON_FINITE.sub("", text)
+            fh.write(text)
 
 
 def _dump(path: Path, doc: Any) -> None:
