@@ -9,7 +9,7 @@ from fastapi.responses import HTMLResponse
 
 from backend import auth
 from backend.api.auth_sharing import comparison_for_viewer
-from backend.api.deps import DbDep, SettingsDep, err, split_fields
+from backend.api.deps import DbDep, SettingsDep, err, err_json, split_fields
 from backend.auth import CurrentUser, Viewer
 from backend.report import comparison_report_html
 from backend.schemas import ComparisonCreate, ComparisonPublic
@@ -36,10 +36,11 @@ def _report(db: DbDep, settings: SettingsDep, ids: list[str], baseline: str | No
         "Content-Disposition": 'attachment; filename="comparison_report.html"'})
 
 
-@router.get("/report.html", response_class=HTMLResponse, responses={**HTML, **err(404, 422)})
+@router.get("/report.html", response_class=HTMLResponse, responses={**HTML, **err_json(404, 422)})
 def comparison_report_of(
     p: Viewer, db: DbDep, settings: SettingsDep,
-    solution_ids: Annotated[str, Query(description="comma separated solution ids")],
+    solution_ids: Annotated[str, Query(min_length=1, pattern=r"[^,\s]",
+                                       description="comma separated solution ids")],
     baseline_id: str | None = None,
 ) -> HTMLResponse:
     """A self-contained HTML report comparing solutions (no stored comparison needed)."""
@@ -47,7 +48,7 @@ def comparison_report_of(
 
 
 @router.get("/{comp_id}/report.html", response_class=HTMLResponse,
-            responses={**HTML, **err(404)})
+            responses={**HTML, **err_json(404)})
 def comparison_report(comp_id: str, p: Viewer, db: DbDep,
                       settings: SettingsDep) -> HTMLResponse:
     """The HTML report of a stored comparison (the solutions the viewer may read)."""

@@ -33,6 +33,13 @@ def err(*codes: int) -> dict[int | str, dict[str, Any]]:
     return {c: {"model": ErrorEnvelope} for c in codes}
 
 
+def err_json(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """The error envelope of a route whose success is not JSON (an HTML or file download): the
+    errors are still JSON, which ``model`` would document under the route's media type."""
+    return {c: {"description": "error", "content": {"application/json": {
+        "schema": {"$ref": "#/components/schemas/ErrorEnvelope"}}}} for c in codes}
+
+
 def split_fields(fields: str | None) -> list[str] | None:
     if not fields:
         return None

@@ -19,6 +19,7 @@ from backend.api.deps import (
     Offset,
     SettingsDep,
     err,
+    err_json,
     split_fields,
 )
 from backend.auth import CurrentUser, Viewer
@@ -172,7 +173,7 @@ def series_parquet(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep) -> 
 
 
 @router.get("/solutions/{sol_id}/report.html", response_class=HTMLResponse,
-            responses={200: {"content": {"text/html": {}}}, **err(404)})
+            responses={200: {"content": {"text/html": {}}}, **err_json(404)})
 def solution_report(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep) -> HTMLResponse:
     """A self-contained HTML report (metrics, configuration, the paper's figures, diagnostics;
     plotly.js inline, so it opens offline from a file)."""
