@@ -153,3 +153,19 @@ def test_the_layer_check_catches_an_orchestration_import(tmp_path: Path, source:
     fake.write_text(source)
     (target, _), = _imports(fake, "fusion.nav.strapdown", known)
     assert _layer(target) > _layer("fusion.nav.strapdown")
+
+
+#: slow to import and needed by a few functions only: imported inside them
+LAZY_IMPORTS = ("scipy.interpolate", "scipy.signal", "pandas")
+
+
+@pytest.mark.parametrize("module", ["fusion", "fusion.pipeline", "fusion.cli"])
+def test_importing_the_core_does_not_load_the_slow_modules(module: str) -> None:
+    import subprocess
+    import sys
+
+    code = (f"import sys, {module}; "
+            f"print(','.join(m for m in {LAZY_IMPORTS!r} if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT.parent, capture_output=True,
+                         text=True, check=True).stdout.strip()
+    assert out == "", f"import {module} loads {out}"
