@@ -1,10 +1,13 @@
 """Benchmark the numba LKF against the filterpy oracle, and the RTS smoother.
 
-Usage: .venv/bin/python scripts/bench_kalman.py [--steps 90000] [--oracle-steps 18000]
+Usage: .venv/bin/python scripts/bench_kalman.py [--steps 90000] [--repeat 5]
 
-1 h at 25 Hz = 90,000 steps with 1 s fixes (position, velocity, heading). The oracle runs on the
-first ``--oracle-steps`` samples (all of them with ``--oracle-steps 0``) and its time is scaled to
-the full length; the max abs difference is over that span.
+1 h at 25 Hz = 90,000 steps with 1 s fixes (position, velocity, heading). Both filters run the
+same inputs over the same steps, the same way: both warmed up first (numba compiled or loaded
+from its cache, filterpy and scipy imported: no import or compilation is timed), then
+``--repeat`` interleaved rounds (numba, filterpy, numba, filterpy, ...), and the median of each
+side is quoted (with the ratio of the medians and the min..max of the per-round ratios, which
+hold when the machine's speed drifts). Agreement: the max abs difference of their outputs.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ os.environ["OPENBLAS_NUM_THREADS"] = "1"
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -54,13 +58,15 @@ def make_inputs(n: int, seed: int = 0) -> tuple:
     return nav0, 0, f_meas, w_meas, dt, PAPER_P0_DIAG, qc, idx, shift, z, R
 
 
-def _best_of(fn, repeat: int) -> tuple[float, object]:
-    best, out = np.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+def _timed(fn, cpu: list[float] | None = None) -> tuple[float, object]:
+    """Wall time of ``fn()`` (and its process CPU time appended to ``cpu``)."""
+    c0 = time.process_time()
+    t0 = time.perf_counter()
+    out = fn()
+    t = time.perf_counter() - t0
+    if cpu is not None:
+        cpu.append(time.process_time() - c0)
+    return t, out
 
 
 def _span(args: tuple, n: int) -> tuple:
@@ -73,43 +79,53 @@ def _span(args: tuple, n: int) -> tuple:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--steps", type=int, default=90_000)
-    ap.add_argument("--oracle-steps", type=int, default=18_000)
+    ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds (default 5)")
     a = ap.parse_args()
     n = a.steps
-    n_or = n if a.oracle_steps <= 0 else min(a.oracle_steps, n)
     args = make_inputs(n)
     print(f"inputs: {n} steps ({n / RATE_HZ / 3600:.2f} h at {RATE_HZ:g} Hz), "
           f"{args[7].size} fix epochs (1 s)")
 
-    # warm up numba (compile or load the cache) before timing
+    # warm-up, not timed: numba compiled or loaded from its cache, filterpy and scipy imported
     small = _span(args, 500)
     rts_smooth(run_lkf(*small, store_smoother=True))
+    run_lkf_filterpy(*small)
 
-    t_nb, _ = _best_of(lambda: run_lkf(*args), 5)
-    t_nb_st, res_st = _best_of(lambda: run_lkf(*args, store_smoother=True), 3)
-    t_rts, _ = _best_of(lambda: rts_smooth(res_st), 5)
-
-    part = _span(args, n_or)
-    t0 = time.perf_counter()
-    ref = run_lkf_filterpy(*part)
-    t_or = time.perf_counter() - t0
-    t_or_full = t_or * (n - 1) / max(n_or - 1, 1)
-    nb = run_lkf(*part)
+    t_nb, t_or, t_st, t_rts = [], [], [], []
+    c_nb: list[float] = []
+    c_or: list[float] = []
+    nb = ref = res_st = None
+    for _ in range(max(1, a.repeat)):
+        t, nb = _timed(lambda: run_lkf(*args), c_nb)
+        t_nb.append(t)
+        t, ref = _timed(lambda: run_lkf_filterpy(*args), c_or)
+        t_or.append(t)
+        t, res_st = _timed(lambda: run_lkf(*args, store_smoother=True))
+        t_st.append(t)
+        t, _ = _timed(lambda r=res_st: rts_smooth(r))
+        t_rts.append(t)
+    assert nb is not None and ref is not None
     diff = max(float(np.nanmax(np.abs(getattr(nb, k) - getattr(ref, k))))
                for k in ("nav", "ref", "P_diag", "innov", "S_diag"))
     nis_rel = float(np.nanmax(np.abs(nb.nis - ref.nis) / np.maximum(1.0, np.abs(ref.nis))))
 
-    if n_or < n:
-        print(f"filterpy oracle: {t_or:.2f} s over the first {n_or} steps, scaled to {n} steps: "
-              f"{t_or_full:.1f} s")
-    else:
-        print(f"filterpy oracle: {t_or:.2f} s over {n} steps")
-    print(f"numba run_lkf:   {t_nb * 1e3:.1f} ms over {n} steps "
-          f"({t_nb / n * 1e9:.0f} ns/step); with store_smoother: {t_nb_st * 1e3:.1f} ms")
-    print(f"speed-up:        {t_or_full / t_nb:.0f}x (target >= 300x)")
-    print(f"max abs diff:    {diff:.2e} (nav, ref, P_diag, innov, S_diag; target <= 1e-9); "
+    med = statistics.median
+    steps = n - 1
+    ratios = [o / b for o, b in zip(t_or, t_nb, strict=True)]
+    print(f"rounds: {len(t_nb)} interleaved (median; min..max)")
+    print(f"filterpy loop:   {med(t_or):.2f} s over {steps} steps, "
+          f"{med(t_or) / steps * 1e9:,.0f} ns/step ({min(t_or):.2f}..{max(t_or):.2f} s)")
+    print(f"numba run_lkf:   {med(t_nb) * 1e3:.1f} ms over {steps} steps, "
+          f"{med(t_nb) / steps * 1e9:,.0f} ns/step ({min(t_nb) * 1e3:.1f}..{max(t_nb) * 1e3:.1f} "
+          f"ms); with store_smoother {med(t_st) * 1e3:.1f} ms")
+    print(f"ratio:           {med(t_or) / med(t_nb):.0f}x (per round {min(ratios):.0f}.."
+          f"{max(ratios):.0f}x; target >= 600x)")
+    print(f"CPU time:        filterpy {med(c_or) / steps * 1e9:,.0f} ns/step, numba "
+          f"{med(c_nb) / steps * 1e9:,.0f} ns/step, ratio {med(c_or) / med(c_nb):.0f}x "
+          f"(this process's CPU only: steadier than wall time on a shared machine)")
+    print(f"agreement:       max abs diff {diff:.2e} (nav, ref, P_diag, innov, S_diag); "
           f"NIS rel {nis_rel:.1e}")
-    print(f"RTS smoother:    {t_rts * 1e3:.1f} ms over {n} steps")
+    print(f"RTS smoother:    {med(t_rts) * 1e3:.1f} ms over {n} steps")
 
 
 if __name__ == "__main__":
