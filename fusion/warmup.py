@@ -16,6 +16,7 @@ at the start of every job worker (``backend/jobs``).
 
 from __future__ import annotations
 
+import logging
 import sys
 import time
 from dataclasses import dataclass
@@ -24,6 +25,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["KernelStats", "kernel_stats", "warmup"]
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -97,30 +100,46 @@ def _attitude_kernel() -> None:
 
 
 def _timesync_kernel() -> None:
-    from fusion.timing.timesync import _chi2_exact
+    # through the public synchronise() on a minute of simulated PPS/marker channel: the sync's
+    # kernels take internal arguments that change with it
+    from fusion.simulate import SimParams
+    from fusion.simulate.run import simulate_time_reference
+    from fusion.timing.timesync import synchronise
 
-    k, m = 3, 4
-    th = np.tile([0.0, 1.0, 2.0, 0.5, 0.5], (2, 1))
-    n_s = np.tile(np.arange(m, dtype=np.float64), (k, 1))
-    _chi2_exact(th, np.arange(k, dtype=np.float64), n_s, np.zeros((k, m)), np.ones((k, m)),
-                True, True)
+    tr = simulate_time_reference(SimParams(duration_s=60.0, rest0_s=0.0, rest1_s=0.0,
+                                           start_at_speed=True, stops=0))
+    synchronise(tr.volts, tr.sample_rate_hz, tr.marker_utc)
 
 
-def warmup() -> list[KernelStats]:
-    """Compile or load every kernel the pipeline calls; returns the kernels' statistics."""
-    _nav_kernels()
-    _attitude_kernel()
-    _timesync_kernel()
+_STEPS = (("navigation filters and smoothers", _nav_kernels),
+          ("attitude", _attitude_kernel), ("time sync", _timesync_kernel))
+
+
+def warmup(failures: list[str] | None = None) -> list[KernelStats]:
+    """Compile or load every kernel the pipeline calls; returns the kernels' statistics.
+
+    Never raises (a worker starts even when a warm-up step fails: its kernels then compile
+    at their first use); a failed step is logged and appended to ``failures``."""
+    for label, step in _STEPS:
+        try:
+            step()
+        except Exception as exc:  # noqa: BLE001 - reported, never fatal
+            log.warning("warm-up of the %s kernels failed: %s", label, exc, exc_info=True)
+            if failures is not None:
+                failures.append(f"{label}: {type(exc).__name__}: {exc}")
     return [k for k in kernel_stats() if k.signatures]
 
 
 def main() -> int:
-    """``python -m fusion warmup``: one line per kernel, then the total."""
+    """``python -m fusion warmup``: one line per kernel, then the total; 1 if a step failed."""
     t0 = time.perf_counter()
-    stats = warmup()
+    failures: list[str] = []
+    stats = warmup(failures)
     elapsed = time.perf_counter() - t0
     for k in stats:
         print(f"{k.name}: {k.cache_misses} compiled, {k.cache_hits} loaded from the cache")
     compiled = sum(k.cache_misses for k in stats)
     print(f"{len(stats)} kernels ready in {elapsed:.1f} s ({compiled} compiled)")
-    return 0
+    for f in failures:
+        print(f"warm-up step failed: {f}", file=sys.stderr)
+    return 1 if failures else 0

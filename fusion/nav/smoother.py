@@ -43,7 +43,11 @@ class SmoothResult:
 def _rts_core(nav_post, nav_prior, P_post, P_prior, Phi, start, x_s, P_s_diag) -> int:
     """Returns -1, or the sample k+1 whose prior covariance is not positive definite."""
     n = nav_post.shape[0]
-    Ps = P_post[n - 1].copy()  # smoothed covariance of sample k+1
+    # explicit loops, no slice assignments: numba compiles those slowly
+    Ps = np.empty((5, 5))  # smoothed covariance of sample k+1
+    for i in range(5):
+        for j in range(5):
+            Ps[i, j] = P_post[n - 1, i, j]
     Pn = np.zeros((5, 5))
     L = np.zeros((5, 5))
     B = np.zeros((5, 5))
@@ -98,12 +102,14 @@ def _rts_core(nav_post, nav_prior, P_post, P_prior, Phi, start, x_s, P_s_diag) -
                 a = 0.5 * (Pn[i, j] + Pn[j, i])
                 Pn[i, j] = a
                 Pn[j, i] = a
-        Ps[:, :] = Pn
         for i in range(5):
+            for j in range(5):
+                Ps[i, j] = Pn[i, j]
             P_s_diag[k, i] = Ps[i, i]
     for k in range(start):
-        x_s[k, :] = x_s[start, :]
-        P_s_diag[k, :] = P_s_diag[start, :]
+        for i in range(5):
+            x_s[k, i] = x_s[start, i]
+            P_s_diag[k, i] = P_s_diag[start, i]
     return -1
 
 

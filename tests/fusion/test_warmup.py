@@ -61,3 +61,16 @@ def test_warmup_reports_every_kernel_it_called() -> None:
             "fusion.nav.strapdown._integrate_core", "fusion.nav.models.augmented._aug_core",
             "fusion.nav.models.rts._rts_core", "fusion.sensors.attitude._propagate",
             "fusion.timing.timesync._chi2_exact"} <= names
+
+
+def test_a_failing_step_is_reported_not_raised(monkeypatch) -> None:
+    """A worker calls warmup() at its start: a broken step must not stop it."""
+    import fusion.warmup as wu
+
+    def boom() -> None:
+        raise RuntimeError("no such kernel")
+
+    monkeypatch.setattr(wu, "_STEPS", (("broken", boom),))
+    failures: list[str] = []
+    wu.warmup(failures)
+    assert failures == ["broken: RuntimeError: no such kernel"]

@@ -33,7 +33,11 @@ __all__ = ["rts_smooth_total"]
 def _rts_core(x_post, x_prior, P_post, P_prior, Phi, start, angle_idx, x_s, P_s_diag,
               P_s_last) -> int:
     n, nx = x_post.shape
-    Ps = P_post[n - 1].copy()
+    # explicit loops, no slice assignments: numba compiles those slowly
+    Ps = np.empty((nx, nx))
+    for i in range(nx):
+        for j in range(nx):
+            Ps[i, j] = P_post[n - 1, i, j]
     Pn = np.zeros((nx, nx))
     L = np.zeros((nx, nx))
     B = np.zeros((nx, nx))
@@ -41,8 +45,8 @@ def _rts_core(x_post, x_prior, P_post, P_prior, Phi, start, angle_idx, x_s, P_s_
     E = np.zeros((nx, nx))
     col = np.zeros(nx)
     dz = np.zeros(nx)
-    x_s[n - 1, :] = x_post[n - 1, :]
     for i in range(nx):
+        x_s[n - 1, i] = x_post[n - 1, i]
         P_s_diag[n - 1, i] = Ps[i, i]
     for k in range(n - 2, start - 1, -1):
         if not _chol(P_prior[k + 1], nx, L):
@@ -87,13 +91,17 @@ def _rts_core(x_post, x_prior, P_post, P_prior, Phi, start, angle_idx, x_s, P_s_
                 a = 0.5 * (Pn[i, j] + Pn[j, i])
                 Pn[i, j] = a
                 Pn[j, i] = a
-        Ps[:, :] = Pn
         for i in range(nx):
+            for j in range(nx):
+                Ps[i, j] = Pn[i, j]
             P_s_diag[k, i] = Ps[i, i]
-    P_s_last[:, :] = Ps
+    for i in range(nx):
+        for j in range(nx):
+            P_s_last[i, j] = Ps[i, j]
     for k in range(start):
-        x_s[k, :] = x_s[start, :]
-        P_s_diag[k, :] = P_s_diag[start, :]
+        for i in range(nx):
+            x_s[k, i] = x_s[start, i]
+            P_s_diag[k, i] = P_s_diag[start, i]
     return -1
 
 
