@@ -24,14 +24,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from fusion.errors import ConfigError, InputFormatError
+from fusion.errors import InputFormatError
+from fusion.formats.imu_log.bundle import imu_log_spec, load_metadata, named_file, read_imu_side
 from fusion.formats.imu_log.preprocess import load_imu_log_spec
 from fusion.formats.imu_log.spec import SPEC_FIELDS, ImuLogSpec
 from fusion.formats.registry import FileRole, FormatEntry, MetadataField, register
-from fusion.io import ImuLog, NmeaLog, TimeTag, read_imu_csv, read_nmea, read_timetag
-from fusion.io._json import load_json_object
-from fusion.io.imu_csv import check_imu_range
-from fusion.io.run import check_relative_name
+from fusion.io import ImuLog, NmeaLog, TimeTag, read_nmea
 from fusion.results import Preprocessed
 
 __all__ = ["BUNDLE_FILE", "ENTRY", "FORMAT", "NmeaImuLogBundle", "preprocess_nmea_bundle",
@@ -64,33 +62,13 @@ class NmeaImuLogBundle:
         return self.display_names.get(name, name)
 
 
-def _named_file(folder: Path, doc: dict[str, Any], key: str, shown_json: str) -> str:
-    v = doc[key]
-    if not isinstance(v, str) or not v:
-        raise InputFormatError(f"must be a file name, got {v!r}", file=shown_json, field=key)
-    check_relative_name(v, source=shown_json, field_name=key)
-    if not (folder / v).is_file():
-        raise InputFormatError(f"names {v!r}, which is not among the recording's files",
-                               file=shown_json, field=key)
-    return v
-
-
 def read_nmea_bundle(folder: Path | str,
                      display_names: dict[str, str] | None = None) -> NmeaImuLogBundle:
     """Read ``imulog-nmea.json`` and every file it names; errors name file, line and field."""
     folder = Path(folder)
     names = dict(display_names or {})
-    path = folder / BUNDLE_FILE
-    if not path.is_file():
-        raise InputFormatError(f"{BUNDLE_FILE} is missing: the NMEA IMU log's metadata file is "
-                               "required", file=BUNDLE_FILE)
-    doc, shown_json = load_json_object(path, names.get(BUNDLE_FILE, BUNDLE_FILE))
-    if doc.get("format") != FORMAT:
-        raise InputFormatError(f"must be {FORMAT!r}, got {doc.get('format')!r}",
-                               file=shown_json, field="format")
-    for key in ("imu_file", "nmea_file"):
-        if key not in doc:
-            raise InputFormatError("required", file=shown_json, field=key)
+    doc, shown_json = load_metadata(folder, names, BUNDLE_FILE, FORMAT,
+                                    ("imu_file", "nmea_file"), "the NMEA IMU log")
     if "pos_file" in doc:
         raise InputFormatError(f"not a key of {FORMAT}: the GNSS file is nmea_file (an RTKLIB "
                                ".pos belongs in imulog.json, format imu-log/1)",
@@ -99,37 +77,15 @@ def read_nmea_bundle(folder: Path | str,
     if not isinstance(strict, bool):
         raise InputFormatError(f"must be true or false, got {strict!r}", file=shown_json,
                                field="nmea_strict")
-    has_tag = doc.get("tag_file") is not None
-    has_off = doc.get("time_offset_s") is not None
-    if has_tag == has_off:
-        raise InputFormatError("give exactly one of tag_file (an RTKLIB .tag of the IMU log) "
-                               "and time_offset_s", file=shown_json,
-                               field="tag_file" if has_off else "time_offset_s")
-    if "time_source" in doc:
-        raise InputFormatError("not a bundle key: tag_file or time_offset_s decides the time "
-                               "source", file=shown_json, field="time_source")
-    spec_doc = {k: v for k, v in doc.items() if k not in _OWN_KEYS}
-    spec_doc["time_source"] = "tag" if has_tag else "offset"
-    try:
-        spec = ImuLogSpec.from_dict(spec_doc)
-    except ConfigError as exc:
-        raise InputFormatError(exc.message, file=shown_json, field=exc.key) from None
-    imu_file = _named_file(folder, doc, "imu_file", shown_json)
-    nmea_file = _named_file(folder, doc, "nmea_file", shown_json)
-    tag_file = _named_file(folder, doc, "tag_file", shown_json) if has_tag else None
-    imu_path = folder / imu_file
-    imu = read_imu_csv(imu_path, columns=spec.columns, acc_unit=spec.acc_unit,
-                       gyro_unit=spec.gyro_unit, delimiter=spec.delimiter,
-                       has_header=spec.has_header, display_name=names.get(imu_file, imu_file))
-    check_imu_range(imu, accelerometer_g=spec.sensor_range[0],
-                    gyroscope_deg_s=spec.sensor_range[1], key=f"{shown_json} sensor_range")
+    spec = imu_log_spec(doc, shown_json, _OWN_KEYS)
+    nmea_file = named_file(folder, doc, "nmea_file", shown_json)  # every name before any read
+    side = read_imu_side(folder, doc, spec, names, shown_json)
     nmea = read_nmea(folder / nmea_file, display_name=names.get(nmea_file, nmea_file),
                      strict=strict)
-    tag = None if tag_file is None else read_timetag(
-        folder / tag_file, display_name=names.get(tag_file, tag_file))
-    return NmeaImuLogBundle(folder=folder, spec=spec, imu_file=imu_file, nmea_file=nmea_file,
-                            tag_file=tag_file, imu=imu, imu_bytes=imu_path.read_bytes(),
-                            nmea=nmea, tag=tag, document=doc, display_names=names)
+    return NmeaImuLogBundle(folder=folder, spec=spec, imu_file=side.imu_file,
+                            nmea_file=nmea_file, tag_file=side.tag_file, imu=side.imu,
+                            imu_bytes=side.imu_bytes, nmea=nmea, tag=side.tag, document=doc,
+                            display_names=names)
 
 
 def preprocess_nmea_bundle(bundle: NmeaImuLogBundle,

@@ -67,38 +67,40 @@ class ImuLogBundle:
         return self.display_names.get(name, name)
 
 
-def _file(folder: Path, doc: dict[str, Any], key: str, shown_json: str) -> str:
+def named_file(folder: Path, doc: dict[str, Any], key: str, shown_json: str) -> str:
+    """The file the metadata names under ``key``: relative, inside the folder, present."""
     v = doc[key]
     if not isinstance(v, str) or not v:
         raise InputFormatError(f"must be a file name, got {v!r}", file=shown_json, field=key)
-    try:
-        check_relative_name(v, source=shown_json, field_name=key)
-    except InputFormatError:
-        raise
+    check_relative_name(v, source=shown_json, field_name=key)
     if not (folder / v).is_file():
         raise InputFormatError(f"names {v!r}, which is not among the recording's files",
                                file=shown_json, field=key)
     return v
 
 
-def read_imulog_bundle(folder: Path | str,
-                       display_names: dict[str, str] | None = None) -> ImuLogBundle:
-    """Read ``imulog.json`` and every file it names; errors name file, line and field."""
-    folder = Path(folder)
-    names = dict(display_names or {})
-    shown_json = names.get(BUNDLE_FILE, BUNDLE_FILE)
-    path = folder / BUNDLE_FILE
+def load_metadata(folder: Path, names: dict[str, str], metadata_file: str, fmt: str,
+                  required: tuple[str, ...], what: str) -> tuple[dict[str, Any], str]:
+    """The metadata document of an IMU-log bundle, its format tag and required keys checked;
+    returns it and the name it is shown by in errors."""
+    path = folder / metadata_file
     if not path.is_file():
-        raise InputFormatError(f"{BUNDLE_FILE} is missing: the IMU log's metadata file is "
-                               "required", file=BUNDLE_FILE)
-    doc, shown_json = load_json_object(path, shown_json)
-    fmt = doc.get("format")
-    if fmt != FORMAT:
-        raise InputFormatError(f"must be {FORMAT!r}, got {fmt!r}", file=shown_json,
+        raise InputFormatError(f"{metadata_file} is missing: {what}'s metadata file is "
+                               "required", file=metadata_file)
+    doc, shown_json = load_json_object(path, names.get(metadata_file, metadata_file))
+    if doc.get("format") != fmt:
+        raise InputFormatError(f"must be {fmt!r}, got {doc.get('format')!r}", file=shown_json,
                                field="format")
-    for key in ("imu_file", "pos_file"):
+    for key in required:
         if key not in doc:
             raise InputFormatError("required", file=shown_json, field=key)
+    return doc, shown_json
+
+
+def imu_log_spec(doc: dict[str, Any], shown_json: str, own_keys: tuple[str, ...]
+                 ) -> ImuLogSpec:
+    """The IMU-log settings of a bundle document (every key but ``own_keys``): exactly one
+    time source (a tag file or time_offset_s)."""
     has_tag = doc.get("tag_file") is not None
     has_off = doc.get("time_offset_s") is not None
     if has_tag == has_off:
@@ -108,27 +110,57 @@ def read_imulog_bundle(folder: Path | str,
     if "time_source" in doc:
         raise InputFormatError("not a bundle key: tag_file or time_offset_s decides the time "
                                "source", file=shown_json, field="time_source")
-    spec_doc = {k: v for k, v in doc.items() if k not in ("format", *_FILE_KEYS)}
+    spec_doc = {k: v for k, v in doc.items() if k not in own_keys}
     spec_doc["time_source"] = "tag" if has_tag else "offset"
     try:
-        spec = ImuLogSpec.from_dict(spec_doc)
+        return ImuLogSpec.from_dict(spec_doc)
     except ConfigError as exc:
         raise InputFormatError(exc.message, file=shown_json, field=exc.key) from None
-    imu_file = _file(folder, doc, "imu_file", shown_json)
-    pos_file = _file(folder, doc, "pos_file", shown_json)
-    tag_file = _file(folder, doc, "tag_file", shown_json) if has_tag else None
+
+
+@dataclass(frozen=True)
+class ImuSide:
+    """The IMU log of a bundle and its time tags, read and range-checked."""
+
+    imu_file: str
+    tag_file: str | None
+    imu: ImuLog
+    imu_bytes: bytes
+    tag: TimeTag | None
+
+
+def read_imu_side(folder: Path, doc: dict[str, Any], spec: ImuLogSpec, names: dict[str, str],
+                  shown_json: str) -> ImuSide:
+    """Read the IMU log (``imu_file``) and its ``tag_file`` with the bundle's settings (both
+    names checked before either is read)."""
+    imu_file = named_file(folder, doc, "imu_file", shown_json)
+    tag_file = (named_file(folder, doc, "tag_file", shown_json)
+                if doc.get("tag_file") is not None else None)
     imu_path = folder / imu_file
     imu = read_imu_csv(imu_path, columns=spec.columns, acc_unit=spec.acc_unit,
                        gyro_unit=spec.gyro_unit, delimiter=spec.delimiter,
                        has_header=spec.has_header, display_name=names.get(imu_file, imu_file))
     check_imu_range(imu, accelerometer_g=spec.sensor_range[0],
                     gyroscope_deg_s=spec.sensor_range[1], key=f"{shown_json} sensor_range")
-    pos = read_pos(folder / pos_file, display_name=names.get(pos_file, pos_file))
     tag = None if tag_file is None else read_timetag(
         folder / tag_file, display_name=names.get(tag_file, tag_file))
-    return ImuLogBundle(folder=folder, spec=spec, imu_file=imu_file, pos_file=pos_file,
-                        tag_file=tag_file, imu=imu, imu_bytes=imu_path.read_bytes(), pos=pos,
-                        tag=tag, document=doc, display_names=names)
+    return ImuSide(imu_file, tag_file, imu, imu_path.read_bytes(), tag)
+
+
+def read_imulog_bundle(folder: Path | str,
+                       display_names: dict[str, str] | None = None) -> ImuLogBundle:
+    """Read ``imulog.json`` and every file it names; errors name file, line and field."""
+    folder = Path(folder)
+    names = dict(display_names or {})
+    doc, shown_json = load_metadata(folder, names, BUNDLE_FILE, FORMAT, ("imu_file", "pos_file"),
+                                    "the IMU log")
+    spec = imu_log_spec(doc, shown_json, ("format", *_FILE_KEYS))
+    pos_file = named_file(folder, doc, "pos_file", shown_json)  # every name before any read
+    side = read_imu_side(folder, doc, spec, names, shown_json)
+    pos = read_pos(folder / pos_file, display_name=names.get(pos_file, pos_file))
+    return ImuLogBundle(folder=folder, spec=spec, imu_file=side.imu_file, pos_file=pos_file,
+                        tag_file=side.tag_file, imu=side.imu, imu_bytes=side.imu_bytes,
+                        pos=pos, tag=side.tag, document=doc, display_names=names)
 
 
 def preprocess_imulog_bundle(bundle: ImuLogBundle,
