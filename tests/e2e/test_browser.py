@@ -340,6 +340,10 @@ def test_imu_log_form_builds_imulog_json(page, server: str, real_drive_dir: Path
     page.wait_for_selector("text=withheld epochs, forward filter", timeout=60_000)
     body = page.locator("body").inner_text()
     assert "raised to the rest-phase floors" in body and "acc_noise_m_s2_sqrt_hz" in body
+    # what the scores cover and how the filter was aligned, stated next to the figures; the
+    # fused track beats the GNSS alone, so nothing is shown in red
+    assert "carrier-phase fixed epochs" in body and "converged" in body
+    assert page.locator("#self-checks li.bad").count() == 0
     heading = _points(page, "heading")
     assert [k for k in heading if k.startswith("GPS")] in ([], ["GPS course (single antenna)"])
     assert failed == [], failed

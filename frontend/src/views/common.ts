@@ -1,5 +1,6 @@
 import { ApiError } from '../api/client';
 import type { ApiErrorBody } from '../api/types';
+import type { Warning } from '../lib/checks';
 import { errorBox, h } from '../ui/dom';
 
 /** A view renders into `root` and returns a cleanup function. */
@@ -34,4 +35,12 @@ export function sleep(ms: number, signal?: AbortSignal): Promise<void> {
     const t = setTimeout(resolve, ms);
     signal?.addEventListener('abort', () => { clearTimeout(t); resolve(); }, { once: true });
   });
+}
+
+/** The warnings at the top of a page: red where the result is worse than the GNSS alone. */
+export function checksBox(warnings: Warning[]): HTMLElement | null {
+  if (!warnings.length) return null;
+  return h('div', { id: 'self-checks', class: 'checks', role: 'status' },
+    h('strong', {}, warnings.some((w) => w.level === 'bad') ? 'This result is not to be trusted as it is' : 'Warnings from the self-checks'),
+    h('ul', {}, warnings.map((w) => h('li', { class: w.level === 'bad' ? 'bad' : 'warn', 'data-code': w.code }, w.message))));
 }

@@ -13,7 +13,8 @@ import { clear, errorBox, fmtDate, fmtDuration, h } from '../ui/dom';
 import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme, onThemeChange } from '../ui/theme';
-import { kvTable, section, showError, statusBadge } from './common';
+import { checksBox, kvTable, section, showError, statusBadge } from './common';
+import { recordingWarnings } from '../lib/checks';
 import { sharingSection } from './sharing';
 import { calibrationRows, gpsQualityRows, imuLogSyncRows, isImuLogReport, reportNotes } from '../lib/report';
 import { configureForm } from './configure';
@@ -171,6 +172,8 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
   };
   onThemeChange(() => { if (!signal.aborted) void refetch(link.range); });
 
+  const warned = checksBox(recordingWarnings(rec.report as Json | undefined));
+  if (warned) status.append(warned);
   const notes = reportNotes(rec.report as Json | undefined);
   if (notes.length)
     put(section('Notes from the processing', h('ul', { id: 'report-notes' }, notes.map((n) => h('li', {}, n)))));

@@ -6,6 +6,7 @@
 import Plotly from 'plotly.js-gl2d-dist-min';
 import { api, authState, credentialHeaders } from '../api/client';
 import type { Json, Metrics, Solution } from '../api/types';
+import { alignmentText, coverageText, solutionWarnings } from '../lib/checks';
 import { forwardVsSmoothed, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows, withheldRows } from '../lib/diagnostics';
 import { biasSpec, forwardMinusSmoothedSpec, nisSpec, whitenessSpec } from '../plots/diagnostics';
 import {
@@ -19,7 +20,7 @@ import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme, onThemeChange } from '../ui/theme';
 import { parseHash } from '../router';
-import { kvTable, section, showError, statusBadge } from './common';
+import { checksBox, kvTable, section, showError, statusBadge } from './common';
 import { sharingSection } from './sharing';
 import { watchJob } from './jobwatch';
 
@@ -96,9 +97,13 @@ export class SeriesLoader {
 
 export function metricsRows(sol: Solution): [string, string][] {
   const m = sol.metrics ?? {};
+  const cov = coverageText(m.coverage as Json | undefined);
+  const al = alignmentText(m as Json);
   const n = (k: string, unit: string, d = 3) => { const v = m[k]; return typeof v === 'number' ? `${fmt(v, d)} ${unit}` : '–'; };
   return [
     ['horizontal error RMS / 95 % / max, while driving', `${n('horizontal_rms_m', 'm')} / ${n('horizontal_p95_m', 'm')} / ${n('horizontal_max_m', 'm')}`],
+    ...(cov ? [['scored', cov] as [string, string]] : []),
+    ...(al ? [['alignment and convergence', al] as [string, string]] : []),
     ['heading error RMS, while driving', n('heading_rms_deg', 'deg')],
     ['velocity error RMS, while driving', n('velocity_rms_m_s', 'm/s')],
     ['INS alone horizontal RMS, while driving', n('ins_horizontal_rms_m', 'm')],
@@ -206,6 +211,8 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   const loader = await (loaderP ?? SeriesLoader.open(sol.id));
   if (signal.aborted) return;
 
+  const checks = checksBox(solutionWarnings(sol.metrics as Json | undefined));
+  if (checks) root.append(checks);
   root.append(section('Metrics', kvTable(metricsRows(sol)),
     h('p', { id: 'downloads' }, 'Download: ',
       dl(api.solutionReportUrl(sol.id), 'report (HTML, opens offline)', `${sol.id}_report.html`), ' · ',
