@@ -99,20 +99,24 @@ def _attitude_kernel() -> None:
     estimate_roll_pitch(f, w, t, 1, np.array([0.0, 0.0, -9.8]), np.zeros(n), np.full(n, 2.0))
 
 
-def _timesync_kernel() -> None:
-    # through the public synchronise() on a minute of simulated PPS/marker channel: the sync's
-    # kernels take internal arguments that change with it
-    from fusion.simulate import SimParams
-    from fusion.simulate.run import simulate_time_reference
-    from fusion.timing.timesync import synchronise
+def _preprocessing_kernels() -> None:
+    # the time sync's kernels (and any other of the preprocessing) through the real
+    # preprocessing of a short simulated recording: their internal arguments change with them
+    import tempfile
+    from pathlib import Path
 
-    tr = simulate_time_reference(SimParams(duration_s=60.0, rest0_s=0.0, rest1_s=0.0,
-                                           start_at_speed=True, stops=0))
-    synchronise(tr.volts, tr.sample_rate_hz, tr.marker_utc)
+    from fusion.pipeline import load_recording, preprocess
+    from fusion.simulate import SimParams, simulate_run
+
+    with tempfile.TemporaryDirectory(prefix="fusion-warmup-") as tmp:
+        run = Path(tmp) / "run"
+        simulate_run(run, SimParams(duration_s=170.0, rest0_s=120.0, rest1_s=5.0, stops=0,
+                                    encoding="float32"))
+        preprocess(load_recording(run))
 
 
 _STEPS = (("navigation filters and smoothers", _nav_kernels),
-          ("attitude", _attitude_kernel), ("time sync", _timesync_kernel))
+          ("attitude", _attitude_kernel), ("preprocessing", _preprocessing_kernels))
 
 
 def warmup(failures: list[str] | None = None) -> list[KernelStats]:
