@@ -2,7 +2,8 @@
 
 ``warmup()`` calls each kernel the pipeline calls from Python once, through the same public
 functions and with the same argument types a real run passes (float64 C-contiguous arrays,
-int64 indices, Python ints, floats and bools), on a few samples of synthetic input. With
+int64 indices, Python ints, floats and bools): the filters and smoothers on a few samples of
+synthetic input, the preprocessing (time sync, ...) on a 170 s simulated recording. With
 ``cache=True`` on every kernel the first call in a process either loads the machine code from
 the cache (``NUMBA_CACHE_DIR``, else ``__pycache__`` beside the source) or compiles it and
 writes it there; later processes then load it. A different argument type (a float32 or
