@@ -35,9 +35,9 @@ from fusion.pipeline import (  # noqa: E402
 from fusion.simulate import SimParams, simulate_run  # noqa: E402
 from fusion.tuning import PreparedRecording, autotune, parse_sweep, sweep  # noqa: E402
 
-SAMPLE = Path(os.environ.get("FIELD_DATA_DIR",
-                          Path(__file__).resolve().parents[1].parent / "shared" / "field-data")) / "samples" / \
-    "theresienwiese-1998"
+FIELD_DATA = Path(os.environ.get(
+    "FIELD_DATA_DIR", Path(__file__).resolve().parents[1].parent / "shared" / "field-data"))
+SAMPLE = FIELD_DATA / "samples" / "theresienwiese-1998"
 
 AUG_SPACE = {
     "augmented.acc_noise_m_s2_sqrt_hz": {"log_uniform": [5e-4, 5e-2]},

@@ -87,8 +87,9 @@ class Measurements:
 
 def align_fixes(t_sample_gps_s: NDArray, t_fix_gps_s: NDArray
                 ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
-    """Map fix times to ``(meas_idx, meas_shift_s, inside)`` for ``run_lkf`` (the GPS-fix trap: a fix applied at the next sample as is lags by up
-    to one sample; the filter shifts it by ``meas_shift_s``).
+    """Map fix times to ``(meas_idx, meas_shift_s, inside)`` for ``run_lkf`` (the GPS-fix trap:
+    a fix applied at the next sample as is lags by up to one sample; the filter shifts it by
+    ``meas_shift_s``).
 
     Each fix goes to the first IMU sample at or after it (``meas_shift_s = t_sample - t_fix``,
     in [0, one sample interval)); ``inside`` marks the fixes within the sample span (apply

@@ -1,4 +1,5 @@
-"""fusion.nav.models.rest_floors: sensor-setting floors from the rest phase, raised never lowered."""
+"""fusion.nav.models.rest_floors: sensor-setting floors from the rest phase, raised, never
+lowered."""
 
 from __future__ import annotations
 
