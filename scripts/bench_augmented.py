@@ -5,10 +5,10 @@ Usage: .venv/bin/python scripts/bench_augmented.py [--run DIR] [--settings JSON]
 DIR defaults to the shared sample ($FIELD_DATA_DIR/samples/theresienwiese-1998, FIELD_DATA_DIR
 being ../shared/field-data beside the repository by default); it needs truth.csv. Prints, per
 configuration (4 s carrier phase, 1 s carrier phase, 1 s pseudorange, 4 s carrier phase with
-30 s and 45 s outages while driving): horizontal RMS / max and heading RMS while driving after the rest phase
-for the paper's LKF, the augmented forward filter and the RTS-smoothed result, the share of
-position errors within 2 sigma, the outage maxima, and the run times. Then the time of a 1-hour
-25 Hz synthetic recording (forward only and with the smoother).
+30 s and 45 s outages while driving): horizontal RMS / max and heading RMS while driving after
+the rest phase for the paper's LKF, the augmented forward filter and the RTS-smoothed result,
+the share of position errors within 2 sigma, the outage maxima, and the run times. Then the
+time of a 1-hour 25 Hz synthetic recording (forward only and with the smoother).
 """
 
 from __future__ import annotations
