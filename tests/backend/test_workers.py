@@ -214,7 +214,14 @@ def test_celery_worker_killed_mid_job_is_reaped_and_retried(
         os.environ["CELERY_QUEUE"] = queue
         with TestClient(create_app(cset, db)) as c:
             rec = c.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
-            job_id = rec["job"]["id"]
+            # the processing job reuses the upload check's work (it ends at once): the job to
+            # kill is a sweep of 200 configurations, which runs for seconds
+            assert _wait_final(c, rec["job"]["id"], 120)["status"] == "succeeded"
+            r = c.post(f"/api/v1/recordings/{rec['id']}/sweeps", json={"sweep": {"grid": {
+                "noise.q_position_m": [0.5 + 0.25 * i for i in range(20)],
+                "update.every_s": [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}}})
+            assert r.status_code in (200, 201, 202), r.text
+            job_id = r.json()["job"]["id"]
             t_end = time.monotonic() + 120
             while (job := c.get(f"/api/v1/jobs/{job_id}").json())["status"] == "queued":
                 assert time.monotonic() < t_end and first.poll() is None, log_path.read_text()
