@@ -8,7 +8,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench bench-service demo matrix clean
+.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench bench-service demo matrix sync-sweep clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -75,6 +75,12 @@ matrix: install-dev
 	MATRIX_API_EXAMPLES=$${MATRIX_API_EXAMPLES:-40} $(BIN)/pytest -q -ra \
 	  --hypothesis-show-statistics tests/fusion/test_config_matrix.py \
 	  tests/backend/test_config_matrix_api.py
+
+## The DAQ-to-GPS time sync over DAQ rates, clock errors, rise times, run lengths, marker
+## placements and missing pulses (scripts/sync_sweep.py; the table in docs/sync.md). Exit 1 when
+## a target is missed. SYNC_PHASES start phases per case (default 6).
+sync-sweep: install
+	$(PY) scripts/sync_sweep.py --phases $${SYNC_PHASES:-6} --jobs $${SYNC_JOBS:-2}
 
 demo: install
 	$(PY) -m fusion.simulate data/demo-run --seed 7

@@ -16,7 +16,9 @@ from typing import Any
 from fusion.errors import ConfigError
 
 ENCODINGS = ("text", "float32", "float64")
-# the motion knobs (a start at speed, a walker's gait): listed only when set
+# parameters written to truth_extra.json only when not at their default
+_LISTED_WHEN_SET = ("timeref_fall_tau_s", "pps_gaps")
+# the motion knobs (a start at speed, a walker's gait): also listed only when set
 _MOTION_KNOBS = ("start_at_speed", "step_hz", "step_speed_amp_m_s")
 
 
@@ -99,6 +101,11 @@ class SimParams:
     marker_width_s: float = 0.5
     timeref_high_V: float = 5.0  # noqa: N815
     timeref_tau_s: float = 0.003  # first-order analog rise / fall (time constant)
+    # the fall's own time constant (None: timeref_tau_s; 0: a sharp fall)
+    timeref_fall_tau_s: float | None = None
+    # PPS pulses dropped in these [start, end) windows (s since the first sample), e.g. a
+    # receiver without a fix; in addition to ``missing_pps`` random ones
+    pps_gaps: tuple[tuple[float, float], ...] = ()
     timeref_noise_V: float = 0.010  # noqa: N815
 
     # Inertial sensors (input-referred errors)
@@ -129,7 +136,7 @@ class SimParams:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if f.name in _MOTION_KNOBS and value == f.default:
+            if f.name in _LISTED_WHEN_SET + _MOTION_KNOBS and value == f.default:
                 continue  # knobs added later: earlier recordings' truth files stay as they were
             if isinstance(value, datetime):
                 value = self.start_utc_aware().isoformat().replace("+00:00", "Z")
@@ -198,6 +205,14 @@ class SimParams:
             raise ConfigError("marker_after_s", "must be >= 0")
         if self.missing_pps < 0:
             raise ConfigError("missing_pps", "must be >= 0")
+        if self.timeref_tau_s < 0.0:
+            raise ConfigError("timeref_tau_s", "must be >= 0")
+        if self.timeref_fall_tau_s is not None and self.timeref_fall_tau_s < 0.0:
+            raise ConfigError("timeref_fall_tau_s", "must be >= 0 (or null: as timeref_tau_s)")
+        for i, gap in enumerate(self.pps_gaps):
+            if len(gap) != 2 or not gap[0] < gap[1]:
+                raise ConfigError(f"pps_gaps[{i}]",
+                                  f"{gap}: expected [start_s, end_s], start < end")
         for i, outage in enumerate(self.outages):
             if len(outage) != 2 or not outage[0] < outage[1]:
                 raise ConfigError(

@@ -110,6 +110,95 @@ def _marker(p: SimParams, start_utc: datetime) -> tuple[datetime, float, float]:
     return marker_utc, marker_gps + delay, delay
 
 
+@dataclass(frozen=True)
+class TimeReference:
+    """The simulated time-reference channel (before quantisation) and its truth."""
+
+    volts: FloatArray  # with noise, not quantised
+    marker_utc: datetime
+    marker_gps: float
+    marker_delay: float
+    pps: FloatArray  # GPS times of the PPS pulses present (after missing ones)
+    missing: FloatArray
+    swallowed: FloatArray
+
+
+def _time_reference(p: SimParams, start_utc: datetime, t0_gps: float, duration: float,
+                    tau: FloatArray, rng_tref: np.random.Generator) -> TimeReference:
+    """PPS OR marker, through the analog edges, plus noise (``rng_tref`` as simulate_run's)."""
+    n = tau.size
+    marker_utc, marker_gps, marker_delay = _marker(p, start_utc)
+    marker_tau = marker_gps - t0_gps
+    if not 0.0 <= marker_tau <= duration - p.marker_width_s:
+        raise ConfigError(
+            "marker_after_s", f"the marker at {marker_tau:.2f} s is outside the DAQ's {duration} s"
+        )
+    pps = np.arange(math.floor(t0_gps) - 1, math.floor(t0_gps + duration) + 1, dtype=np.float64)
+    swallowed = pps[(pps < marker_gps + p.marker_width_s) & (pps + p.pps_width_s > marker_gps)]
+    candidates = pps[
+        (pps > t0_gps + 5.0) & (pps < t0_gps + duration - 5.0) & (np.abs(pps - marker_gps) > 3.0)
+    ]
+    if p.missing_pps > len(candidates):
+        raise ConfigError("missing_pps", f"{p.missing_pps} > {len(candidates)} droppable pulses")
+    missing = np.sort(rng_tref.choice(candidates, p.missing_pps, replace=False))
+    if p.pps_gaps:
+        rel = pps - t0_gps
+        in_gap = np.zeros(pps.size, dtype=bool)
+        for g0, g1 in p.pps_gaps:
+            in_gap |= (rel >= g0) & (rel < g1)
+        missing = np.union1d(missing, pps[in_gap & ~np.isin(pps, swallowed)])
+    pps = pps[~np.isin(pps, missing)]
+    on = np.concatenate([pps, [marker_gps]]) - t0_gps
+    off = np.concatenate([pps + p.pps_width_s, [marker_gps + p.marker_width_s]]) - t0_gps
+    m_on, m_off = sensors.merge_pulses(on, off)
+    u_tref = sensors.time_reference_volts(tau, m_on, m_off, p.timeref_high_V, p.timeref_tau_s,
+                                          fall_tau_s=p.timeref_fall_tau_s)
+    u_tref = u_tref + rng_tref.normal(0.0, p.timeref_noise_V, n)
+    return TimeReference(u_tref, marker_utc, marker_gps, marker_delay, pps, missing, swallowed)
+
+
+@dataclass(frozen=True)
+class TimeReferenceRun:
+    """``simulate_time_reference``: the quantised channel of a run and its timing truth."""
+
+    volts: FloatArray  # the time_reference column as simulate_run writes it
+    sample_rate_hz: float  # nominal
+    t0_gps_s: float
+    clock_ppm: float
+    marker_utc: datetime
+    marker_start_t_gps_s: float
+    pps_t_gps_s: FloatArray
+    missing_pps_t_gps_s: FloatArray
+    swallowed_pps_t_gps_s: FloatArray
+
+
+def simulate_time_reference(params: SimParams | None = None) -> TimeReferenceRun:
+    """The time-reference channel of ``simulate_run(dir, params)`` alone (same samples, same
+    noise), without the inertial sensors, GPS and files: for sweeps of the time sync."""
+    p = params if params is not None else SimParams()
+    p.validate()
+    start_utc = p.start_utc_aware()
+    t0_gps = utc_to_t_gps_s(start_utc)
+    streams = np.random.SeedSequence(p.seed).spawn(6)
+    rng_tref = np.random.default_rng(streams[3])
+    duration = Trajectory.from_params(p).profile.duration_s
+    rate_true = p.sample_rate_hz * (1.0 + p.clock_ppm * 1e-6)
+    n = int(math.floor(duration * rate_true + 1e-9)) + 1
+    tau = np.arange(n, dtype=np.float64) / rate_true
+    tref = _time_reference(p, start_utc, t0_gps, duration, tau, rng_tref)
+    return TimeReferenceRun(
+        volts=sensors.quantise_V(tref.volts),
+        sample_rate_hz=p.sample_rate_hz,
+        t0_gps_s=t0_gps,
+        clock_ppm=p.clock_ppm,
+        marker_utc=tref.marker_utc,
+        marker_start_t_gps_s=tref.marker_gps,
+        pps_t_gps_s=tref.pps,
+        missing_pps_t_gps_s=tref.missing,
+        swallowed_pps_t_gps_s=tref.swallowed,
+    )
+
+
 def simulate_run(out_dir: Path, params: SimParams | None = None) -> SimResult:
     """Write a complete recording into ``out_dir`` (created if needed) and return its truth."""
     p = params if params is not None else SimParams()
@@ -147,26 +236,9 @@ def simulate_run(out_dir: Path, params: SimParams | None = None) -> SimResult:
     u_temp = temp / tcal["scale_degC_per_V"] + tcal["offset_V"] + rng_imu.normal(0.0, 7e-4, n)
 
     # --- time reference: PPS OR marker -----------------------------------------------------
-    marker_utc, marker_gps, marker_delay = _marker(p, start_utc)
-    marker_tau = marker_gps - t0_gps
-    if not 0.0 <= marker_tau <= duration - p.marker_width_s:
-        raise ConfigError(
-            "marker_after_s", f"the marker at {marker_tau:.2f} s is outside the DAQ's {duration} s"
-        )
-    pps = np.arange(math.floor(t0_gps) - 1, math.floor(t0_gps + duration) + 1, dtype=np.float64)
-    swallowed = pps[(pps < marker_gps + p.marker_width_s) & (pps + p.pps_width_s > marker_gps)]
-    candidates = pps[
-        (pps > t0_gps + 5.0) & (pps < t0_gps + duration - 5.0) & (np.abs(pps - marker_gps) > 3.0)
-    ]
-    if p.missing_pps > len(candidates):
-        raise ConfigError("missing_pps", f"{p.missing_pps} > {len(candidates)} droppable pulses")
-    missing = np.sort(rng_tref.choice(candidates, p.missing_pps, replace=False))
-    pps = pps[~np.isin(pps, missing)]
-    on = np.concatenate([pps, [marker_gps]]) - t0_gps
-    off = np.concatenate([pps + p.pps_width_s, [marker_gps + p.marker_width_s]]) - t0_gps
-    m_on, m_off = sensors.merge_pulses(on, off)
-    u_tref = sensors.time_reference_volts(tau, m_on, m_off, p.timeref_high_V, p.timeref_tau_s)
-    u_tref = u_tref + rng_tref.normal(0.0, p.timeref_noise_V, n)
+    tref = _time_reference(p, start_utc, t0_gps, duration, tau, rng_tref)
+    marker_utc, marker_gps, marker_delay = tref.marker_utc, tref.marker_gps, tref.marker_delay
+    pps, missing, swallowed, u_tref = tref.pps, tref.missing, tref.swallowed, tref.volts
 
     volts = sensors.quantise_V(np.column_stack([u_acc, u_gyro, u_temp, u_tref]))
 

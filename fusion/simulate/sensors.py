@@ -252,12 +252,14 @@ def merge_pulses(on_s: FloatArray, off_s: FloatArray) -> tuple[FloatArray, Float
 
 
 def time_reference_volts(
-    t_s: FloatArray, on_s: FloatArray, off_s: FloatArray, high_V: float, tau_s: float
+    t_s: FloatArray, on_s: FloatArray, off_s: FloatArray, high_V: float, tau_s: float,
+    *, fall_tau_s: float | None = None,
 ) -> FloatArray:
     """Noise-free channel at times t for merged pulses [on, off) (same time scale as t).
 
     Rise: high (1 - exp(-(t - on)/tau)); fall: the level reached at ``off`` times
-    exp(-(t - off)/tau). Only the latest pulse matters (pulses are >= 0.4 s apart, tau ~ ms).
+    exp(-(t - off)/tau_fall), tau_fall = ``fall_tau_s`` (None: tau; 0: a sharp fall). Only the
+    latest pulse matters (pulses are >= 0.4 s apart, tau ~ ms).
     """
     u = np.zeros_like(t_s)
     if len(on_s) == 0:
@@ -269,9 +271,12 @@ def time_reference_volts(
     off = off_s[ii]
     if tau_s <= 0.0:
         return np.where(has & (t_s < off), high_V, 0.0)
+    tau_f = tau_s if fall_tau_s is None else fall_tau_s
     rising = has & (t_s < off)
     u = np.where(rising, high_V * (1.0 - np.exp(-(t_s - on) / tau_s)), u)
+    if tau_f <= 0.0:
+        return u
     level_off = high_V * (1.0 - np.exp(-(off - on) / tau_s))
     falling = has & (t_s >= off)
-    u = np.where(falling, level_off * np.exp(-np.clip(t_s - off, 0, None) / tau_s), u)
+    u = np.where(falling, level_off * np.exp(-np.clip(t_s - off, 0, None) / tau_f), u)
     return u

@@ -89,8 +89,8 @@ D1998 = datetime(1998, 5, 14, 9, 58, 45, tzinfo=UTC)
 
 def _check(ch: Channel, marker_utc: datetime, leap: int, *, tol_ppm: float | None = None) -> None:
     """First-sample time within 1 ms; clock within 1 ppm when the edge phase sweeps over more
-    than two samples (the data then fix the rise time), else within 5 ppm (the rise-time prior
-    decides along a family of equally good fits: see fusion.timing.timesync._edge_fit)."""
+    than two samples (the data then fix the rise time), else within 5 ppm (a family of about
+    equally good fits: see the section comment of fusion.timing.timesync._edge_posterior)."""
     sweep = abs(ch.ppm) * 1e-6 * ch.v.size
     if tol_ppm is None:
         tol_ppm = 1.0 if sweep > 2.0 else 5.0
@@ -384,3 +384,109 @@ def test_simulated_run_without_wrap_states_its_sigma(tmp_path: Path) -> None:
     assert abs(cs.clock_ppm - 15.0) < 3.0 * cs.clock_ppm_sigma
     if cs.t0_sigma_s > 5e-4:
         assert cs.timing_note is not None and "ms" in cs.timing_note
+
+
+# --- the sync sweep, a fast subset (scripts/sync_sweep.py, `make sync-sweep`, runs all) -------
+#
+# Channels of the project's simulator (fusion.simulate.run.simulate_time_reference: the
+# time_reference column simulate_run writes); the first sample at a sub-sample phase after an
+# integer UTC second. Every point: the error within 2 reported sigma; where the reported 2 sigma
+# is within 1 ms / 5 ppm, the error within 1 ms / 5 ppm and no timing note; elsewhere the note
+# says so with the number.
+
+SWEEP_START = datetime(1998, 5, 14, 10, 31, 7, tzinfo=UTC)
+
+
+def _sweep_point(phase: float, seed: int, **case: object) -> tuple[object, object]:
+    import dataclasses
+    from datetime import timedelta
+
+    from fusion.simulate import SimParams
+    from fusion.simulate.run import simulate_time_reference
+
+    rate = float(case["sample_rate_hz"])  # type: ignore[arg-type]
+    p = dataclasses.replace(SimParams(), seed=seed, rest0_s=120.0, rest1_s=20.0,
+                            start_utc=SWEEP_START + timedelta(seconds=phase / rate), **case)
+    tr = simulate_time_reference(p)
+    return tr, synchronise(tr.volts, tr.sample_rate_hz, tr.marker_utc)
+
+
+def _assert_sweep_point(tr: object, cs: object, *, determined: bool | None) -> None:
+    err_t = cs.t0_gps_s - tr.t0_gps_s  # type: ignore[attr-defined]
+    err_p = cs.clock_ppm - tr.clock_ppm  # type: ignore[attr-defined]
+    d = cs.to_dict()  # type: ignore[attr-defined]
+    assert abs(err_t) <= 2.0 * cs.t0_sigma_s, (err_t, d)  # type: ignore[attr-defined]
+    assert abs(err_p) <= 2.0 * cs.clock_ppm_sigma, (err_p, d)  # type: ignore[attr-defined]
+    if determined is not None:
+        assert cs.sync_within_1ms == determined, d  # type: ignore[attr-defined]
+    if cs.sync_within_1ms:  # type: ignore[attr-defined]
+        assert abs(err_t) < 1e-3 and abs(err_p) < 5.0, d
+        assert cs.timing_note is None  # type: ignore[attr-defined]
+    else:
+        note = cs.timing_note  # type: ignore[attr-defined]
+        assert note is not None and f"+- {2e3 * cs.t0_sigma_s:.2f} ms" in note, note  # type: ignore[attr-defined]
+    assert d["sync_within_1ms"] == cs.sync_within_1ms  # type: ignore[attr-defined]
+    assert abs(cs.marker_t_gps_s - tr.marker_start_t_gps_s) < 0.11  # type: ignore[attr-defined]
+    json.dumps(d)
+
+
+@pytest.mark.parametrize(
+    ("phase", "seed", "case"),
+    [
+        # two wraps in 8 min: the data fix the rise time
+        (0.375, 41, dict(sample_rate_hz=25.0, clock_ppm=100.0, timeref_tau_s=0.003,
+                         duration_s=480.0)),
+        # 50 Hz, the marker ends inside the next PPS (a merged 0.55 s pulse)
+        (0.125, 42, dict(sample_rate_hz=50.0, clock_ppm=-45.0, timeref_tau_s=0.002,
+                         duration_s=480.0, marker_delay_s=0.55)),
+        # 100 Hz, a slow rise seen by several samples, 10 missing PPS, marker swallows the next
+        (0.375, 43, dict(sample_rate_hz=100.0, clock_ppm=-25.0, timeref_tau_s=0.002,
+                         duration_s=480.0, missing_pps=10, marker_delay_s=0.93)),
+        # |ppm| < 5 at 100 Hz with a sharp fall: the rise is seen on two samples per edge
+        (0.625, 44, dict(sample_rate_hz=100.0, clock_ppm=-4.0, timeref_tau_s=0.003,
+                         timeref_fall_tau_s=0.0, duration_s=480.0)),
+        # the shared sample's hardware (analog rise, sharp fall), 38 ppm, a sharp fall's wrap
+        (0.125, 45, dict(sample_rate_hz=25.0, clock_ppm=38.0, timeref_tau_s=0.003,
+                         timeref_fall_tau_s=0.0, duration_s=720.0)),
+        # the marker swallows the PPS it overlaps; a 1 ms rise, -60 ppm, a gap of 40 s
+        (0.875, 46, dict(sample_rate_hz=25.0, clock_ppm=-60.0, timeref_tau_s=0.001,
+                         duration_s=600.0, marker_delay_s=0.05, pps_gaps=((300.0, 340.0),))),
+    ],
+)
+def test_sync_sweep_determined_points(phase: float, seed: int, case: dict[str, object]) -> None:
+    tr, cs = _sweep_point(phase, seed, **case)
+    _assert_sweep_point(tr, cs, determined=True)
+
+
+@pytest.mark.parametrize(
+    ("phase", "seed", "case"),
+    [
+        # issue 14: 15 ppm over 24 min sweeps the edge phase by half a sample; the marker
+        # begins 0.93 s after a PPS and swallows the next one. The edges pass the 3 ms rise's
+        # window once: any rise time of about 0.7-3.1 ms fits (the old fit took 3 ms +- 30 %
+        # for given and was 3.4 ms off at -1.4 sigma on every seed)
+        (0.375, 51, dict(sample_rate_hz=25.0, clock_ppm=15.0, timeref_tau_s=0.003,
+                         duration_s=1440.0, marker_delay_s=0.93)),
+        # 25 Hz, a 1 ms rise, -2 ppm over 8 min: no sample on any edge, only the brackets
+        (0.125, 52, dict(sample_rate_hz=25.0, clock_ppm=-2.0, timeref_tau_s=0.001,
+                         duration_s=480.0)),
+        # 50 Hz, a 1 ms rise, +4 ppm (issue 14: 5.7-6.8 ms off before, with no word)
+        (0.875, 53, dict(sample_rate_hz=50.0, clock_ppm=4.0, timeref_tau_s=0.001,
+                         duration_s=480.0)),
+    ],
+)
+def test_sync_sweep_points_the_data_cannot_fix(phase: float, seed: int,
+                                               case: dict[str, object]) -> None:
+    tr, cs = _sweep_point(phase, seed, **case)
+    _assert_sweep_point(tr, cs, determined=False)
+
+
+def test_sync_sweep_slow_rise_at_25hz() -> None:
+    """Issue 14: a 6 ms rise at 25 Hz, 7 ppm: 1.3 ms off at 2.9 sigma before. The second
+    sample after each edge, a fraction of a noise sigma below the high level, holds the rise
+    time; the levels are fitted with the model (a plateau median taken in those samples and
+    put the rise time 8 % short)."""
+    tr, cs = _sweep_point(0.125, 54, sample_rate_hz=25.0, clock_ppm=7.0, timeref_tau_s=0.006,
+                          duration_s=720.0)
+    _assert_sweep_point(tr, cs, determined=None)
+    assert abs(cs.rise_tau_s - 0.006) < 3.0 * cs.rise_tau_sigma_s + 1e-4  # type: ignore[attr-defined]
