@@ -343,29 +343,36 @@ def test_server_killed_and_restarted_recovers_jobs(
     c = srv.start()
     try:
         rec = c.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
+        _wait(lambda: _job(c, rec["job"]["id"])["status"] in FINAL, 120, "the processing")
+        # a sweep of 200 configurations runs for seconds (a solve ends too soon to be caught
+        # running); one worker: while it runs, the two solves are queued
+        sweep = c.post(f"/api/v1/recordings/{rec['id']}/sweeps", json={"sweep": {"grid": {
+            "noise.q_position_m": [0.5 + 0.25 * i for i in range(20)],
+            "update.every_s": [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]}}}).json()
         sols = c.post(f"/api/v1/recordings/{rec['id']}/solutions:batch", json={"configs": [
-            {"name": f"s{i}", "config": {"smoother": True}} for i in range(3)]}).json()["items"]
-        # one worker: when the first solve runs, the other two are queued
-        _wait(lambda: _job(c, sols[0]["job"]["id"])["status"] == "running", 120,
-              "the first solve to run")
-        assert _job(c, sols[2]["job"]["id"])["status"] == "queued"
+            {"name": f"s{i}", "config": {"smoother": True}} for i in range(2)]}).json()["items"]
+        _wait(lambda: _job(c, sweep["job"]["id"])["status"] == "running", 120,
+              "the sweep to run")
+        assert _job(c, sols[1]["job"]["id"])["status"] == "queued"
         srv.kill_all()
         _wait(lambda: not _group_alive(srv.proc.pid), 20,  # type: ignore[union-attr]
               "the killed processes to be gone", every_s=0.2)
         with db.session() as s:
-            row = s.get(Job, sols[0]["job"]["id"])
+            row = s.get(Job, sweep["job"]["id"])
             assert row is not None and row.status == JobStatus.running  # left running
         c = srv.start()
         # the interrupted job is failed (stale heartbeat) and retried, the queued ones run
+        _wait(lambda: str(_jobs_of(db, sweep["id"])[-1].status) in FINAL
+              and len(_jobs_of(db, sweep["id"])) > 1, 240, "the sweep's retry", every_s=0.5)
         for sol in sols:
             _wait(lambda sol=sol: c.get(f"/api/v1/solutions/{sol['id']}").json()["status"]
                   in FINAL, 240, f"solution {sol['name']}", every_s=0.5)
             assert c.get(f"/api/v1/solutions/{sol['id']}").json()["status"] == "succeeded"
-        first = _jobs_of(db, sols[0]["id"])
+        first = _jobs_of(db, sweep["id"])
         assert first[0].status == JobStatus.failed and first[0].error is not None
         assert first[0].error["code"] == "worker_lost"
         assert first[-1].status == JobStatus.succeeded and first[-1].attempt == 2
-        for sol in sols[1:]:
+        for sol in sols:
             assert [j.status for j in _jobs_of(db, sol["id"])] == [JobStatus.succeeded]
         with db.session() as s:
             assert s.scalar(select(func.count()).select_from(Job)
