@@ -69,8 +69,9 @@ def _count(db: Database, model: Any) -> int:
 def test_worker_killed_mid_job_is_failed_and_retried(
         client: TestClient, settings: Settings, db: Database, sim_dir: Path) -> None:
     rec = client.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
-    sol = client.post(f"/api/v1/recordings/{rec['id']}/solutions",
-                      json={"name": "k", "config": {"smoother": True}}).json()
+    # the heaviest solve of the configuration (10 states, RTS): it runs long enough to be seen
+    sol = client.post(f"/api/v1/recordings/{rec['id']}/solutions", json={"name": "k", "config": {
+        "smoother": True, "model": "augmented", "augmented": {"scale_factors": True}}}).json()
     pool = LocalWorkerPool(settings, n_workers=1)
     pool.start()
     try:
