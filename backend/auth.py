@@ -33,6 +33,7 @@ from fastapi import Depends, Request
 from sqlalchemy import ColumnElement, and_, false, or_, select, true
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
+from zxcvbn import zxcvbn
 
 from backend.config import Settings
 from backend.db import Database
@@ -63,6 +64,11 @@ MIN_SECRET_KEY_LEN = 32
 WEAK_SECRETS = frozenset({"change-me", "changeme", "secret", "dev", "development", "test",
                           "password", "please-change-me", "insecure", "default", ""})
 TOKEN_LAST_USED_EVERY_S = 60.0
+TOKEN_MAX_DAYS = 365  # the longest lifetime an API token may be given (or none: no expiry)
+RESET_LINK_TTL_S = 3600.0  # a one-time password-reset link is valid for an hour
+INVITATION_TTL_DAYS = 7  # a team invitation not accepted within a week lapses
+MIN_ZXCVBN_SCORE = 3  # zxcvbn's score 0-4: 3 = "safely unguessable" (about 10^8 guesses)
+ZXCVBN_MAX_CHARS = 100  # zxcvbn's run time grows with the length: the first 100 are scored
 # object types of shares and links, and their models
 OBJECT_TYPES: dict[str, Any] = {"recording": Recording, "solution": Solution,
                                 "comparison": Comparison}
@@ -184,9 +190,32 @@ def password_weakness(password: str, email: str | None = None) -> str | None:
     return None
 
 
+def password_strength(password: str, email: str | None = None) -> str | None:
+    """zxcvbn's verdict (a maintained estimator of guesses against dictionaries, names,
+    keyboard patterns, dates and l33t substitutions): None when it scores at least
+    MIN_ZXCVBN_SCORE, else why, with zxcvbn's warning and suggestion when it has them. The
+    e-mail and its name part are passed as user inputs (they count as known words)."""
+    inputs = []
+    if email:
+        low = email.lower()
+        inputs = [low, low.split("@", 1)[0], *re.split(r"[^a-z0-9]+", low)]
+    r = zxcvbn(password[:ZXCVBN_MAX_CHARS], user_inputs=[x for x in inputs if x])
+    if r["score"] >= MIN_ZXCVBN_SCORE:
+        return None
+    fb = r.get("feedback") or {}
+    hints = [str(fb.get("warning") or "").strip(), *(str(x).strip() for x in
+                                                    fb.get("suggestions") or [])]
+    hint = " ".join(h for h in hints if h)
+    why = (f"too easy to guess (strength {r['score']} of 4, at least {MIN_ZXCVBN_SCORE} "
+           "needed)")
+    return f"{why}: {hint}" if hint else why
+
+
 def validate_password(password: str, field: str = "password",
                       email: str | None = None) -> None:
-    if why := password_weakness(password, email):
+    """The built-in rule (password_weakness), then zxcvbn (password_strength); 422."""
+    why = password_weakness(password, email) or password_strength(password, email)
+    if why:
         raise AppError(422, "validation_error", f"{field}: {why}",
                        [{"field": field, "message": why}])
 
@@ -230,7 +259,9 @@ def bootstrap_admin(db: Database, settings: Settings) -> str | None:
         log.warning("AUTH_MODE=accounts and no admin account yet: set ADMIN_EMAIL and "
                     "ADMIN_PASSWORD for the first start to create one")
         return None
-    if why := password_weakness(settings.ADMIN_PASSWORD, settings.ADMIN_EMAIL):
+    why = (password_weakness(settings.ADMIN_PASSWORD, settings.ADMIN_EMAIL)
+           or password_strength(settings.ADMIN_PASSWORD, settings.ADMIN_EMAIL))
+    if why:
         raise InsecureConfigError(f"ADMIN_PASSWORD: {why}")
     email = normalise_email(settings.ADMIN_EMAIL)
     uid, created = _get_or_create_user(db, email, hash_password(settings.ADMIN_PASSWORD),
@@ -302,6 +333,9 @@ def resolve(request: Request, db: Database, settings: Settings,
                 ApiToken.token_sha256 == sha256_hex(secret.strip())))
             if tok is None or tok.revoked_at is not None:
                 raise _unauthorized("invalid or revoked API token")
+            if tok.expires_at is not None and tok.expires_at <= now:
+                raise _unauthorized(f"API token expired at {tok.expires_at.isoformat()}: "
+                                    "create a new one")
             p = _user_principal(s, tok.user_id, "token", tok.read_only, tok.id)
             if p is None:
                 raise _unauthorized("invalid or revoked API token")
@@ -617,7 +651,7 @@ class SignInThrottle:
             self.device.clear(("device", email, device))
 
     def reset_account(self, email: str) -> None:
-        """An administrator's password reset: the account's counters start again."""
+        """A completed password reset: the account's counters start again."""
         self.account.clear(("acct", email))
         self.device.clear_matching(lambda k: len(k) > 1 and k[1] == email)
 

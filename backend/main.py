@@ -21,6 +21,7 @@ from backend.api import (
     comparisons,
     formats,
     jobs,
+    openapi_doc,
     recordings,
     service,
     solutions,
@@ -72,6 +73,7 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
               sweeps.router):
         api.include_router(r)
     app.include_router(api)
+    openapi_doc.install(app)  # 503, 422, 401/403 of every operation
 
     dist = settings.FRONTEND_DIST or DEFAULT_DIST
     if (dist / "index.html").exists():

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 
 from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
@@ -15,7 +15,7 @@ from backend import auth
 from backend.api.deps import DbDep, SettingsDep, err
 from backend.auth import AdminUser, AnyPrincipal, CurrentUser
 from backend.errors import AppError, conflict, not_found
-from backend.models import ApiToken, AuthSession, User
+from backend.models import ApiToken, AuthSession, PasswordReset, User
 
 log = logging.getLogger(__name__)
 router = APIRouter(prefix="/auth", tags=["auth"])
@@ -68,16 +68,25 @@ class PasswordChange(BaseModel):
     new_password: str = Field(max_length=1024)
 
 
-class PasswordReset(BaseModel):
+class ResetLink(BaseModel):
+    user_id: str
+    token: str = Field(description="the one-time secret: shown once; give the user the link "
+                       "/#/reset?token=<token> (out of band)")
+    path: str = Field(description="the dashboard route that completes the reset")
+    expires_at: datetime
+
+
+class ResetComplete(BaseModel):
     model_config = ConfigDict(extra="forbid")
+    token: str = Field(min_length=1, max_length=200)
     new_password: str = Field(max_length=1024)
 
 
 class PasswordChanged(BaseModel):
-    sessions_ended: int = Field(description="browser sessions signed out (all but the caller's)")
-    tokens_revoked: int = Field(default=0, description="API tokens revoked (an "
-                                "administrator's reset revokes all of the user's tokens; a "
-                                "change keeps them)")
+    sessions_ended: int = Field(description="browser sessions signed out (a change: all but "
+                                "the caller's; a completed reset: all)")
+    tokens_revoked: int = Field(default=0, description="API tokens revoked (a completed reset "
+                                "revokes all of the user's tokens; a change keeps them)")
 
 
 class TokensRevoked(BaseModel):
@@ -88,6 +97,9 @@ class TokenCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str = Field(default="token", max_length=200)
     read_only: bool = False
+    expires_in_days: int | None = Field(
+        default=None, ge=1, le=auth.TOKEN_MAX_DAYS,
+        description=f"lifetime in days (1-{auth.TOKEN_MAX_DAYS}); null: no expiry")
 
 
 class TokenPublic(BaseModel):
@@ -97,6 +109,7 @@ class TokenPublic(BaseModel):
     created_at: datetime
     last_used_at: datetime | None
     revoked_at: datetime | None
+    expires_at: datetime | None = Field(description="null: never expires")
 
 
 class TokenCreated(TokenPublic):
@@ -118,7 +131,8 @@ def _user_public(u: User) -> UserPublic:
 
 def _token_public(t: ApiToken) -> TokenPublic:
     return TokenPublic(id=t.id, name=t.name, read_only=t.read_only, created_at=t.created_at,
-                       last_used_at=t.last_used_at, revoked_at=t.revoked_at)
+                       last_used_at=t.last_used_at, revoked_at=t.revoked_at,
+                       expires_at=t.expires_at)
 
 
 def _set_cookie(response: Response, settings: SettingsDep, key: str, value: str,
@@ -221,14 +235,17 @@ def create_token(body: TokenCreate, p: CurrentUser, db: DbDep,
     _accounts_only(settings)
     assert p.user_id is not None
     secret = auth.new_secret()
+    expires = (datetime.now(UTC) + timedelta(days=body.expires_in_days)
+               if body.expires_in_days is not None else None)
     with db.session() as s:
         t = ApiToken(user_id=p.user_id, name=body.name, read_only=body.read_only,
-                     token_sha256=auth.sha256_hex(secret))
+                     token_sha256=auth.sha256_hex(secret), expires_at=expires)
         s.add(t)
         s.flush()
         pub = _token_public(t)
-    log.info("API token %s (%s) created for %s", pub.id, "read-only" if pub.read_only
-             else "read-write", p.email)
+    log.info("API token %s (%s, %s) created for %s", pub.id, "read-only" if pub.read_only
+             else "read-write", f"expires {expires:%Y-%m-%d}" if expires else "no expiry",
+             p.email)
     return TokenCreated(**pub.model_dump(), token=secret)
 
 
@@ -292,28 +309,92 @@ def change_password(body: PasswordChange, p: CurrentUser, db: DbDep, settings: S
     return PasswordChanged(sessions_ended=ended, tokens_revoked=0)
 
 
-@router.post("/users/{user_id}/password", response_model=PasswordChanged,
+def _user_or_404(s: Session, user_id: str) -> User:
+    u = s.get(User, user_id)
+    if u is None or u.email == auth.LOCAL_EMAIL:
+        raise not_found("user", user_id)
+    return u
+
+
+@router.post("/users/{user_id}/password-reset", response_model=ResetLink, status_code=201,
              responses=err(401, 403, 404, 409, 422))
-def reset_password(user_id: str, body: PasswordReset, p: AdminUser, db: DbDep,
-                   settings: SettingsDep, request: Request) -> PasswordChanged:
-    """An administrator sets a user's password (no e-mail here: tell them out of band). All of
-    that user's browser sessions end, all of their API tokens are revoked and the account's
-    sign-in throttle starts again."""
+def request_password_reset(user_id: str, p: AdminUser, db: DbDep,
+                           settings: SettingsDep) -> ResetLink:
+    """An administrator asks for a one-time reset link for a user (who forgot their password)
+    and gives it to them out of band; the user sets the new password themself
+    (``POST /auth/password-reset``), so the administrator never learns it. The link is valid
+    for an hour (``RESET_LINK_TTL_S``) and once; a new request invalidates the older link.
+    Nothing changes for the user until the link is used."""
     _accounts_only(settings)
+    secret = auth.new_secret()
+    now = datetime.now(UTC)
+    expires = now + timedelta(seconds=auth.RESET_LINK_TTL_S)
     with db.session() as s:
-        u = s.get(User, user_id)
-        if u is None or u.email == auth.LOCAL_EMAIL:
-            raise not_found("user", user_id)
+        u = _user_or_404(s, user_id)
+        s.query(PasswordReset).filter(PasswordReset.user_id == u.id).delete()
+        s.query(PasswordReset).filter(PasswordReset.expires_at <= now).delete()
+        s.add(PasswordReset(user_id=u.id, token_sha256=auth.sha256_hex(secret),
+                            created_by=p.user_id or "", expires_at=expires))
+        email = u.email
+    log.info("password-reset link for %s issued by %s (valid until %s)", email, p.email,
+             f"{expires:%Y-%m-%d %H:%M:%S}Z")
+    return ResetLink(user_id=user_id, token=secret, path=f"#/reset?token={secret}",
+                     expires_at=expires)
+
+
+RESET_INVALID = "this password-reset link is invalid, used or expired: ask an administrator " \
+    "for a new one"
+
+
+@router.post("/password-reset", response_model=PasswordChanged,
+             responses=err(400, 409, 422, 429))
+@auth.public
+def complete_password_reset(body: ResetComplete, db: DbDep, settings: SettingsDep,
+                            request: Request) -> PasswordChanged:
+    """The user completes a reset with the link's secret and a new password (no sign-in). Then
+    all of their browser sessions end, all of their API tokens are revoked and the account's
+    sign-in throttle starts again; the link cannot be used twice. A wrong, used or expired
+    secret gets the same 400; failures slow down the source address like sign-ins (429)."""
+    _accounts_only(settings)
+    throttle: auth.Throttle = request.app.state.login_limiter.ip
+    key = ("reset", request.client.host if request.client else "-")
+    wait = throttle.wait_s(key)
+    if wait > 0:
+        raise auth.too_many(wait, "password resets")
+    now = datetime.now(UTC)
+    with db.session() as s:
+        r = s.scalar(select(PasswordReset).where(
+            PasswordReset.token_sha256 == auth.sha256_hex(body.token)))
+        u = s.get(User, r.user_id) if r is not None and r.expires_at > now else None
+        if r is None or u is None or u.disabled:
+            throttle.failed(key)
+            raise AppError(400, "invalid_token", RESET_INVALID)
+        # a weak password is refused before the link is spent (the user tries another)
         auth.validate_password(body.new_password, field="new_password", email=u.email)
         u.password_hash = auth.hash_password(body.new_password)
+        s.query(PasswordReset).filter(PasswordReset.user_id == u.id).delete()
         ended = _end_sessions(s, u.id, None)
         revoked = _revoke_tokens(s, u.id)
-        email = u.email
+        email, uid = u.email, u.id
     request.app.state.login_limiter.reset_account(email)
-    request.app.state.password_limiter.clear(("user", user_id))
-    log.info("password of %s reset by %s; %d sessions ended, %d tokens revoked", email,
-             p.email, ended, revoked)
+    request.app.state.password_limiter.clear(("user", uid))
+    throttle.clear(key)
+    log.info("password of %s reset through a one-time link; %d sessions ended, %d tokens "
+             "revoked", email, ended, revoked)
     return PasswordChanged(sessions_ended=ended, tokens_revoked=revoked)
+
+
+@router.get("/users/{user_id}/tokens", response_model=TokenList,
+            responses=err(401, 403, 404, 409))
+def list_user_tokens(user_id: str, p: AdminUser, db: DbDep, settings: SettingsDep) -> TokenList:
+    """An administrator lists a user's API tokens: names, dates, read-only, expiry; never the
+    secrets (only their sha256 is stored)."""
+    _accounts_only(settings)
+    with db.session() as s:
+        u = _user_or_404(s, user_id)
+        rows = s.scalars(select(ApiToken).where(ApiToken.user_id == u.id)
+                         .order_by(ApiToken.created_at, ApiToken.id)).all()
+        return TokenList(items=[_token_public(t) for t in rows])
 
 
 @router.delete("/users/{user_id}/tokens", response_model=TokensRevoked,
@@ -324,9 +405,7 @@ def revoke_user_tokens(user_id: str, p: AdminUser, db: DbDep,
     the user's data stays out of the administrator's reach."""
     _accounts_only(settings)
     with db.session() as s:
-        u = s.get(User, user_id)
-        if u is None or u.email == auth.LOCAL_EMAIL:
-            raise not_found("user", user_id)
+        u = _user_or_404(s, user_id)
         n = _revoke_tokens(s, u.id)
         email = u.email
     log.info("%d API tokens of %s revoked by %s", n, email, p.email)

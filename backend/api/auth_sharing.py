@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from typing import Any, Literal
 
 from fastapi import APIRouter, Response
@@ -16,7 +16,7 @@ from backend.api.deps import DbDep, SettingsDep, err
 from backend.auth import CurrentUser, Principal
 from backend.db import Database
 from backend.errors import AppError, not_found
-from backend.models import Comparison, Share, ShareLink, Team, TeamMember, User
+from backend.models import Comparison, Share, ShareLink, Team, TeamInvitation, TeamMember, User
 from backend.schemas import ComparisonPublic, RecordingPublic, SolutionPublic
 from backend.store import comparisons as comparisons_store
 from backend.store import recordings as recordings_store
@@ -48,9 +48,36 @@ class TeamList(BaseModel):
     items: list[TeamPublic]
 
 
-class MemberAdd(BaseModel):
+class InvitationCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
     email: str = Field(max_length=254)
+
+
+class InvitationPublic(BaseModel):
+    """A pending invitation as its team's owner sees it."""
+    id: str
+    team_id: str
+    email: str
+    created_at: datetime
+    expires_at: datetime
+
+
+class InvitationList(BaseModel):
+    items: list[InvitationPublic]
+
+
+class MyInvitation(BaseModel):
+    """A pending invitation as the invitee sees it."""
+    id: str
+    team_id: str
+    team_name: str
+    invited_by: str = Field(description="e-mail of the team's owner")
+    created_at: datetime
+    expires_at: datetime
+
+
+class MyInvitationList(BaseModel):
+    items: list[MyInvitation]
 
 
 class ShareCreate(BaseModel):
@@ -149,23 +176,116 @@ def delete_team(team_id: str, p: CurrentUser, db: DbDep) -> Response:
     _member_team(db, p, team_id, owner=True)
     with db.session() as s:
         s.query(Share).filter(Share.team_id == team_id).delete()
+        s.query(TeamInvitation).filter(TeamInvitation.team_id == team_id).delete()
         s.query(TeamMember).filter(TeamMember.team_id == team_id).delete()
         s.query(Team).filter(Team.id == team_id).delete()
     return Response(status_code=204)
 
 
-@router.post("/teams/{team_id}/members", response_model=TeamPublic, status_code=201,
+def _invitation_public(x: TeamInvitation) -> InvitationPublic:
+    return InvitationPublic(id=x.id, team_id=x.team_id, email=x.email, created_at=x.created_at,
+                            expires_at=x.expires_at)
+
+
+@router.post("/teams/{team_id}/invitations", response_model=InvitationPublic, status_code=202,
              responses=err(401, 403, 404, 422))
-def add_member(team_id: str, body: MemberAdd, p: CurrentUser, db: DbDep) -> TeamPublic:
+def invite(team_id: str, body: InvitationCreate, p: CurrentUser, db: DbDep) -> InvitationPublic:
+    """The team's owner invites an e-mail address; the invitee becomes a member when they
+    accept (``POST /invitations/{id}/accept``). The answer is the same whether or not a user
+    with that address exists (no user enumeration): the invitation is stored by address, no
+    user is looked up. It lapses after INVITATION_TTL_DAYS (7) days; inviting the same
+    address again renews it."""
     _member_team(db, p, team_id, owner=True)
     email = auth.normalise_email(body.email)
+    now = datetime.now(UTC)
+    expires = now + timedelta(days=auth.INVITATION_TTL_DAYS)
     with db.session() as s:
-        uid = s.scalar(select(User.id).where(User.email == email, User.disabled.is_(False)))
-        if uid is None or email == auth.LOCAL_EMAIL:
-            raise not_found("user", email)
-        if s.get(TeamMember, (team_id, uid)) is None:
-            s.add(TeamMember(team_id=team_id, user_id=uid))
-    return _team_public(db, team_id)
+        s.query(TeamInvitation).filter(TeamInvitation.expires_at <= now).delete()
+        x = s.scalar(select(TeamInvitation).where(TeamInvitation.team_id == team_id,
+                                                  TeamInvitation.email == email))
+        if x is None:
+            x = TeamInvitation(team_id=team_id, email=email, invited_by=p.user_id or "")
+            s.add(x)
+        x.created_at, x.expires_at = now, expires
+        s.flush()
+        out = _invitation_public(x)
+    log.info("invitation %s to team %s sent by %s", out.id, team_id, p.email)
+    return out
+
+
+@router.get("/teams/{team_id}/invitations", response_model=InvitationList,
+            responses=err(401, 403, 404))
+def list_team_invitations(team_id: str, p: CurrentUser, db: DbDep) -> InvitationList:
+    """The team owner's pending (not yet accepted, declined or lapsed) invitations."""
+    _member_team(db, p, team_id, owner=True)
+    now = datetime.now(UTC)
+    with db.session() as s:
+        rows = s.scalars(select(TeamInvitation).where(TeamInvitation.team_id == team_id,
+                                                      TeamInvitation.expires_at > now)
+                         .order_by(TeamInvitation.created_at, TeamInvitation.id)).all()
+        return InvitationList(items=[_invitation_public(x) for x in rows])
+
+
+@router.delete("/teams/{team_id}/invitations/{invitation_id}", status_code=204,
+               response_class=Response, responses=err(401, 403, 404))
+def cancel_invitation(team_id: str, invitation_id: str, p: CurrentUser, db: DbDep) -> Response:
+    """The team owner withdraws a pending invitation."""
+    _member_team(db, p, team_id, owner=True)
+    with db.session() as s:
+        x = s.get(TeamInvitation, invitation_id)
+        if x is None or x.team_id != team_id:
+            raise not_found("invitation", invitation_id)
+        s.delete(x)
+    return Response(status_code=204)
+
+
+@router.get("/invitations", response_model=MyInvitationList, responses=err(401))
+def my_invitations(p: CurrentUser, db: DbDep) -> MyInvitationList:
+    """The caller's pending invitations (to their account's e-mail address)."""
+    now = datetime.now(UTC)
+    with db.session() as s:
+        rows = s.execute(
+            select(TeamInvitation, Team.name, User.email)
+            .join(Team, Team.id == TeamInvitation.team_id)
+            .join(User, User.id == Team.owner_id)
+            .where(TeamInvitation.email == (p.email or ""), TeamInvitation.expires_at > now)
+            .order_by(TeamInvitation.created_at, TeamInvitation.id)).all()
+        return MyInvitationList(items=[
+            MyInvitation(id=x.id, team_id=x.team_id, team_name=name, invited_by=owner,
+                         created_at=x.created_at, expires_at=x.expires_at)
+            for x, name, owner in rows])
+
+
+def _my_invitation(db: Database, p: Principal, invitation_id: str) -> TeamInvitation:
+    """The caller's pending invitation; 404 for anyone else's, a lapsed or an unknown one."""
+    with db.session() as s:
+        x = s.get(TeamInvitation, invitation_id)
+    if x is None or x.email != p.email or x.expires_at <= datetime.now(UTC):
+        raise not_found("invitation", invitation_id)
+    return x
+
+
+@router.post("/invitations/{invitation_id}/accept", response_model=TeamPublic,
+             responses=err(401, 403, 404))
+def accept_invitation(invitation_id: str, p: CurrentUser, db: DbDep) -> TeamPublic:
+    """The invitee accepts: they become a member of the team (and see what it shares)."""
+    x = _my_invitation(db, p, invitation_id)
+    with db.session() as s:
+        if s.get(TeamMember, (x.team_id, p.user_id)) is None:
+            s.add(TeamMember(team_id=x.team_id, user_id=p.user_id))
+        s.query(TeamInvitation).filter(TeamInvitation.id == x.id).delete()
+    log.info("%s accepted the invitation to team %s", p.email, x.team_id)
+    return _team_public(db, x.team_id)
+
+
+@router.post("/invitations/{invitation_id}/decline", status_code=204, response_class=Response,
+             responses=err(401, 403, 404))
+def decline_invitation(invitation_id: str, p: CurrentUser, db: DbDep) -> Response:
+    """The invitee declines: the invitation is gone, nothing else changes."""
+    x = _my_invitation(db, p, invitation_id)
+    with db.session() as s:
+        s.query(TeamInvitation).filter(TeamInvitation.id == x.id).delete()
+    return Response(status_code=204)
 
 
 @router.delete("/teams/{team_id}/members/{user_id}", status_code=204, response_class=Response,

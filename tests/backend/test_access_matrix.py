@@ -46,7 +46,9 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/auth/me"): "self",
     ("GET", "/auth/users"): "admin",
     ("POST", "/auth/users"): "admin",
-    ("POST", "/auth/users/{user_id}/password"): "admin",
+    ("POST", "/auth/users/{user_id}/password-reset"): "admin",
+    ("POST", "/auth/password-reset"): "public",
+    ("GET", "/auth/users/{user_id}/tokens"): "admin",
     ("DELETE", "/auth/users/{user_id}/tokens"): "admin",
     ("POST", "/auth/password"): "self",
     ("GET", "/auth/tokens"): "list",
@@ -56,7 +58,12 @@ RULES: dict[tuple[str, str], str] = {
     ("POST", "/teams"): "self",
     ("GET", "/teams/{team_id}"): "object",
     ("DELETE", "/teams/{team_id}"): "object",
-    ("POST", "/teams/{team_id}/members"): "object",
+    ("POST", "/teams/{team_id}/invitations"): "object",
+    ("GET", "/teams/{team_id}/invitations"): "object",
+    ("DELETE", "/teams/{team_id}/invitations/{invitation_id}"): "object",
+    ("GET", "/invitations"): "list",
+    ("POST", "/invitations/{invitation_id}/accept"): "object",
+    ("POST", "/invitations/{invitation_id}/decline"): "object",
     ("DELETE", "/teams/{team_id}/members/{user_id}"): "object",
     **{(m, f"/{kind}/{{obj_id}}/{tail}"): "object"
        for kind in ("recordings", "solutions", "comparisons")
@@ -176,6 +183,10 @@ def world(settings: Settings, db: Database, sim_dir: Path) -> Iterator[World]:
                                  headers=w.a), 201)["id"]
         ids["team"] = _ok(c.post(f"{API}/teams", json={"name": "A's team"}, headers=w.a),
                           201)["id"]
+        # A invites someone who is not B (B may neither see, accept nor decline it)
+        ids["invitation"] = _ok(c.post(f"{API}/teams/{ids['team']}/invitations",
+                                       json={"email": "carol@example.org"}, headers=w.a),
+                                202)["id"]
         w.b_team = _ok(c.post(f"{API}/teams", json={"name": "B's team"}, headers=w.b),
                        201)["id"]
         me = _ok(c.get(f"{API}/auth/me", headers=w.a), 200)
@@ -195,7 +206,7 @@ def _url(path: str, ids: dict[str, str]) -> str:
     kind = path.split("/")[1]
     values = {"rec_id": ids["rec"], "sol_id": ids["sol"], "job_id": ids["job"],
               "comp_id": ids["comp"], "sweep_id": ids["sweep"], "team_id": ids["team"],
-              "token_id": ids["token"],
+              "token_id": ids["token"], "invitation_id": ids["invitation"],
               "user_id": ids["user"], "name": "run.json", "series": "imu",
               "obj_id": ids.get({"recordings": "rec", "solutions": "sol",
                                  "comparisons": "comp"}.get(kind, ""), ""),
@@ -216,12 +227,12 @@ def _body(method: str, path: str, w: World) -> dict[str, Any]:
         "/recordings/{rec_id}/sweeps": {"sweep": {"grid": {"update.every_s": [1]}}},
         "/recordings/{rec_id}/autotune": {"max_evaluations": 5},
         "/sweeps/{sweep_id}/solutions": {"rows": [0]},
-        "/teams/{team_id}/members": {"email": w.b_email},
+        "/teams/{team_id}/invitations": {"email": w.b_email},
         "/comparisons": {"solution_ids": [w.ids["sol"]]},
         "/auth/tokens": {"name": "b"},
         "/teams": {"name": "another"},
         "/auth/users": {"email": "c@example.org", "password": PW},
-        "/auth/users/{user_id}/password": {"new_password": PW},
+        "/auth/password-reset": {"token": secrets.token_urlsafe(32), "new_password": PW},
         "/auth/password": {"current_password": PW, "new_password": PW},  # B's own, unchanged
         "/auth/login": {"email": "nobody@example.org", "password": "wrong password"},
     }
@@ -245,6 +256,7 @@ def _snapshot(w: World) -> str:
             c.get(f"{API}/solutions/{ids['sol']}", headers=a).json(),
             c.get(f"{API}/comparisons/{ids['comp']}", headers=a).json(),
             c.get(f"{API}/teams/{ids['team']}", headers=a).json(),
+            c.get(f"{API}/teams/{ids['team']}/invitations", headers=a).json(),
             c.get(f"{API}/jobs/{ids['job']}", headers=a).json(),
             c.get(f"{API}/sweeps/{ids['sweep']}", headers=a).json(),
             [c.get(f"{API}/{k}/{ids[v]}/shares", headers=a).json()
@@ -295,14 +307,14 @@ def test_user_b_cannot_touch_user_a(world: World) -> None:
             text = r.text
         elif rule == "link":
             assert r.status_code == 404
-        elif rule == "public":
-            assert r.status_code in (200, 401), f"{method} {path}: {r.status_code} {text}"
+        elif rule == "public":  # a wrong sign-in 401, a wrong reset-link secret 400
+            assert r.status_code in (200, 400, 401), f"{method} {path}: {r.status_code} {text}"
         # a 404 may echo the id B asked for
         sent = url + json.dumps(kw.get("json")) + json.dumps(kw.get("params"))
         leaked = [s for s in a_secrets if s in text and s not in sent]
         assert not leaked, f"B: {method} {path} shows A's {leaked}"
         checked[rule] = checked.get(rule, 0) + 1
-    assert checked["object"] >= 30 and checked["list"] == 6
+    assert checked["object"] >= 30 and checked["list"] == 7
     assert _snapshot(w) == before, "B's requests changed A's objects"
 
 

@@ -10,6 +10,7 @@ import secrets
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from backend_testutil import folder_files
@@ -41,6 +42,26 @@ def ac(acc: Settings, db: Database) -> Iterator[TestClient]:
             assert r.status_code == 201, r.text
         c.cookies.clear()
         yield c
+
+
+def reset_link(c: TestClient, admin: dict[str, str], user_id: str) -> str:
+    """An administrator's one-time reset link for ``user_id``: its secret."""
+    r = c.post(f"{API}/auth/users/{user_id}/password-reset", headers=admin)
+    assert r.status_code == 201, r.text
+    return str(r.json()["token"])
+
+
+def complete_reset(c: TestClient, token: str, password: str) -> Any:
+    return c.post(f"{API}/auth/password-reset", json={"token": token, "new_password": password})
+
+
+def join_team(c: TestClient, owner: dict[str, str], member: dict[str, str], team_id: str,
+              email: str) -> None:
+    """The owner invites ``email``, the member accepts."""
+    inv = c.post(f"{API}/teams/{team_id}/invitations", json={"email": email}, headers=owner)
+    assert inv.status_code == 202, inv.text
+    r = c.post(f"{API}/invitations/{inv.json()['id']}/accept", headers=member)
+    assert r.status_code == 200, r.text
 
 
 def _upload(c: TestClient, headers: dict[str, str], folder: Path) -> dict:
@@ -234,9 +255,10 @@ def test_admin_reset_clears_the_account_throttle(ac: TestClient) -> None:
     csrf = login(admin, *ADMIN)
     b_id = next(u["id"] for u in admin.get(f"{API}/auth/users").json()["items"]
                 if u["email"] == "b@example.org")
-    r = admin.post(f"{API}/auth/users/{b_id}/password", json={"new_password": "b new password 1"},
-                   headers={"X-CSRF-Token": csrf})
-    assert r.status_code == 200
+    token = reset_link(admin, {"X-CSRF-Token": csrf}, b_id)
+    assert _sign_in(fresh, "b@example.org", PW)[0] == 429  # asking for a link changes nothing
+    user = TestClient(ac.app, client=("203.0.113.77", 40000))
+    assert complete_reset(user, token, "b new password 1").status_code == 200
     assert _sign_in(fresh, "b@example.org", "b new password 1")[0] == 200
 
 
@@ -347,18 +369,18 @@ def test_password_change_and_admin_reset(ac: TestClient) -> None:
                    ).status_code == 401
     login(ac, "a@example.org", "a new password 1")
     ac.cookies.clear()
-    # the administrator sets it back; B (not an admin) may not
+    # a forgotten password: the administrator issues a reset link, A sets it back; B (not an
+    # admin) may not ask for a link
     a_id = ac.get(f"{API}/auth/me", headers=tok).json()["user"]["id"]
     b_tok = bearer(new_token(ac, "b@example.org", PW))
-    assert ac.post(f"{API}/auth/users/{a_id}/password", json={"new_password": PW},
+    assert ac.post(f"{API}/auth/users/{a_id}/password-reset",
                    headers=b_tok).status_code == 403
     admin_csrf = login(ac, *ADMIN)
-    r = ac.post(f"{API}/auth/users/{a_id}/password", json={"new_password": PW},
-                headers={"X-CSRF-Token": admin_csrf})
-    assert r.status_code == 200
-    assert ac.post(f"{API}/auth/users/nope/password", json={"new_password": PW},
+    token = reset_link(ac, {"X-CSRF-Token": admin_csrf}, a_id)
+    assert ac.post(f"{API}/auth/users/nope/password-reset",
                    headers={"X-CSRF-Token": admin_csrf}).status_code == 404
     ac.cookies.clear()
+    assert complete_reset(ac, token, PW).status_code == 200
     login(ac, "a@example.org", PW)
 
 
@@ -383,9 +405,8 @@ def test_password_rule_refuses_weak_and_common_passwords(ac: TestClient) -> None
     assert r.status_code == 422 and r.json()["error"]["details"][0]["field"] == "new_password"
     ac.cookies.clear()
     carol = _user_id(ac, ta, "carol@example.org")
-    r = ac.post(f"{API}/auth/users/{carol}/password", json={"new_password": "password1234"},
-                headers=ta)
-    assert r.status_code == 422
+    r = complete_reset(ac, reset_link(ac, ta, carol), "password1234")
+    assert r.status_code == 422 and r.json()["error"]["details"][0]["field"] == "new_password"
 
 
 def _user_id(c: TestClient, admin: dict[str, str], email: str) -> str:
@@ -393,12 +414,11 @@ def _user_id(c: TestClient, admin: dict[str, str], email: str) -> str:
                     if u["email"] == email))
 
 
-def test_admin_reset_revokes_tokens_and_admin_can_revoke_them(ac: TestClient) -> None:
+def test_reset_revokes_tokens_and_admin_can_revoke_them(ac: TestClient) -> None:
     ta = bearer(new_token(ac, *ADMIN))
     a_id = _user_id(ac, ta, "a@example.org")
     tok = bearer(new_token(ac, "a@example.org", PW))
-    r = ac.post(f"{API}/auth/users/{a_id}/password", json={"new_password": "a fresh passw0rd"},
-                headers=ta)
+    r = complete_reset(ac, reset_link(ac, ta, a_id), "a fresh passw0rd")
     assert r.status_code == 200 and r.json()["tokens_revoked"] == 1
     assert ac.get(f"{API}/auth/me", headers=tok).status_code == 401
     # a change of one's own password keeps the tokens (revoked separately)
@@ -433,10 +453,10 @@ def test_team_shares_read_then_write_then_revoked(ac: TestClient, sim_dir: Path)
     bteam = ac.post(f"{API}/teams", json={"name": "b only"}, headers=b).json()
     assert ac.post(f"{API}/recordings/{rid}/shares", json={"team_id": bteam["id"]},
                    headers=a).status_code == 404
-    assert ac.post(f"{API}/teams/{team['id']}/members", json={"email": "b@example.org"},
+    assert ac.post(f"{API}/teams/{team['id']}/invitations", json={"email": "b@example.org"},
                    headers=b).status_code == 404
-    r = ac.post(f"{API}/teams/{team['id']}/members", json={"email": "b@example.org"}, headers=a)
-    assert r.status_code == 201 and len(r.json()["members"]) == 2
+    join_team(ac, a, b, team["id"], "b@example.org")
+    assert len(ac.get(f"{API}/teams/{team['id']}", headers=a).json()["members"]) == 2
     assert ac.get(f"{API}/recordings/{rid}", headers=b).status_code == 404  # not shared yet
     share = ac.post(f"{API}/recordings/{rid}/shares",
                     json={"team_id": team["id"], "permission": "read"}, headers=a).json()
@@ -518,7 +538,7 @@ def test_comparison_shows_only_what_its_owner_may_read(ac: TestClient, db: Datab
     rec = _upload(ac, a, sim_dir)
     sol = ac.post(f"{API}/recordings/{rec['id']}/solutions", json={}, headers=a).json()
     team = ac.post(f"{API}/teams", json={"name": "t"}, headers=a).json()
-    ac.post(f"{API}/teams/{team['id']}/members", json={"email": "b@example.org"}, headers=a)
+    join_team(ac, a, b, team["id"], "b@example.org")
     share = ac.post(f"{API}/solutions/{sol['id']}/shares", json={"team_id": team["id"]},
                     headers=a).json()
     comp = ac.post(f"{API}/comparisons", json={"solution_ids": [sol["id"]]}, headers=b)

@@ -219,8 +219,9 @@ def test_team_read_share_of_the_recording(settings: Settings, db: Database,
         assert c.get(f"{API}/sweeps/{sw['id']}", headers=b).status_code == 404
         assert c.get(f"{API}/sweeps", headers=b).json()["total"] == 0
         team = c.post(f"{API}/teams", json={"name": "t"}, headers=a).json()["id"]
-        assert c.post(f"{API}/teams/{team}/members", json={"email": "b@example.org"},
-                      headers=a).status_code in (200, 201)
+        inv = c.post(f"{API}/teams/{team}/invitations", json={"email": "b@example.org"},
+                     headers=a).json()["id"]
+        assert c.post(f"{API}/invitations/{inv}/accept", headers=b).status_code == 200
         assert c.post(f"{API}/recordings/{rec['id']}/shares",
                       json={"team_id": team, "permission": "read"},
                       headers=a).status_code == 201
