@@ -34,6 +34,8 @@ from backend.jobs.state import JobReaper
 API = "/api/v1"
 DEFAULT_DIST = Path(__file__).resolve().parent.parent / "frontend" / "dist"
 log = logging.getLogger("backend")
+ROUTERS = (service.router, auth_accounts.router, auth_sharing.router, formats.router,
+           recordings.router, solutions.router, jobs.router, comparisons.router, sweeps.router)
 
 
 def create_app(settings: Settings | None = None, db: Database | None = None,
@@ -68,12 +70,10 @@ def create_app(settings: Settings | None = None, db: Database | None = None,
 
     # every route authenticates (auth.authenticate); anonymous only on @auth.public routes
     api = APIRouter(prefix=API, dependencies=[Depends(auth.authenticate)])
-    for r in (service.router, auth_accounts.router, auth_sharing.router, formats.router,
-              recordings.router, solutions.router, jobs.router, comparisons.router,
-              sweeps.router):
+    for r in ROUTERS:
         api.include_router(r)
     app.include_router(api)
-    openapi_doc.install(app)  # 503, 422, 401/403 of every operation
+    openapi_doc.install(app, API, ROUTERS)  # 503, 422, 401/403 of every operation
 
     dist = settings.FRONTEND_DIST or DEFAULT_DIST
     if (dist / "index.html").exists():

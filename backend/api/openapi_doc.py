@@ -14,9 +14,10 @@ route cannot forget them:
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
-from fastapi import FastAPI
+from fastapi import APIRouter, FastAPI
 from fastapi.routing import APIRoute
 
 from backend import auth
@@ -42,10 +43,12 @@ def _error(status: int) -> dict[str, Any]:
     return out
 
 
-def add_common_errors(doc: dict[str, Any], routes: list[APIRoute]) -> dict[str, Any]:
-    """``doc`` with the common errors added to each operation of ``routes`` (in place)."""
+def add_common_errors(doc: dict[str, Any], prefix: str,
+                      routes: list[APIRoute]) -> dict[str, Any]:
+    """``doc`` with the common errors added to each operation of ``routes`` (their paths
+    below ``prefix``), in place."""
     for route in routes:
-        item = doc.get("paths", {}).get(route.path_format)
+        item = doc.get("paths", {}).get(prefix + route.path_format)
         if item is None:
             continue
         public = getattr(route.endpoint, auth.PUBLIC_ATTR, False)
@@ -68,18 +71,20 @@ def add_common_errors(doc: dict[str, Any], routes: list[APIRoute]) -> dict[str, 
     return doc
 
 
-def install(app: FastAPI) -> None:
-    """``app.openapi()`` returns the document with the common errors (built once)."""
+def install(app: FastAPI, prefix: str, routers: Iterable[APIRouter]) -> None:
+    """``app.openapi()`` returns the document with the common errors of the operations of
+    ``routers`` (included in ``app`` below ``prefix``)."""
+    routes = [r for router in routers for r in router.routes
+              if isinstance(r, APIRoute) and r.include_in_schema]
 
-    build = app.openapi  # FastAPI's own (it caches app.openapi_schema)
-    done: list[bool] = []
+    build = app.openapi  # FastAPI's own: cached, built again when the routes change
+    done: list[int] = []
 
     def openapi() -> dict[str, Any]:
         doc = build()
-        if not done:
-            routes = [r for r in app.routes if isinstance(r, APIRoute) and r.include_in_schema]
-            add_common_errors(doc, routes)
-            done.append(True)
+        if not done or done[-1] != id(doc):
+            add_common_errors(doc, prefix, routes)
+            done.append(id(doc))
         return doc
 
     app.openapi = openapi  # type: ignore[method-assign]
