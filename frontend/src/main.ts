@@ -3,7 +3,7 @@ import { api, authState, onUnauthorized } from './api/client';
 import { parseHash } from './router';
 import { clear, h } from './ui/dom';
 import { initTheme } from './ui/theme';
-import { renderUserBox, signInView, tokensView } from './views/auth';
+import { invitationsView, renderUserBox, resetView, signInView, tokensView } from './views/auth';
 import { listView } from './views/list';
 import { uploadView } from './views/upload';
 
@@ -35,6 +35,8 @@ async function route(): Promise<void> {
       case 'compare': await (await plotViews()).compareView(view, r.query, ctl.signal); break;
       case 'signin': signInView(view, r.query, () => void refreshUser()); break;
       case 'tokens': await tokensView(view); break;
+      case 'invitations': await invitationsView(view, () => void refreshUser()); break;
+      case 'reset': resetView(view, r.query); break;
       case 'shared': await (await plotViews()).sharedView(view, r.id as string, r.sub, ctl.signal); break;
       case 'sweep': await (await plotViews()).sweepView(view, r.id as string, ctl.signal); break;
       default: view.append(h('h1', {}, 'Not found'), h('p', {}, h('a', { href: '#/' }, 'Back to the recordings')));
@@ -54,7 +56,8 @@ async function refreshUser(): Promise<void> {
 // a 401 means: no session or it expired -> the sign-in page, back to where we were afterwards
 onUnauthorized(() => {
   const cur = location.hash || '#/';
-  if (parseHash(cur).name === 'signin') return;
+  const name = parseHash(cur).name;
+  if (name === 'signin' || name === 'reset') return; // pages for people who are not signed in
   const box = document.getElementById('user-box');
   if (box) box.textContent = '';
   location.hash = `#/signin?next=${encodeURIComponent(cur)}`;
@@ -67,7 +70,8 @@ async function banner(): Promise<void> {
     const info = await api.info();
     if (info.mode === 'accounts') {
       accounts = true;
-      if (parseHash(location.hash).name !== 'shared') await refreshUser();
+      const name = parseHash(location.hash).name;
+      if (name !== 'shared' && name !== 'reset') await refreshUser();
     } else if (/single.?user|local/i.test(info.mode)) {
       el.className = 'banner';
       el.textContent = `Local single-user mode: no sign-in, everyone with access to this address sees all recordings. (${info.name} ${info.code_version ?? info.version})`;

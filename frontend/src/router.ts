@@ -1,6 +1,6 @@
 /** Hash routes: every view is reproducible from its URL, e.g. #/compare?ids=3,5&baseline=3. */
 export interface Route {
-  name: 'list' | 'upload' | 'recording' | 'solution' | 'compare' | 'signin' | 'tokens' | 'shared' | 'sweep' | 'notfound';
+  name: 'list' | 'upload' | 'recording' | 'solution' | 'compare' | 'signin' | 'tokens' | 'invitations' | 'reset' | 'shared' | 'sweep' | 'notfound';
   id?: string;
   /** #/shared/<token>/solutions/<sub>: a solution below a shared recording */
   sub?: string;
@@ -17,6 +17,8 @@ export function parseHash(hash: string): Route {
   if (parts[0] === 'compare' && parts.length === 1) return { name: 'compare', query };
   if (parts[0] === 'signin' && parts.length === 1) return { name: 'signin', query };
   if (parts[0] === 'auth' && parts[1] === 'tokens' && parts.length === 2) return { name: 'tokens', query };
+  if (parts[0] === 'auth' && parts[1] === 'invitations' && parts.length === 2) return { name: 'invitations', query };
+  if (parts[0] === 'reset' && parts.length === 1) return { name: 'reset', query };
   const ok = (s: string | undefined) => s !== undefined && /^[A-Za-z0-9_-]+$/.test(s);
   if (parts[0] === 'shared' && ok(parts[1])) {
     if (parts.length === 2) return { name: 'shared', id: parts[1], query };
@@ -52,5 +54,5 @@ export function href(path: string, query?: Record<string, string | number | stri
 /** Where to go after signing in: the `next` hash, never the sign-in page itself. */
 export function nextAfterSignIn(query: URLSearchParams): string {
   const n = query.get('next') ?? '';
-  return n.startsWith('#/') && !n.startsWith('#/signin') ? n : '#/';
+  return n.startsWith('#/') && !n.startsWith('#/signin') && !n.startsWith('#/reset') ? n : '#/';
 }

@@ -7,7 +7,7 @@ import type { Columns } from '../plots/types';
 import type {
   ApiErrorBody, ApiToken, ApiTokenCreated, AutotuneRequest, Comparison, ConfigDefaults, FormatInfo, Info, Job,
   JsonObject, LoginResult, Me, Page, PasswordChanged, Recording, Schemas, SeriesColumns, SeriesQuery, SeriesResponse,
-  ShareKind, ShareLinkCreated, ShareList, SharedObject, Solution, Sweep, SweepDoc, Team, TeamShare,
+  ShareKind, ShareLinkCreated, ShareList, SharedObject, Solution, Sweep, SweepDoc, Team, TeamInvitation, TeamShare, MyInvitation,
 } from './types';
 
 export const API = 'api/v1';
@@ -174,15 +174,23 @@ export const api = {
   },
   me: () => request<Me>('GET', '/auth/me'),
   tokens: () => request<{ items: ApiToken[] }>('GET', '/auth/tokens'),
-  createToken: (name: string, read_only: boolean) => request<ApiTokenCreated>('POST', '/auth/tokens', { name, read_only } satisfies Schemas['TokenCreate']),
+  createToken: (name: string, read_only: boolean, expires_in_days: number | null = null) =>
+    request<ApiTokenCreated>('POST', '/auth/tokens', { name, read_only, expires_in_days } satisfies Schemas['TokenCreate']),
   revokeToken: (id: string) => request<void>('DELETE', `/auth/tokens/${id}`),
   changePassword: (current_password: string, new_password: string) =>
     request<PasswordChanged>('POST', '/auth/password', { current_password, new_password } satisfies Schemas['PasswordChange']),
   shared: (token: string) => request<SharedObject>('GET', `/shared/${encodeURIComponent(token)}`),
   teams: () => request<{ items: Team[] }>('GET', '/teams'),
   createTeam: (name: string) => request<Team>('POST', '/teams', { name } satisfies Schemas['TeamCreate']),
-  addTeamMember: (teamId: string, email: string) =>
-    request<Team>('POST', `/teams/${teamId}/members`, { email } satisfies Schemas['MemberAdd']),
+  invite: (teamId: string, email: string) =>
+    request<TeamInvitation>('POST', `/teams/${teamId}/invitations`, { email } satisfies Schemas['InvitationCreate']),
+  teamInvitations: (teamId: string) => request<{ items: TeamInvitation[] }>('GET', `/teams/${teamId}/invitations`),
+  cancelInvitation: (teamId: string, id: string) => request<void>('DELETE', `/teams/${teamId}/invitations/${id}`),
+  myInvitations: () => request<{ items: MyInvitation[] }>('GET', '/invitations'),
+  acceptInvitation: (id: string) => request<Team>('POST', `/invitations/${id}/accept`),
+  declineInvitation: (id: string) => request<void>('POST', `/invitations/${id}/decline`),
+  completeReset: (token: string, new_password: string) =>
+    request<PasswordChanged>('POST', '/auth/password-reset', { token, new_password } satisfies Schemas['ResetComplete']),
   shares: (kind: ShareKind, id: string) => request<ShareList>('GET', `/${kind}/${id}/shares`),
   shareWithTeam: (kind: ShareKind, id: string, team_id: string, permission: 'read' | 'write') =>
     request<TeamShare>('POST', `/${kind}/${id}/shares`, { team_id, permission } satisfies Schemas['ShareCreate']),

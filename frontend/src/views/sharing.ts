@@ -4,7 +4,7 @@
  * answers 403 to others and 409 in the single-user mode, and the section then stays empty.
  */
 import { api } from '../api/client';
-import type { ShareKind, ShareList, Team } from '../api/types';
+import type { ShareKind, ShareList, Team, TeamInvitation } from '../api/types';
 import { clear, fmtDate, h } from '../ui/dom';
 import { errorOf, section, showError } from './common';
 
@@ -35,7 +35,9 @@ export async function sharingSection(kind: ShareKind, id: string): Promise<HTMLE
   const permSel = h('select', { id: 'share-permission' },
     h('option', { value: 'read' }, 'read'), h('option', { value: 'write' }, 'read + write'));
   const teamName = h('input', { type: 'text', id: 'team-name', placeholder: 'new team', maxlength: 200 });
-  const memberEmail = h('input', { type: 'email', id: 'team-member', placeholder: 'e-mail of a member' });
+  const memberEmail = h('input', { type: 'email', id: 'team-member', placeholder: 'e-mail to invite' });
+  const invitesHost = h('div', { id: 'team-invitations' });
+  let me: string | null = null;
 
   const say = (e: unknown) => { clear(msg); msg.append(h('p', { class: 'error-line', role: 'alert' }, errorOf(e).message)); };
   const render = async () => {
@@ -43,8 +45,11 @@ export async function sharingSection(kind: ShareKind, id: string): Promise<HTMLE
       [shares, teams] = await Promise.all([api.shares(kind, id), api.teams().then((r) => r.items)]);
     } catch (e) { clear(teamsHost); showError(teamsHost, e); return; }
     const name = (tid: string) => teams.find((t) => t.id === tid)?.name ?? tid;
+    const chosen = teamSel.value;
     clear(teamSel);
     teamSel.append(...teams.map((t) => h('option', { value: t.id }, `${t.name} (${t.members.length})`)));
+    if (teams.some((t) => t.id === chosen)) teamSel.value = chosen;
+    await renderInvitations();
     clear(teamsHost);
     teamsHost.append(shares.teams.length
       ? h('table', { class: 'data' }, h('thead', {}, h('tr', {}, ['Team', 'Access', 'Since', ''].map((c) => h('th', { scope: 'col' }, c)))),
@@ -64,6 +69,26 @@ export async function sharingSection(kind: ShareKind, id: string): Promise<HTMLE
       : h('p', { class: 'muted' }, 'No links.'));
   };
 
+  // the chosen team's pending invitations (its owner only: others get 403 and see nothing)
+  const renderInvitations = async () => {
+    clear(invitesHost);
+    const team = teams.find((t) => t.id === teamSel.value);
+    if (!team) return;
+    me ??= await api.me().then((m) => m.user?.id ?? null).catch(() => null);
+    if (team.owner_id !== me) return;
+    let items: TeamInvitation[];
+    try { items = (await api.teamInvitations(team.id)).items; } catch { return; }
+    invitesHost.append(items.length
+      ? h('table', { class: 'data' }, h('caption', {}, `Invited to “${team.name}”, not yet accepted`),
+        h('thead', {}, h('tr', {}, ['E-mail', 'Lapses', ''].map((c) => h('th', { scope: 'col' }, c)))),
+        h('tbody', {}, items.map((x) => h('tr', { 'data-id': x.id },
+          h('td', {}, x.email), h('td', {}, fmtDate(x.expires_at)),
+          h('td', {}, h('button', { type: 'button', class: 'danger small', 'aria-label': `cancel the invitation of ${x.email}`,
+            onclick: async () => { try { await api.cancelInvitation(team.id, x.id); await renderInvitations(); } catch (e) { say(e); } } }, 'Cancel'))))))
+      : h('p', { class: 'muted' }, `No pending invitations to “${team.name}”.`));
+  };
+  teamSel.addEventListener('change', () => void renderInvitations());
+
   const shareForm = h('form', { class: 'row', id: 'share-form' },
     h('label', { for: 'share-team' }, 'Team'), teamSel, h('label', { for: 'share-permission' }, 'Access'), permSel,
     h('button', { type: 'submit', id: 'share-submit' }, 'Share'));
@@ -75,11 +100,16 @@ export async function sharingSection(kind: ShareKind, id: string): Promise<HTMLE
   });
   const teamForm = h('form', { class: 'row', id: 'team-form' },
     teamName, h('button', { type: 'submit', class: 'secondary', id: 'team-create' }, 'Create team'),
-    memberEmail, h('button', { type: 'button', class: 'secondary', id: 'team-add-member', onclick: async () => {
+    memberEmail, h('button', { type: 'button', class: 'secondary', id: 'team-invite', onclick: async () => {
       clear(msg);
       if (!teamSel.value || !memberEmail.value.trim()) { say(new Error('choose a team and give an e-mail')); return; }
-      try { await api.addTeamMember(teamSel.value, memberEmail.value.trim()); memberEmail.value = ''; await render(); } catch (err) { say(err); }
-    } }, 'Add to the chosen team'));
+      try {
+        const inv = await api.invite(teamSel.value, memberEmail.value.trim());
+        memberEmail.value = '';
+        msg.append(h('p', { class: 'ok' }, `Invitation sent to ${inv.email}: they join when they accept it (under “Invitations” once signed in).`));
+        await renderInvitations();
+      } catch (err) { say(err); }
+    } }, 'Invite to the chosen team'));
   teamForm.addEventListener('submit', async (e) => {
     e.preventDefault();
     clear(msg);
@@ -101,6 +131,6 @@ export async function sharingSection(kind: ShareKind, id: string): Promise<HTMLE
 
   await render();
   return section('Sharing',
-    h('h3', {}, 'Teams'), teamsHost, shareForm, teamForm,
+    h('h3', {}, 'Teams'), teamsHost, shareForm, teamForm, invitesHost,
     h('h3', {}, 'Links'), linksHost, h('div', { class: 'row' }, linkBtn), secretHost, msg);
 }
