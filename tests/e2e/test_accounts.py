@@ -1,6 +1,6 @@
 """Accounts mode in Chromium: sign-in page on 401, CSRF header on writes (from the login answer
 and, after a reload, from the fr_csrf cookie), API tokens page, sign-out, a shared link opened
-without signing in."""
+without signing in, a team invitation accepted by the invitee, a one-time reset link."""
 
 from __future__ import annotations
 
@@ -197,6 +197,14 @@ def test_sharing_from_the_recording_page(apage, browser, accounts_server: Accoun
     page.click("#team-create")
     page.wait_for_function(
         "() => document.querySelector('#share-team').innerText.includes('survey crew')")
+    # inviting by e-mail: pending until the invitee accepts; the owner sees and cancels it
+    page.fill("#team-member", "someone-invited@example.org")
+    page.click("#team-invite")
+    page.wait_for_selector("#team-invitations tbody tr")
+    assert "someone-invited@example.org" in page.locator("#team-invitations").inner_text()
+    assert "they join when they accept" in page.locator("#share-message").inner_text()
+    page.click("#team-invitations tbody tr button")
+    page.wait_for_function("() => !document.querySelector('#team-invitations tbody tr')")
     page.select_option("#share-permission", "write")
     page.click("#share-submit")
     page.wait_for_selector("#share-teams tbody tr")
@@ -230,4 +238,68 @@ def test_sharing_from_the_recording_page(apage, browser, accounts_server: Accoun
         v.wait_for_selector(".error-box", timeout=15_000)
     finally:
         viewer.close()
+    assert not page.errors  # type: ignore[attr-defined]
+
+
+def test_invitation_accepted_and_reset_link_completed(apage, accounts_server: AccountsServer  # type: ignore[no-untyped-def]
+                                                      ) -> None:
+    """The admin invites a new user to a team and issues a reset link (API); the user accepts
+    the invitation on the invitations page and sets a new password through the link."""
+    import secrets
+
+    acc, page = accounts_server, apage
+    email = f"crew-{secrets.token_hex(4)}@example.org"
+    first_pw, new_pw = "quiet harbour 19 lanterns", "amber falcon 42 meadows"
+    with httpx.Client(base_url=f"{acc.base}/api/v1", timeout=60) as c:
+        login = c.post("/auth/login", json={"email": acc.email, "password": acc.password})
+        csrf = {"X-CSRF-Token": login.json()["csrf_token"]}
+        user = c.post("/auth/users", json={"email": email, "password": first_pw}, headers=csrf)
+        assert user.status_code == 201, user.text
+        team = c.post("/teams", json={"name": "night shift"}, headers=csrf).json()
+        inv = c.post(f"/teams/{team['id']}/invitations", json={"email": email}, headers=csrf)
+        assert inv.status_code == 202, inv.text
+    page.goto("/#/auth/invitations")
+    page.wait_for_selector("#signin-form", timeout=15_000)
+    page.fill("#signin-email", email)
+    page.fill("#signin-password", first_pw)
+    page.click("#signin-submit")
+    page.wait_for_selector("#invitations tbody tr", timeout=15_000)
+    assert page.locator("#invitations-link").inner_text() == "Invitations (1)"
+    row = page.locator("#invitations tbody tr").first.inner_text()
+    assert "night shift" in row and acc.email in row
+    page.click("#invitations tbody tr .invitation-accept")
+    page.wait_for_selector("#invitations-message .ok")
+    assert "member of “night shift”" in page.locator("#invitations-message").inner_text()
+    page.wait_for_function("() => document.querySelector('#invitations-link').innerText "
+                           "=== 'Invitations'")
+    assert "No pending invitations" in page.locator("#invitations").inner_text()
+    # the administrator issues a one-time reset link; the user opens it (signed out)
+    with httpx.Client(base_url=f"{acc.base}/api/v1", timeout=60) as c:
+        login = c.post("/auth/login", json={"email": acc.email, "password": acc.password})
+        csrf = {"X-CSRF-Token": login.json()["csrf_token"]}
+        members = c.get(f"/teams/{team['id']}").json()["members"]
+        assert email in [m["email"] for m in members]
+        uid = next(m["user_id"] for m in members if m["email"] == email)
+        link = c.post(f"/auth/users/{uid}/password-reset", headers=csrf).json()
+    page.click("#signout")
+    page.wait_for_selector("#signin-form")
+    page.goto(f"/{link['path']}")
+    page.wait_for_selector("#reset-form", timeout=15_000)
+    assert link["token"] not in page.url  # the secret leaves the address bar
+    page.fill("#reset-new", "Summer2024!")
+    page.fill("#reset-again", "Summer2024!")
+    page.click("#reset-submit")
+    page.wait_for_selector("#reset-message [role=alert]")
+    assert "too easy to guess" in page.locator("#reset-message").inner_text()
+    page.fill("#reset-new", new_pw)
+    page.fill("#reset-again", new_pw)
+    page.click("#reset-submit")
+    page.wait_for_selector("#reset-done")
+    assert "session(s) signed out" in page.locator("#reset-done").inner_text()
+    assert page.locator("#signin-form").count() == 0  # no detour to the sign-in page
+    ok = httpx.post(f"{acc.base}/api/v1/auth/login", json={"email": email, "password": new_pw})
+    assert ok.status_code == 200
+    again = httpx.post(f"{acc.base}/api/v1/auth/password-reset",
+                       json={"token": link["token"], "new_password": "other amber 7 falcons"})
+    assert again.status_code == 400  # used once
     assert not page.errors  # type: ignore[attr-defined]
