@@ -279,6 +279,8 @@ def test_database_down_every_operation_is_503_on_a_real_server(
                     kw = {"files": folder_files(sim_dir)}
                 if path == f"{API}/auth/login":  # public: its body is validated first
                     kw = {"json": {"email": admin[0], "password": admin[1]}}
+                if path == f"{API}/auth/password-reset":  # public too
+                    kw = {"json": {"token": "x" * 43, "new_password": "amber falcon 42 meadows"}}
                 r = c.request(method.upper(), _fill(path, ids), headers=h, **kw)
                 answered[r.status_code] = answered.get(r.status_code, 0) + 1
                 if (method, path) in NO_DATABASE:
