@@ -5,6 +5,7 @@ zxcvbn password rule (AUTH_MODE=accounts, SQLite and PostgreSQL through the conf
 from __future__ import annotations
 
 import hashlib
+import logging
 from collections.abc import Iterator
 from datetime import UTC, datetime, timedelta
 
@@ -184,6 +185,20 @@ def test_reset_failures_are_throttled_per_address_and_a_reset_clears_the_sign_in
     assert fresh.post(f"{API}/auth/login", json={"email": "b@example.org",
                                                  "password": "b brand new passphrase"}
                       ).status_code == 200
+
+
+def test_reset_secret_and_new_password_stay_out_of_the_logs(
+        ac: TestClient, caplog: pytest.LogCaptureFixture) -> None:
+    ta = bearer(new_token(ac, *ADMIN))
+    a_id = _uid(ac, bearer(new_token(ac, "a@example.org", PW)))
+    with caplog.at_level(logging.DEBUG):
+        secret = reset_link(ac, ta, a_id)
+        assert complete_reset(ac, secret, "a brand new passphrase").status_code == 200
+        complete_reset(ac, secret, "a brand new passphrase")
+    server = "\n".join(r.getMessage() for r in caplog.records if not r.name.startswith("httpx"))
+    assert "password-reset link for a@example.org issued" in server
+    assert "reset through a one-time link" in server
+    assert secret not in server and "a brand new passphrase" not in server
 
 
 def test_the_old_admin_set_password_endpoint_is_gone(ac: TestClient) -> None:
