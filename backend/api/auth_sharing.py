@@ -10,6 +10,7 @@ from typing import Any, Literal
 from fastapi import APIRouter, Response
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
 
 from backend import auth
 from backend.api.deps import DbDep, SettingsDep, err
@@ -270,10 +271,13 @@ def _my_invitation(db: Database, p: Principal, invitation_id: str) -> TeamInvita
 def accept_invitation(invitation_id: str, p: CurrentUser, db: DbDep) -> TeamPublic:
     """The invitee accepts: they become a member of the team (and see what it shares)."""
     x = _my_invitation(db, p, invitation_id)
-    with db.session() as s:
-        if s.get(TeamMember, (x.team_id, p.user_id)) is None:
-            s.add(TeamMember(team_id=x.team_id, user_id=p.user_id))
-        s.query(TeamInvitation).filter(TeamInvitation.id == x.id).delete()
+    try:
+        with db.session() as s:
+            if s.get(TeamMember, (x.team_id, p.user_id)) is None:
+                s.add(TeamMember(team_id=x.team_id, user_id=p.user_id))
+            s.query(TeamInvitation).filter(TeamInvitation.id == x.id).delete()
+    except IntegrityError:  # accepted twice at once, or the team deleted meanwhile
+        _member_team(db, p, x.team_id)
     log.info("%s accepted the invitation to team %s", p.email, x.team_id)
     return _team_public(db, x.team_id)
 
