@@ -55,12 +55,19 @@ def test_sign_in_tokens_sign_out(apage, accounts_server: AccountsServer) -> None
     page.wait_for_selector("#token-form")
     page.fill("#token-name", "e2e script")
     page.check("#token-readonly")
+    page.select_option("#token-expiry", "30")
     page.click("#token-create")
     page.wait_for_selector("#token-value")
     secret = page.locator("#token-value").inner_text().strip()
+    assert "It expires on" in page.locator("#token-secret").inner_text()
     page.wait_for_selector("#tokens-table tbody tr")
     row = page.locator("#tokens-table tbody tr").first
     assert "e2e script" in row.inner_text() and "read-only" in row.inner_text()
+    expires = row.locator(".token-expires").inner_text()  # 30 days from now, in UTC
+    listed = httpx.get(f"{acc.base}/api/v1/auth/tokens",
+                       headers={"Authorization": f"Bearer {secret}"}).json()["items"]
+    mine = next(t for t in listed if t["name"] == "e2e script")
+    assert expires.startswith(mine["expires_at"][:10]) and expires.endswith("UTC")
     assert secret not in page.locator("#tokens-table").inner_text()
     bearer = {"Authorization": f"Bearer {secret}"}
     assert httpx.get(f"{acc.base}/api/v1/recordings", headers=bearer).status_code == 200
@@ -163,6 +170,9 @@ def test_shared_link_opens_read_only(apage, accounts_server: AccountsServer,  # 
     assert page.locator(".cfg-name").count() == 0
     # the page keeps reading with the link (processing finishes, the report loads)
     page.wait_for_selector("#solutions", timeout=120_000)
+    page.wait_for_function(  # the list loads after the section appears ("Loading…")
+        "() => !document.querySelector('#solutions').innerText.includes('Loading')",
+        timeout=30_000)
     assert re.search(r"no solutions", page.locator("#solutions").inner_text(), re.I)
     # a revoked / wrong link says so
     page.goto("/#/shared/not-a-real-token")
@@ -270,7 +280,7 @@ def test_invitation_accepted_and_reset_link_completed(apage, accounts_server: Ac
     page.click("#invitations tbody tr .invitation-accept")
     page.wait_for_selector("#invitations-message .ok")
     assert "member of “night shift”" in page.locator("#invitations-message").inner_text()
-    page.wait_for_function("() => document.querySelector('#invitations-link').innerText "
+    page.wait_for_function("() => document.querySelector('#invitations-link')?.innerText "
                            "=== 'Invitations'")
     assert "No pending invitations" in page.locator("#invitations").inner_text()
     # the administrator issues a one-time reset link; the user opens it (signed out)
