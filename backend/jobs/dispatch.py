@@ -14,8 +14,14 @@ log = logging.getLogger(__name__)
 
 
 def notify(settings: Settings, job_ids: list[str]) -> None:
-    """Local workers poll the database; Celery gets one message per job."""
-    if settings.JOB_BACKEND != "celery" or not job_ids:
+    """Local workers are woken through their pool's semaphore (when the pool runs in this
+    process; others find the jobs by their fallback poll); Celery gets one message per job."""
+    if not job_ids:
+        return
+    if settings.JOB_BACKEND != "celery":
+        from backend.jobs.local import wake
+
+        wake(len(job_ids))
         return
     import os
 

@@ -1,6 +1,13 @@
 """Embedded job backend: worker processes (multiprocessing 'spawn') that claim queued jobs from
 the database with a conditional UPDATE, heartbeat, and record a final state.
 
+Workers are woken by the pool's own channel, not by polling: a counting semaphore shared by the
+server process and its workers is released once per job queued (``wake``, called by
+``backend.jobs.dispatch.notify`` after the job rows are committed). The database stays the source
+of truth: a woken worker still claims with the conditional UPDATE (a spurious wake-up claims
+nothing), and a slow fallback poll (``FALLBACK_POLL_S``) covers jobs queued by other processes
+(another server on the same database, the CLI) and any notification that was lost.
+
 A supervisor thread in the server process restarts dead workers, fails the job of a worker that
 died or exceeded its time limit (killing that worker) and queues a new attempt.
 """
@@ -26,12 +33,30 @@ from backend.models import Job, JobStatus, utcnow
 
 log = logging.getLogger(__name__)
 
-POLL_S = 0.5
+# the fallback poll only: queued jobs wake a worker at once through the pool's semaphore
+FALLBACK_POLL_S = 5.0
 SUPERVISE_EVERY_S = 2.0
 # temp folders (uploads in progress, job inputs, half-written results) older than this belong to
 # a process that died: removed at start and every SWEEP_EVERY_S
 STALE_TMP_S = 24 * 3600.0
 SWEEP_EVERY_S = 600.0
+
+
+_waker: Any = None  # this process's end of its pool's semaphore (server or worker)
+
+
+def set_waker(sem: Any) -> None:
+    global _waker
+    _waker = sem
+
+
+def wake(n_jobs: int) -> None:
+    """Tell the local workers that ``n_jobs`` jobs were queued (no-op without a pool here)."""
+    sem = _waker
+    if sem is None:
+        return
+    for _ in range(max(0, n_jobs)):
+        sem.release()
 
 
 def worker_id_for(pid: int) -> str:
@@ -62,8 +87,13 @@ def sweep_stale_temp(settings: Settings, older_than_s: float) -> int:
 
 
 def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = None,
-                parent_pid: int | None = None) -> int:
+                parent_pid: int | None = None, wakeup: Any = None,
+                poll_s: float = FALLBACK_POLL_S) -> int:
     """Claim and run jobs until ``stop`` is set (or ``max_jobs`` done). Returns jobs run.
+
+    ``wakeup``: the pool's semaphore, released once per queued job; the worker waits on it
+    for at most ``poll_s`` before it looks at the database again (without one, it sleeps
+    ``poll_s``).
 
     ``parent_pid``: the server that spawned this worker; when it is gone (killed with SIGKILL,
     so it could not set ``stop``) the worker exits after its current job instead of living on
@@ -85,10 +115,12 @@ def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = Non
                 log.warning("claiming a job failed", exc_info=True)
                 job_id = None
             if job_id is None:
-                if stop is not None:
-                    stop.wait(POLL_S)
+                if wakeup is not None:
+                    wakeup.acquire(timeout=poll_s)
+                elif stop is not None:
+                    stop.wait(poll_s)
                 else:
-                    time.sleep(POLL_S)
+                    time.sleep(poll_s)
                 continue
             run_claimed(db, settings, job_id, wid)
             done += 1
@@ -99,7 +131,8 @@ def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = Non
     return done
 
 
-def _worker_main(settings_doc: dict[str, Any], stop: Any, parent_pid: int | None = None) -> None:
+def _worker_main(settings_doc: dict[str, Any], stop: Any, parent_pid: int | None = None,
+                 wakeup: Any = None, poll_s: float = FALLBACK_POLL_S) -> None:
     if parent_pid is not None:
         from backend.procwatch import exit_with_parent
 
@@ -110,17 +143,23 @@ def _worker_main(settings_doc: dict[str, Any], stop: Any, parent_pid: int | None
     from fusion.warmup import warmup
 
     warmup()  # the numba kernels loaded (or compiled) before the first job, not during it
-    worker_loop(Settings(**settings_doc), stop, parent_pid=parent_pid)
+    set_waker(wakeup)  # jobs a worker queues (a new attempt, a sweep's parts) wake the others
+    worker_loop(Settings(**settings_doc), stop, parent_pid=parent_pid, wakeup=wakeup,
+                poll_s=poll_s)
 
 
 class LocalWorkerPool:
-    """N spawned worker processes plus a supervisor thread."""
+    """N spawned worker processes plus a supervisor thread; queued jobs wake a worker through
+    the pool's semaphore (``poll_s``: the fallback poll of the database)."""
 
-    def __init__(self, settings: Settings, n_workers: int | None = None) -> None:
+    def __init__(self, settings: Settings, n_workers: int | None = None,
+                 poll_s: float = FALLBACK_POLL_S) -> None:
         self.settings = settings
         self.n = settings.WORKERS if n_workers is None else n_workers
+        self.poll_s = poll_s
         self.ctx = mp.get_context("spawn")
         self.stop_event = self.ctx.Event()
+        self.wakeup = self.ctx.Semaphore(0)
         self.procs: list[BaseProcess] = []
         self.db = Database(settings.DATABASE_URL)
         self._sup_stop = threading.Event()
@@ -129,7 +168,8 @@ class LocalWorkerPool:
 
     def _spawn(self) -> BaseProcess:
         p = self.ctx.Process(target=_worker_main, name="fieldrun-worker",
-                             args=(self.settings.model_dump(), self.stop_event, os.getpid()),
+                             args=(self.settings.model_dump(), self.stop_event, os.getpid(),
+                                   self.wakeup, self.poll_s),
                              daemon=True)
         p.start()
         log.info("started worker pid %s", p.pid)
@@ -144,6 +184,7 @@ class LocalWorkerPool:
             log.warning("sweeping stale temp folders failed", exc_info=True)
         self._last_sweep = time.monotonic()
         self.procs = [self._spawn() for _ in range(self.n)]
+        set_waker(self.wakeup)
         self._sup = threading.Thread(target=self._supervise, daemon=True, name="job-supervisor")
         self._sup.start()
 
@@ -218,6 +259,8 @@ class LocalWorkerPool:
                     s.flush()
                     if job.attempt < state.MAX_AUTO_ATTEMPTS:
                         state.new_attempt(s, job)
+                        s.commit()
+                        wake(1)
 
     def stop(self, timeout_s: float = 10.0) -> None:
         # the supervisor first: a restart it starts while the server shuts down would spawn a
@@ -226,6 +269,10 @@ class LocalWorkerPool:
         if self._sup is not None:
             self._sup.join(timeout_s)
         self.stop_event.set()
+        if _waker is self.wakeup:
+            set_waker(None)
+        for _ in self.procs:  # idle workers waiting on the semaphore see the stop at once
+            self.wakeup.release()
         deadline = time.monotonic() + timeout_s
         for p in self.procs:
             p.join(max(0.1, deadline - time.monotonic()))

@@ -61,6 +61,31 @@ def test_local_worker_pool(client: TestClient, settings: Settings, db: Database,
             os.kill(pid, 0)
 
 
+def test_queued_job_wakes_a_worker_without_the_poll(client: TestClient, settings: Settings,
+                                                    sim_dir: Path) -> None:
+    """A job queued through the API is claimed by a waiting worker through the pool's semaphore:
+    with the fallback poll at 60 s, a worker that is idle (it has finished the recording's
+    processing job and found nothing else) runs a solve queued afterwards long before its next
+    poll of the database."""
+    from backend.jobs import local
+
+    assert local.FALLBACK_POLL_S >= 5.0  # the database is only a fallback
+    rec = client.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
+    pool = LocalWorkerPool(settings, n_workers=1, poll_s=60.0)
+    pool.start()
+    try:
+        assert _wait_final(client, rec["job"]["id"], 120)["status"] == "succeeded"
+        time.sleep(0.5)  # the worker has looked for another job, found none and waits
+        sol = client.post(f"/api/v1/recordings/{rec['id']}/solutions",
+                          json={"name": "woken", "config": {}}).json()
+        t_queued = time.monotonic()
+        job = _wait_final(client, sol["job"]["id"], 50)  # < the 60 s poll: woken, not polled
+        assert job["status"] == "succeeded", job["error"]
+        assert time.monotonic() - t_queued < 50
+    finally:
+        pool.stop()
+
+
 def test_sse_follows_a_running_job(client: TestClient, settings: Settings,
                                    sim_dir: Path) -> None:
     rec = client.post("/api/v1/recordings", files=folder_files(sim_dir)).json()
