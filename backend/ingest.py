@@ -148,6 +148,7 @@ class StagedUpload:
     files: dict[str, StagedFile] = field(default_factory=dict)
     fields: dict[str, str] = field(default_factory=dict)
     preprocess_check: bool = True
+    check_workers: int = 1  # upload checks that may run at once (the job worker count)
 
     def cleanup(self) -> None:
         shutil.rmtree(self.root, ignore_errors=True)
@@ -237,7 +238,8 @@ def new_staging(settings: Settings) -> StagedUpload:
     run_dir = root / "run"
     run_dir.mkdir(parents=True)
     return StagedUpload(root=root, run_dir=run_dir,
-                        preprocess_check=settings.UPLOAD_PREPROCESS_CHECK)
+                        preprocess_check=settings.UPLOAD_PREPROCESS_CHECK,
+                        check_workers=max(1, settings.WORKERS))
 
 
 def open_staging_file(path: Path) -> BinaryIO:
@@ -491,7 +493,7 @@ def validate_staged(staged: StagedUpload,
     with_pre = staged.preprocess_check if preprocess_check is None else preprocess_check
     out = staged.root / PREPROCESSED_FILE if with_pre else None
     check_recording(staged.run_dir, sorted(staged.files), with_pre,
-                    str(out) if out is not None else None)
+                    str(out) if out is not None else None, workers=staged.check_workers)
     return Validated(entry, doc, out if out is not None and out.is_file() else None)
 
 
@@ -525,9 +527,10 @@ _pool: Any = None
 _pool_lock = threading.Lock()
 
 
-def _check_pool() -> Any:
-    """One spawned process for the upload checks: the numerics run outside the server's GIL
-    (reads stay fast during uploads) and one at a time (bounded CPU next to the job workers)."""
+def _check_pool(workers: int = 1) -> Any:
+    """Spawned processes for the upload checks, as many as job workers (fixed when the pool is
+    first made): the numerics run outside the server's GIL (reads stay fast during uploads),
+    in parallel, and with CPU bounded like the job workers'."""
     global _pool
     with _pool_lock:
         if _pool is None:
@@ -536,14 +539,15 @@ def _check_pool() -> Any:
 
             from backend.procwatch import exit_with_parent
 
-            _pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"),
+            _pool = ProcessPoolExecutor(max_workers=max(1, workers),
+                                        mp_context=mp.get_context("spawn"),
                                         initializer=exit_with_parent, initargs=(os.getpid(),))
             atexit.register(_pool.shutdown, wait=True, cancel_futures=True)
         return _pool
 
 
 def check_recording(run_dir: Path, names: list[str], with_preprocess: bool,
-                    out: str | None = None) -> None:
+                    out: str | None = None, workers: int = 1) -> None:
     """Raise InputFormatError / ProcessingError when the staged recording is not usable; with
     ``out``, the preprocessed recording is written there."""
     from concurrent.futures.process import BrokenProcessPool
@@ -552,7 +556,7 @@ def check_recording(run_dir: Path, names: list[str], with_preprocess: bool,
 
     global _pool
     try:
-        err = _check_pool().submit(_check_here, str(run_dir), names, with_preprocess,
+        err = _check_pool(workers).submit(_check_here, str(run_dir), names, with_preprocess,
                                    out).result()
     except (BrokenProcessPool, OSError, RuntimeError):  # the check process died: run it here
         log.warning("upload check process failed; checking in the server", exc_info=True)
