@@ -20,8 +20,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from backend.decimate import minmax_indices, window
-from backend.errors import AppError
 from fusion.jsonout import finite_json
 
 T = "t_gps_s"
@@ -71,42 +69,11 @@ def parquet_columns(path: Path) -> tuple[list[str], int]:
 
 def read_series(path: Path, fields: list[str] | None, t0: float | None, t1: float | None,
                 max_points: int) -> dict[str, Any]:
-    """The API's Series object for a Parquet table with a t_gps_s column."""
-    names, _ = parquet_columns(path)
-    if fields:
-        unknown = [f for f in fields if f not in names]
-        if unknown:
-            raise AppError(422, "validation_error",
-                           f"fields: unknown column {unknown[0]!r} (available: "
-                           f"{', '.join(n for n in names if n != T)})",
-                           [{"field": "fields", "message": f"unknown column {u!r}"}
-                            for u in unknown])
-        cols = [f for f in fields if f != T]
-    else:
-        cols = [n for n in names if n != T]
-    tbl = pq.read_table(path, columns=[T, *cols])
-    t = tbl.column(T).to_numpy(zero_copy_only=False).astype(np.float64)
-    sl = window(t, t0, t1)
-    data = {c: tbl.column(c).to_numpy(zero_copy_only=False).astype(np.float64)[sl] for c in cols}
-    t = t[sl]
-    n_total = len(t)
-    idx = minmax_indices(list(data.values()) or [t], max_points)
-    decimated = len(idx) < n_total
-    return {
-        T: _list(t[idx]),
-        "fields": {c: _list(v[idx]) for c, v in data.items()},
-        "n_total": n_total,
-        "decimated": decimated,
-    }
+    """The API's Series object for a Parquet table with a t_gps_s column (backend.series_view:
+    cached columns, min/max decimation)."""
+    from backend.series_view import series_window, to_json
 
-
-def _list(a: np.ndarray) -> list[float | None]:
-    out: list[float | None] = a.tolist()
-    if not np.isfinite(a).all():
-        bad = ~np.isfinite(a)
-        for i in np.flatnonzero(bad):
-            out[i] = None
-    return out
+    return to_json(series_window(path, fields, t0, t1, max_points))
 
 
 def csv_lines(path: Path, columns: list[str], batch_rows: int = 4096) -> Iterator[bytes]:

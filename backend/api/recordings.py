@@ -21,11 +21,12 @@ from backend.api.deps import (
     err,
     split_fields,
 )
+from backend.api.series_body import SERIES_RESPONSES, Accept, series_body
 from backend.auth import CurrentUser, Viewer
 from backend.errors import not_found
 from backend.jobs.dispatch import notify
 from backend.models import Job
-from backend.results import parquet_columns, read_series
+from backend.results import parquet_columns
 from backend.schemas import Page, RecordingPublic, RecordingUpdate, Series, SeriesColumns
 from backend.store import recordings as store
 
@@ -135,13 +136,13 @@ def _series_path(db: DbDep, settings: SettingsDep, rec_id: str, series: str):  #
     return path
 
 
-@router.get("/{rec_id}/series/{series}", response_model=Series, responses=err(404, 422))
+@router.get("/{rec_id}/series/{series}", response_model=Series, responses=SERIES_RESPONSES)
 def get_series(rec_id: str, series: str, p: Viewer, db: DbDep, settings: SettingsDep,
-               t0: T0 = None, t1: T1 = None, max_points: MaxPoints = 2000,
-               fields: Fields = None) -> Series:
+               response: Response, t0: T0 = None, t1: T1 = None, max_points: MaxPoints = 2000,
+               fields: Fields = None, accept: Accept = None) -> Series | Response:
     auth.require(db, p, "recording", rec_id)
     path = _series_path(db, settings, rec_id, series)
-    return Series.model_validate(read_series(path, split_fields(fields), t0, t1, max_points))
+    return series_body(path, split_fields(fields), t0, t1, max_points, accept, response)
 
 
 @router.get("/{rec_id}/series/{series}/columns", response_model=SeriesColumns,

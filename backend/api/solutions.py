@@ -22,12 +22,13 @@ from backend.api.deps import (
     err_json,
     split_fields,
 )
+from backend.api.series_body import SERIES_RESPONSES, Accept, series_body
 from backend.auth import CurrentUser, Viewer
 from backend.errors import AppError, fusion_error_body, not_found
 from backend.jobs.dispatch import notify
 from backend.jobs.tasks import code_version
 from backend.report import solution_report_html, trajectory_geojson, trajectory_kml
-from backend.results import TRAJECTORY_COLUMNS, csv_lines, parquet_columns, read_series
+from backend.results import TRAJECTORY_COLUMNS, csv_lines, parquet_columns
 from backend.schemas import (
     Page,
     Series,
@@ -116,11 +117,12 @@ def _table(db: DbDep, settings: SettingsDep, sol_id: str, stem: str) -> Path:
 
 
 def _series_route(stem: str):  # type: ignore[no-untyped-def]
-    def route(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep, t0: T0 = None,
-              t1: T1 = None, max_points: MaxPoints = 2000, fields: Fields = None) -> Series:
+    def route(sol_id: str, p: Viewer, db: DbDep, settings: SettingsDep, response: Response,
+              t0: T0 = None, t1: T1 = None, max_points: MaxPoints = 2000,
+              fields: Fields = None, accept: Accept = None) -> Series | Response:
         auth.require(db, p, "solution", sol_id)
         path = _table(db, settings, sol_id, stem)
-        return Series.model_validate(read_series(path, split_fields(fields), t0, t1, max_points))
+        return series_body(path, split_fields(fields), t0, t1, max_points, accept, response)
 
     route.__name__ = f"get_solution_{stem}"
     return route
@@ -142,13 +144,13 @@ for _stem in ("series", "gps", "innovations"):
                          summary=f"Columns of the solution's {_stem} table (ask only for these)")
 
 router.add_api_route("/solutions/{sol_id}/series", _series_route("series"), methods=["GET"],
-                     response_model=Series, responses=err(404, 422),
+                     response_model=Series, responses=SERIES_RESPONSES,
                      summary="Per-IMU-sample solution table (decimated)")
 router.add_api_route("/solutions/{sol_id}/gps", _series_route("gps"), methods=["GET"],
-                     response_model=Series, responses=err(404, 422),
+                     response_model=Series, responses=SERIES_RESPONSES,
                      summary="GPS epochs of the aiding solution (decimated)")
 router.add_api_route("/solutions/{sol_id}/innovations", _series_route("innovations"),
-                     methods=["GET"], response_model=Series, responses=err(404, 422),
+                     methods=["GET"], response_model=Series, responses=SERIES_RESPONSES,
                      summary="Filter innovations per update (decimated)")
 
 

@@ -4,6 +4,7 @@
  * request bodies are checked against the generated request schemas with `satisfies`.
  */
 import type { Columns } from '../plots/types';
+import { decodeSeries, SERIES_MEDIA_TYPE } from './series_binary';
 import type {
   ApiErrorBody, ApiToken, ApiTokenCreated, AutotuneRequest, Comparison, ConfigDefaults, FormatInfo, Info, Job,
   JsonObject, LoginResult, Me, Page, PasswordChanged, Recording, Schemas, SeriesColumns, SeriesQuery, SeriesResponse,
@@ -105,6 +106,21 @@ async function request<T>(method: string, path: string, body?: unknown, query?: 
   return (text ? JSON.parse(text) : undefined) as T;
 }
 
+/**
+ * A series window: asks for the binary body (float32 columns, a tenth of the JSON's parse work)
+ * and takes JSON when that is what comes back.
+ */
+async function requestSeries(path: string, query: Record<string, string | number | undefined>): Promise<Columns> {
+  const init: RequestInit = { method: 'GET', headers: { Accept: `${SERIES_MEDIA_TYPE}, application/json;q=0.5`, ...credentialHeaders('GET') }, credentials: 'same-origin' };
+  const r = await fetch(url(path, query), init);
+  if (!r.ok) {
+    handleUnauthorized(r.status, path);
+    throw new ApiError(r.status, parseErrorBody(r.status, await r.text()));
+  }
+  if ((r.headers.get('content-type') ?? '').startsWith(SERIES_MEDIA_TYPE)) return decodeSeries(await r.arrayBuffer());
+  return seriesToColumns((await r.json()) as SeriesResponse);
+}
+
 /** Series JSON -> columns with NaN for null, t_gps_s included. */
 export function seriesToColumns(s: SeriesResponse): Columns {
   const out: Columns = { t_gps_s: s.t_gps_s.map((v) => (v === null ? Number.NaN : v)) };
@@ -135,7 +151,7 @@ export const api = {
   patchRecording: (id: string, body: Schemas['RecordingUpdate']) => request<Recording>('PATCH', `/recordings/${id}`, body),
   deleteRecording: (id: string) => request<void>('DELETE', `/recordings/${id}`),
   recordingSeries: async (id: string, series: string, q?: SeriesQuery) =>
-    seriesToColumns(await request<SeriesResponse>('GET', `/recordings/${id}/series/${series}`, undefined, seriesQuery(q))),
+    requestSeries(`/recordings/${id}/series/${series}`, seriesQuery(q)),
   recordingSeriesColumns: (id: string, series: string) =>
     request<SeriesColumns>('GET', `/recordings/${id}/series/${series}/columns`),
 
@@ -146,7 +162,7 @@ export const api = {
   createSolutions: (recordingId: string, configs: { name?: string; config?: JsonObject }[]) =>
     request<{ items: Solution[] }>('POST', `/recordings/${recordingId}/solutions:batch`, { configs } satisfies Schemas['SolutionBatchCreate']),
   solutionSeries: async (id: string, table: 'series' | 'gps' | 'innovations', q?: SeriesQuery) =>
-    seriesToColumns(await request<SeriesResponse>('GET', `/solutions/${id}/${table}`, undefined, seriesQuery(q))),
+    requestSeries(`/solutions/${id}/${table}`, seriesQuery(q)),
   solutionColumns: (id: string, table: 'series' | 'gps' | 'innovations') =>
     request<SeriesColumns>('GET', `/solutions/${id}/${table}/columns`),
   trajectoryCsvUrl: (id: string, which: 'fused' | 'ins') => url(`/solutions/${id}/trajectory.csv`, { which }),

@@ -4063,7 +4063,10 @@ export interface operations {
                 /** @description comma separated column names */
                 fields?: string | null;
             };
-            header?: never;
+            header?: {
+                /** @description `application/vnd.fieldrun.series` for the binary body (a uint32 LE header length, a JSON header naming the columns, padding to 8 bytes, then the columns little-endian: t_gps_s float64, the others float32, NaN for missing); anything else gets JSON */
+                accept?: string | null;
+            };
             path: {
                 rec_id: string;
                 series: string;
@@ -4072,13 +4075,14 @@ export interface operations {
         };
         requestBody?: never;
         responses: {
-            /** @description Successful Response */
+            /** @description the window, as JSON (Series) or binary (Accept: application/vnd.fieldrun.series) */
             200: {
                 headers: {
                     [name: string]: unknown;
                 };
                 content: {
                     "application/json": components["schemas"]["Series"];
+                    "application/vnd.fieldrun.series": string;
                 };
             };
             /** @description Not Found */
@@ -4779,7 +4783,10 @@ export interface operations {
                 /** @description comma separated column names */
                 fields?: string | null;
             };
-            header?: never;
+            header?: {
+                /** @description `application/vnd.fieldrun.series` for the binary body (a uint32 LE header length, a JSON header naming the columns, padding to 8 bytes, then the columns little-endian: t_gps_s float64, the others float32, NaN for missing); anything else gets JSON */
+                accept?: string | null;
+            };
             path: {
                 sol_id: string;
             };
@@ -4787,13 +4794,14 @@ export interface operations {
         };
         requestBody?: never;
         responses: {
-            /** @description Successful Response */
+            /** @description the window, as JSON (Series) or binary (Accept: application/vnd.fieldrun.series) */
             200: {
                 headers: {
                     [name: string]: unknown;
                 };
                 content: {
                     "application/json": components["schemas"]["Series"];
+                    "application/vnd.fieldrun.series": string;
                 };
             };
             /** @description Not Found */
@@ -4868,7 +4876,10 @@ export interface operations {
                 /** @description comma separated column names */
                 fields?: string | null;
             };
-            header?: never;
+            header?: {
+                /** @description `application/vnd.fieldrun.series` for the binary body (a uint32 LE header length, a JSON header naming the columns, padding to 8 bytes, then the columns little-endian: t_gps_s float64, the others float32, NaN for missing); anything else gets JSON */
+                accept?: string | null;
+            };
             path: {
                 sol_id: string;
             };
@@ -4876,13 +4887,14 @@ export interface operations {
         };
         requestBody?: never;
         responses: {
-            /** @description Successful Response */
+            /** @description the window, as JSON (Series) or binary (Accept: application/vnd.fieldrun.series) */
             200: {
                 headers: {
                     [name: string]: unknown;
                 };
                 content: {
                     "application/json": components["schemas"]["Series"];
+                    "application/vnd.fieldrun.series": string;
                 };
             };
             /** @description Not Found */
@@ -4997,7 +5009,10 @@ export interface operations {
                 /** @description comma separated column names */
                 fields?: string | null;
             };
-            header?: never;
+            header?: {
+                /** @description `application/vnd.fieldrun.series` for the binary body (a uint32 LE header length, a JSON header naming the columns, padding to 8 bytes, then the columns little-endian: t_gps_s float64, the others float32, NaN for missing); anything else gets JSON */
+                accept?: string | null;
+            };
             path: {
                 sol_id: string;
             };
@@ -5005,13 +5020,14 @@ export interface operations {
         };
         requestBody?: never;
         responses: {
-            /** @description Successful Response */
+            /** @description the window, as JSON (Series) or binary (Accept: application/vnd.fieldrun.series) */
             200: {
                 headers: {
                     [name: string]: unknown;
                 };
                 content: {
                     "application/json": components["schemas"]["Series"];
+                    "application/vnd.fieldrun.series": string;
                 };
             };
             /** @description Not Found */
