@@ -40,7 +40,10 @@ async function route(): Promise<void> {
       default: view.append(h('h1', {}, 'Not found'), h('p', {}, h('a', { href: '#/' }, 'Back to the recordings')));
     }
   } finally {
-    if (!ctl.signal.aborted) view.dataset.ready = '1';
+    if (!ctl.signal.aborted) {
+      view.dataset.ready = '1';
+      performance.mark('view-ready'); // the benchmark's "interactive" (scripts/bench_dashboard.py)
+    }
   }
 }
 

@@ -93,3 +93,52 @@ def test_solution_page_transfer_and_timing(browser, server: str,  # type: ignore
     assert biggest <= 500_000  # no series response over 0.5 MB on the wire
     assert all(e["wire"] < e["decoded"] for e in load if e["decoded"] > 2000)  # compressed
     assert not errors
+
+
+SERIES_URL = "**/api/v1/solutions/*/*"
+TIME_PLOTS_ON_RANGE_JS = """([a, b]) => [...document.querySelectorAll('.time-plots [data-plot]')]
+  .filter((gd) => gd.dataset.plot !== 'north' && gd._fullLayout)
+  .filter((gd) => { const r = gd._fullLayout.xaxis.range;
+                    return Math.abs(r[0] - a) < 1e-6 && Math.abs(r[1] - b) < 1e-6; })
+  .map((gd) => ({plot: gd.dataset.plot, x0: gd.data[0].x[0],
+                 x1: gd.data[0].x[gd.data[0].x.length - 1]}))"""
+
+
+def test_binary_series_and_coarse_view_before_detail(browser, server: str,  # type: ignore[no-untyped-def]
+                                                     hour_solution: str) -> None:
+    """Every series response the page gets is the binary body; after a zoom the plots on screen
+    show the new range from the data they already hold while the window's detail requests are
+    still held back, and the detail replaces it once they are let through."""
+    from tests.e2e.conftest import page_of
+
+    with page_of(browser, server, 1500, 1000) as page:
+        types: dict[str, str] = {}
+        page.on("response", lambda r: types.__setitem__(r.url, r.headers.get("content-type", ""))
+                if "/series?" in r.url or "/gps?" in r.url or "/innovations?" in r.url
+                else None)
+        page.goto(f"/#/solutions/{hour_solution}")
+        page.wait_for_selector(".view[data-ready='1']", timeout=300_000)
+        assert types and all(t == "application/vnd.fieldrun.series" for t in types.values()), types
+
+        held: list = []
+        page.route(SERIES_URL, lambda route: held.append(route)
+                   if "t0=" in route.request.url else route.continue_())
+        page.locator('[data-plot="north"]').scroll_into_view_if_needed()
+        page.evaluate("""() => document.querySelector('[data-plot="north"]').emit(
+          'plotly_relayout', {'xaxis.range[0]': 1200, 'xaxis.range[1]': 1500})""")
+        page.wait_for_function(f"() => ({TIME_PLOTS_ON_RANGE_JS})([1200, 1500]).length > 0",
+                               timeout=30_000)
+        coarse = page.evaluate(TIME_PLOTS_ON_RANGE_JS, [1200, 1500])
+        page.wait_for_timeout(300)  # the detail requests have been sent (and held)
+        assert held, "the zoom asked for no detail"
+        # drawn on the new range from the overview: the data still spans the whole hour
+        assert all(c["x0"] < 1200 - 60 and c["x1"] > 1500 + 60 for c in coarse), coarse
+        page.unroute(SERIES_URL)
+        for route in held:
+            route.continue_()
+        page.wait_for_function("""() => {
+          const d = document.querySelector('[data-plot="sigma_position"]').data[0].x;
+          return d[0] >= 1199 && d[d.length - 1] <= 1501;
+        }""", timeout=60_000)
+        assert all(t == "application/vnd.fieldrun.series" for t in types.values()), types
+        assert not page.errors  # type: ignore[attr-defined]

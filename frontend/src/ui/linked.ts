@@ -4,9 +4,15 @@
  * All linked plots start on the same range (the union of their data); one cursor line follows
  * the mouse across every time plot with the values under it; the zoom window is kept in the
  * URL (`t=a,b`), so a reload or a shared link opens the same window.
+ *
+ * Speed: a zoom redraws the plots on screen at once from the data they hold (the coarse view)
+ * and asks for the window's detail after a short pause (wheel gestures send several relayouts);
+ * the off-screen plots wait for their detail, drawn once on the new range, and get the coarse
+ * redraw (one per task, no long task) only when their detail has not come after `laterMs`. A view that knows its plots' data before drawing them
+ * can `preset` the range, so the first draw is already on it (no relayout of every plot).
  */
 import Plotly from 'plotly.js-gl2d-dist-min';
-import { HELPER_PREFIX } from '../plots/types';
+import { HELPER_PREFIX, type PlotSpec } from '../plots/types';
 import { h } from './dom';
 import type { PlotPanel } from './plot';
 
@@ -26,6 +32,9 @@ export class TimeLink {
   private cursors = new Map<PlotPanel, Cursor>();
   private syncing = false;
   private timer: number | undefined;
+  private later: PlotPanel[] = [];
+  private gen = 0;
+  private presetDone = false;
   range: Range = null;
   /** The range every plot starts on and returns to on reset (union of the data). */
   home: Range = null;
@@ -33,8 +42,9 @@ export class TimeLink {
   constructor(
     private readonly onWindow: (r: Range) => void,
     private readonly onHover?: (t: number | null) => void,
-    private readonly debounceMs = 350,
+    private readonly debounceMs = 120,
     private readonly urlKey: string | null = 't',
+    private readonly laterMs = 1500,
   ) {}
 
   add(p: PlotPanel): void {
@@ -60,10 +70,26 @@ export class TimeLink {
   }
 
   /**
+   * Before the first draw: the home range from the specs' data and the URL's window (if any),
+   * so that `applyRange` draws every plot on it at once. Returns the range to draw.
+   */
+  preset(specs: ReadonlyArray<PlotSpec>, query?: URLSearchParams): Range {
+    this.home = unionRange(specs.flatMap((s) => s.data as PlotData[])
+      .filter((t) => !String(t.name ?? '').startsWith(HELPER_PREFIX)).map((t) => Array.from(t.x ?? [])));
+    this.range = query && this.urlKey ? rangeFromQuery(query, this.urlKey) : null;
+    this.presetDone = true;
+    return this.range ?? this.home;
+  }
+
+  /**
    * After the plots are added: every plot on the same range, the URL's window if it names one
    * (then fetched at full detail), else the union of the plots' data.
    */
   async start(query?: URLSearchParams): Promise<void> {
+    if (this.presetDone) { // drawn on the range already: only the URL's window needs its detail
+      if (this.range) this.onWindow(this.range);
+      return;
+    }
     const xs = this.panels.flatMap((p) => ((p.gd as unknown as { data?: PlotData[] }).data ?? [])
       .filter((t) => !String(t.name ?? '').startsWith(HELPER_PREFIX)).map((t) => Array.from(t.x ?? [])));
     this.home = unionRange(xs);
@@ -74,25 +100,48 @@ export class TimeLink {
 
   private async apply(r: Range, source?: PlotPanel): Promise<void> {
     const target = r ?? this.home;
+    const gen = ++this.gen;
+    const update = target ? { 'xaxis.range': [target[0], target[1]] as [number, number], 'xaxis.autorange': false } : { 'xaxis.autorange': true };
+    const others = this.panels.filter((q) => q !== source);
+    const h = typeof window === 'undefined' ? 0 : window.innerHeight;
+    const onScreen = (q: PlotPanel) => { const b = q.gd.getBoundingClientRect(); return b.bottom > 0 && b.top < h; };
+    this.later = others.filter((q) => !onScreen(q));
+    await this.relayout(others.filter(onScreen), update);
+    // the others one per task, unless the next zoom or their detail has come first
+    if (this.later.length) await new Promise((res) => setTimeout(res, this.laterMs));
+    while (this.later.length && gen === this.gen) {
+      await new Promise((res) => setTimeout(res, 0));
+      const q = this.later.shift();
+      if (q && gen === this.gen) await this.relayout([q], update);
+    }
+  }
+
+  private async relayout(ps: PlotPanel[], update: Record<string, unknown>): Promise<void> {
+    if (!ps.length) return;
     this.syncing = true;
     try {
-      const update = target ? { 'xaxis.range': [target[0], target[1]] as [number, number], 'xaxis.autorange': false } : { 'xaxis.autorange': true };
-      await Promise.all(this.panels.filter((q) => q !== source).map((q) => Plotly.relayout(q.gd, update)));
+      await Promise.all(ps.map((q) => Plotly.relayout(q.gd, update)));
     } finally {
       this.syncing = false;
     }
   }
 
+  /** A plot about to be drawn with the current range (its detail): no coarse redraw for it. */
+  settled(p: PlotPanel): void {
+    this.later = this.later.filter((q) => q !== p);
+  }
+
   async setRange(r: Range, source?: PlotPanel): Promise<void> {
     this.range = r;
-    // the source plot already shows r; the others get it now: the coarse view in the same frame
-    await this.apply(r, r === null ? undefined : source);
+    // the detail is asked for after the pause, while the coarse view is drawn
+    window.clearTimeout(this.timer);
+    this.timer = window.setTimeout(() => this.onWindow(r), this.debounceMs);
     if (this.urlKey && typeof history !== 'undefined') {
       const next = hashWithRange(location.hash, r, this.urlKey);
       if (next !== location.hash) history.replaceState(history.state, '', next);
     }
-    window.clearTimeout(this.timer);
-    this.timer = window.setTimeout(() => this.onWindow(r), this.debounceMs);
+    // the source plot already shows r; the others on screen get it now (the coarse view)
+    await this.apply(r, r === null ? undefined : source);
   }
 
   /** One cursor line at time t on every time plot, with the values of its traces there. */
@@ -132,6 +181,8 @@ export class TimeLink {
 
   clear(): void {
     this.panels = [];
+    this.later = [];
+    this.gen++;
     this.cursors.clear();
     window.clearTimeout(this.timer);
   }

@@ -40,7 +40,9 @@ export class PlotPanel {
   async render(spec: PlotSpec = this.spec): Promise<void> {
     this.spec = spec;
     this.gd.setAttribute('aria-label', titleOf(spec));
+    const t0 = performance.now();
     await Plotly.react(this.gd, spec.data, spec.layout, spec.timeAxis ? TIME_CONFIG : CONFIG);
+    performance.measure(`plot:${spec.name}`, { start: t0 }); // scripts/bench_dashboard.py
   }
 
   async png(): Promise<void> {

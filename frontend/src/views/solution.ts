@@ -232,7 +232,6 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   if (diagTables.length || whitePanel || loader.has('innovations', 'nis'))
     root.append(h('section', { class: 'card', id: 'diagnostics', 'aria-labelledby': 'sec-diagnostics' },
       h('h2', { id: 'sec-diagnostics' }, 'Filter diagnostics'), diagHost, diagPlots));
-  if (whitePanel) await whitePanel.render();
   const outTable = outageTable(sol, t0);
   if (outTable) root.append(section('Outages', outTable));
 
@@ -246,17 +245,6 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     void sharingSection('solutions', sol.id).then((el) => { if (el && !signal.aborted) shareHost.append(el); });
   }
 
-  const trajData = await loader.data(sol, NEEDS.trajectory as Need, null, t0, plotWidth(trajHost));
-  if (signal.aborted) return;
-  const traj = new PlotPanel(trajectorySpec(trajData, theme()));
-  trajHost.append(traj.el);
-  await traj.render();
-  const cursorIndex = () => traj.spec.data.length - 1;
-
-  const onHover = (t: number | null) => {
-    const p = t === null ? null : positionAt(trajData, t);
-    void Plotly.restyle(traj.gd, { x: [p ? [p.east_m] : []], y: [p ? [p.north_m] : []] }, [cursorIndex()]);
-  };
   const defs: [string, (d: SolutionData) => PlotSpec | null, HTMLElement][] = [
     ['north', (d) => componentSpec(d, 'north', theme()), timeHost],
     ['east', (d) => componentSpec(d, 'east', theme()), timeHost],
@@ -273,6 +261,20 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     // a time plot hosted in the diagnostics panel (linked to the time axis like the others)
     ['nis', (d) => nisSpec(d, theme()), diagPlots],
   ];
+  // the overviews of every plot asked for at once (the trajectory's and the time plots')
+  const trajP = loader.data(sol, NEEDS.trajectory as Need, null, t0, plotWidth(trajHost));
+  const overviewsP = Promise.all(defs.map(([name, , host]) => loader.data(sol, NEEDS[name] ?? {}, null, t0, plotWidth(host))));
+  const trajData = await trajP;
+  if (signal.aborted) return;
+  const traj = new PlotPanel(trajectorySpec(trajData, theme()));
+  trajHost.append(traj.el);
+  await traj.render();
+  const cursorIndex = () => traj.spec.data.length - 1;
+
+  const onHover = (t: number | null) => {
+    const p = t === null ? null : positionAt(trajData, t);
+    void Plotly.restyle(traj.gd, { x: [p ? [p.east_m] : []], y: [p ? [p.north_m] : []] }, [cursorIndex()]);
+  };
   let r: Range = null;
   interface Panel { p: PlotPanel; build: (d: SolutionData) => PlotSpec | null; need: Need; data: SolutionData }
   const panels: Panel[] = [];
@@ -287,25 +289,31 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
         if (my !== seq || signal.aborted) return;
         pn.data = d;
         const spec = pn.build(d);
+        link.settled(pn.p);
         if (spec) await pn.p.render(link.applyRange(spec));
       } catch { /* keep what is drawn */ }
     }));
   }, onHover);
-  // overview of every plot fetched together, drawn in page order
-  const datas = await Promise.all(defs.map(([name, , host]) => loader.data(sol, NEEDS[name] ?? {}, null, t0, plotWidth(host))));
+  // overview of every plot fetched together; every plot drawn once, on the common range
+  const datas = await overviewsP;
   if (signal.aborted) return;
-  for (const [i, [name, build, host]] of defs.entries()) {
+  const built = defs.map(([name, build, host], i) => {
     const data = datas[i] as SolutionData;
-    const spec = build(data);
+    return { name, build, host, data, spec: build(data) };
+  });
+  const query = parseHash(location.hash).query;
+  link.preset(built.flatMap((b) => (b.spec ? [b.spec] : [])), query);
+  for (const { name, build, host, data, spec } of built) {
     if (!spec) continue;
-    const p = new PlotPanel(spec);
+    const p = new PlotPanel(link.applyRange(spec));
     host.append(p.el);
     await nextTask();
     await p.render();
     link.add(p);
     panels.push({ p, build, need: NEEDS[name] ?? {}, data });
   }
-  await link.start(parseHash(location.hash).query);
+  await link.start(query);
+  if (whitePanel) await whitePanel.render(); // off the time plots' path
   const reset = h('button', { type: 'button', class: 'secondary', onclick: () => void link.setRange(null) }, 'Reset time zoom');
   timeHost.prepend(h('div', { class: 'row' }, reset, h('span', { class: 'muted' }, 'Zoom (drag, or the mouse wheel) or pan any time plot: the others follow and the window is re-fetched at full detail. Hover a time to see the position on the trajectory.')));
   onThemeChange(() => {
