@@ -8,7 +8,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench bench-service demo matrix sync-sweep clean
+.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench bench-service bench-dashboard demo matrix sync-sweep clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -62,10 +62,18 @@ bench: install-dev
 	$(PY) scripts/bench_chain.py
 	$(PY) scripts/bench_sweep.py
 
-## the service: upload-to-results, decimated series, memory during a 100 MB upload; and load
+## the service: upload-to-results, decimated series, memory during a 100 MB upload, the service
+## rows of the performance table (upload -> first solution vs the chain, job wait, 30 uploads at
+## once); the dashboard in Chromium on a 60-minute recording; and load
 bench-service: install-dev frontend
 	$(PY) scripts/bench_service.py
+	$(PY) scripts/bench_dashboard.py
 	$(PY) scripts/load_test.py
+
+## the solution page in Chromium on a 60-minute recording: interactive, zoom coarse/detail,
+## long tasks, bytes per series response, against the dashboard targets
+bench-dashboard: install-dev frontend
+	$(PY) scripts/bench_dashboard.py
 
 ## The configuration matrix (tests/fusion/test_config_matrix.py, tests/backend/
 ## test_config_matrix_api.py) with many more drawn combinations than CI runs; hypothesis prints

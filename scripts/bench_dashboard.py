@@ -8,7 +8,8 @@ on a free loopback port with a temporary data folder, uploads a simulated record
 then opens the solution page in Chromium (Playwright, /usr/bin/chromium) ``--runs`` times and
 measures, with the Performance API and a long-task observer inside the page:
 
-  * page interactive: navigation start -> every plot drawn and linked (the view's ready mark);
+  * page interactive: navigation start -> every plot drawn and linked (the view's ready mark),
+    on a first visit (fresh browser context) and on a repeat visit (bundle cached);
   * a zoom by mouse drag on the north(t) plot: from the mouse release to the coarse view on
     every linked time plot (its x range set, drawn from the data already there), and to the
     full detail (every time plot's traces replaced by the window's data);
@@ -149,12 +150,19 @@ def one_run(browser: Any, base: str, sid: str) -> dict[str, float]:
         z = page.evaluate("() => window.__zoom")
         zoom = page.evaluate(SERIES_JS, z["release"])
         tasks = page.evaluate("() => window.__longTasks")
+        # a repeat visit: the bundle from the HTTP cache (immutable), compiled code cached
+        page.goto("about:blank")
+        page.goto(f"{base}/#/solutions/{sid}")
+        page.wait_for_selector(".view[data-ready='1']", timeout=300_000)
+        again = page.evaluate("() => performance.getEntriesByName('view-ready').at(-1)"
+                              ".startTime")
     finally:
         ctx.close()
     after = [t["duration"] for t in tasks if t["start"] + t["duration"] >= z["release"]]
     before = [t["duration"] for t in tasks if t["start"] < ready]
     return {
         "interactive_ms": ready,
+        "interactive_again_ms": again,
         "coarse_ms": z["coarse"] - z["release"],
         "coarse_all_ms": z["coarseAll"] - z["release"],
         "detail_ms": z["detail"] - z["release"],
@@ -243,6 +251,8 @@ def report(runs: list[dict[str, float]], minutes: float) -> None:
     rows = [
         ("page interactive after navigation", med["interactive_ms"], TARGETS["interactive_ms"],
          "ms"),
+        ("page interactive, repeat visit", med["interactive_again_ms"],
+         TARGETS["interactive_ms"], "ms"),
         ("zoom: coarse view on screen", med["coarse_ms"], TARGETS["coarse_ms"], "ms"),
         ("zoom: coarse view, every plot", med["coarse_all_ms"], TARGETS["coarse_ms"], "ms"),
         ("zoom: full detail after release", med["detail_ms"], TARGETS["detail_ms"], "ms"),
