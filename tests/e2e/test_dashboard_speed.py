@@ -133,9 +133,9 @@ def test_binary_series_and_coarse_view_before_detail(browser, server: str,  # ty
         assert held, "the zoom asked for no detail"
         # drawn on the new range from the overview: the data still spans the whole hour
         assert all(c["x0"] < 1200 - 60 and c["x1"] > 1500 + 60 for c in coarse), coarse
-        page.unroute(SERIES_URL)
         for route in held:
             route.continue_()
+        page.unroute(SERIES_URL)
         page.wait_for_function("""() => {
           const d = document.querySelector('[data-plot="sigma_position"]').data[0].x;
           return d[0] >= 1199 && d[d.length - 1] <= 1501;
