@@ -5223,7 +5223,10 @@ export interface operations {
                 /** @description comma separated column names */
                 fields?: string | null;
             };
-            header?: never;
+            header?: {
+                /** @description `application/vnd.fieldrun.series` for the binary body (a uint32 LE header length, a JSON header naming the columns, padding to 8 bytes, then the columns little-endian: t_gps_s float64, the others float32, NaN for missing); anything else gets JSON */
+                accept?: string | null;
+            };
             path: {
                 rec_id: string;
                 series: string;
@@ -5232,13 +5235,14 @@ export interface operations {
         };
         requestBody?: never;
         responses: {
-            /** @description Successful Response */
+            /** @description the window, as JSON (Series) or binary (Accept: application/vnd.fieldrun.series) */
             200: {
                 headers: {
                     [name: string]: unknown;
                 };
                 content: {
                     "application/json": components["schemas"]["Series"];
+                    "application/vnd.fieldrun.series": string;
                 };
             };
             /** @description authentication required (AUTH_MODE=accounts): sign in or send a Bearer token */
@@ -6183,7 +6187,10 @@ export interface operations {
                 /** @description comma separated column names */
                 fields?: string | null;
             };
-            header?: never;
+            header?: {
+                /** @description `application/vnd.fieldrun.series` for the binary body (a uint32 LE header length, a JSON header naming the columns, padding to 8 bytes, then the columns little-endian: t_gps_s float64, the others float32, NaN for missing); anything else gets JSON */
+                accept?: string | null;
+            };
             path: {
                 sol_id: string;
             };
@@ -6191,13 +6198,14 @@ export interface operations {
         };
         requestBody?: never;
         responses: {
-            /** @description Successful Response */
+            /** @description the window, as JSON (Series) or binary (Accept: application/vnd.fieldrun.series) */
             200: {
                 headers: {
                     [name: string]: unknown;
                 };
                 content: {
                     "application/json": components["schemas"]["Series"];
+                    "application/vnd.fieldrun.series": string;
                 };
             };
             /** @description authentication required (AUTH_MODE=accounts): sign in or send a Bearer token */
@@ -6312,7 +6320,10 @@ export interface operations {
                 /** @description comma separated column names */
                 fields?: string | null;
             };
-            header?: never;
+            header?: {
+                /** @description `application/vnd.fieldrun.series` for the binary body (a uint32 LE header length, a JSON header naming the columns, padding to 8 bytes, then the columns little-endian: t_gps_s float64, the others float32, NaN for missing); anything else gets JSON */
+                accept?: string | null;
+            };
             path: {
                 sol_id: string;
             };
@@ -6320,13 +6331,14 @@ export interface operations {
         };
         requestBody?: never;
         responses: {
-            /** @description Successful Response */
+            /** @description the window, as JSON (Series) or binary (Accept: application/vnd.fieldrun.series) */
             200: {
                 headers: {
                     [name: string]: unknown;
                 };
                 content: {
                     "application/json": components["schemas"]["Series"];
+                    "application/vnd.fieldrun.series": string;
                 };
             };
             /** @description authentication required (AUTH_MODE=accounts): sign in or send a Bearer token */
@@ -6501,7 +6513,10 @@ export interface operations {
                 /** @description comma separated column names */
                 fields?: string | null;
             };
-            header?: never;
+            header?: {
+                /** @description `application/vnd.fieldrun.series` for the binary body (a uint32 LE header length, a JSON header naming the columns, padding to 8 bytes, then the columns little-endian: t_gps_s float64, the others float32, NaN for missing); anything else gets JSON */
+                accept?: string | null;
+            };
             path: {
                 sol_id: string;
             };
@@ -6509,13 +6524,14 @@ export interface operations {
         };
         requestBody?: never;
         responses: {
-            /** @description Successful Response */
+            /** @description the window, as JSON (Series) or binary (Accept: application/vnd.fieldrun.series) */
             200: {
                 headers: {
                     [name: string]: unknown;
                 };
                 content: {
                     "application/json": components["schemas"]["Series"];
+                    "application/vnd.fieldrun.series": string;
                 };
             };
             /** @description authentication required (AUTH_MODE=accounts): sign in or send a Bearer token */
