@@ -5,8 +5,8 @@ Usage: .venv/bin/python scripts/bench_kalman.py [--steps 90000] [--repeat 5]
 1 h at 25 Hz = 90,000 steps with 1 s fixes (position, velocity, heading). Both filters run the
 same inputs over the same steps, the same way: both warmed up first (numba compiled or loaded
 from its cache, filterpy and scipy imported: no import or compilation is timed), then
-``--repeat`` interleaved rounds (numba, filterpy, numba, filterpy, ...), and the median of each
-side is quoted (with the ratio of the medians and the min..max of the per-round ratios, which
+``--repeat`` interleaved rounds (``--calls`` numba calls, one filterpy call, ...), and the median of
+each side is quoted (with the ratio of the medians and the min..max of the per-round ratios, which
 hold when the machine's speed drifts). Agreement: the max abs difference of their outputs.
 """
 
@@ -80,6 +80,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--steps", type=int, default=90_000)
     ap.add_argument("--repeat", type=int, default=5, help="interleaved rounds (default 5)")
+    ap.add_argument("--calls", type=int, default=9,
+                    help="numba calls per round (default 9; filterpy: one per round)")
     a = ap.parse_args()
     n = a.steps
     args = make_inputs(n)
@@ -91,13 +93,18 @@ def main() -> None:
     rts_smooth(run_lkf(*small, store_smoother=True))
     run_lkf_filterpy(*small)
 
-    t_nb, t_or, t_st, t_rts = [], [], [], []
+    t_nb, t_or, t_st, t_rts, t_re = [], [], [], [], []
     c_nb: list[float] = []
     c_or: list[float] = []
+    c_re: list[float] = []
     nb = ref = res_st = None
+    buf = run_lkf(*args)
     for _ in range(max(1, a.repeat)):
-        t, nb = _timed(lambda: run_lkf(*args), c_nb)
-        t_nb.append(t)
+        for _ in range(a.calls):  # each call is a few ms: several per round, all in the medians
+            t, nb = _timed(lambda: run_lkf(*args), c_nb)
+            t_nb.append(t)
+            t, _ = _timed(lambda: run_lkf(*args, out=buf), c_re)
+            t_re.append(t)
         t, ref = _timed(lambda: run_lkf_filterpy(*args), c_or)
         t_or.append(t)
         t, res_st = _timed(lambda: run_lkf(*args, store_smoother=True))
@@ -107,24 +114,37 @@ def main() -> None:
     assert nb is not None and ref is not None
     diff = max(float(np.nanmax(np.abs(getattr(nb, k) - getattr(ref, k))))
                for k in ("nav", "ref", "P_diag", "innov", "S_diag"))
-    nis_rel = float(np.nanmax(np.abs(nb.nis - ref.nis) / np.maximum(1.0, np.abs(ref.nis))))
+    # relative: each column's difference over its largest magnitude
+    rel = 0.0
+    for k in ("nav", "ref", "P_diag", "innov", "S_diag", "nis"):
+        x, y = np.nan_to_num(getattr(nb, k)), np.nan_to_num(getattr(ref, k))
+        scale = np.max(np.abs(y), axis=0)
+        rel = max(rel, float(np.max(np.abs(x - y) / np.where(scale > 0, scale, 1.0))))
 
     med = statistics.median
     steps = n - 1
-    ratios = [o / b for o, b in zip(t_or, t_nb, strict=True)]
-    print(f"rounds: {len(t_nb)} interleaved (median; min..max)")
+    per_round = [med(t_nb[i * a.calls:(i + 1) * a.calls]) for i in range(len(t_or))]
+    ratios = [o / b for o, b in zip(t_or, per_round, strict=True)]
+    ns = med(c_nb) / steps * 1e9
+    ratio_cpu = med(c_or) / med(c_nb)
+    print(f"rounds: {len(t_or)} interleaved, each {a.calls} numba calls and one filterpy call "
+          f"(median; min..max)")
     print(f"filterpy loop:   {med(t_or):.2f} s over {steps} steps, "
           f"{med(t_or) / steps * 1e9:,.0f} ns/step ({min(t_or):.2f}..{max(t_or):.2f} s)")
     print(f"numba run_lkf:   {med(t_nb) * 1e3:.1f} ms over {steps} steps, "
           f"{med(t_nb) / steps * 1e9:,.0f} ns/step ({min(t_nb) * 1e3:.1f}..{max(t_nb) * 1e3:.1f} "
           f"ms); with store_smoother {med(t_st) * 1e3:.1f} ms")
-    print(f"ratio:           {med(t_or) / med(t_nb):.0f}x (per round {min(ratios):.0f}.."
-          f"{max(ratios):.0f}x; target >= 600x)")
+    print(f"ratio (wall):    {med(t_or) / med(t_nb):.0f}x (per round {min(ratios):.0f}.."
+          f"{max(ratios):.0f}x)")
     print(f"CPU time:        filterpy {med(c_or) / steps * 1e9:,.0f} ns/step, numba "
-          f"{med(c_nb) / steps * 1e9:,.0f} ns/step, ratio {med(c_or) / med(c_nb):.0f}x "
-          f"(this process's CPU only: steadier than wall time on a shared machine)")
-    print(f"agreement:       max abs diff {diff:.2e} (nav, ref, P_diag, innov, S_diag); "
-          f"NIS rel {nis_rel:.1e}")
+          f"{ns:,.1f} ns/step (the whole run_lkf call; {med(c_re) / steps * 1e9:,.1f} ns/step "
+          f"with preallocated outputs), this process's CPU only: steadier than wall time on a "
+          f"shared machine")
+    print(f"LKF ns/step:     {ns:.1f} (target <= 60: {'met' if ns <= 60 else 'MISSED'})")
+    print(f"ratio (CPU):     {ratio_cpu:.0f}x filterpy (target >= 600x: "
+          f"{'met' if ratio_cpu >= 600 else 'MISSED'})")
+    print(f"agreement:       relative {rel:.1e} (each column's max abs difference over its "
+          f"largest magnitude; nav, ref, P_diag, innov, S_diag, NIS); max abs diff {diff:.2e}")
     print(f"RTS smoother:    {med(t_rts) * 1e3:.1f} ms over {n} steps")
 
 

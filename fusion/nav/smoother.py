@@ -26,7 +26,9 @@ from numba import njit
 from numpy.typing import NDArray
 
 from fusion.errors import ProcessingError
-from fusion.nav.kalman import LkfResult, _chol_solve, _cholesky
+from fusion.nav.kalman import LkfResult
+from fusion.nav.nblinalg import chol_solve as _chol_solve
+from fusion.nav.nblinalg import cholesky as _cholesky
 
 __all__ = ["SmoothResult", "rts_smooth"]
 

@@ -143,6 +143,19 @@ def _assert_same(a: LkfResult, b: LkfResult, tol: float = 1e-9) -> None:
     np.testing.assert_array_equal(a.meas_applied, b.meas_applied)
 
 
+def _assert_rel(a: LkfResult, b: LkfResult, rtol: float = 1e-10) -> None:
+    """Relative agreement: each column within ``rtol`` of its largest magnitude."""
+    names = ["nav", "ref", "P_diag", "innov", "S_diag", "nis"]
+    if a.P_prior is not None and b.P_prior is not None:
+        names += ["nav_prior", "P_prior", "P_post", "Phi"]
+    for name in names:
+        x, y = getattr(a, name), getattr(b, name)
+        np.testing.assert_array_equal(np.isnan(x), np.isnan(y), err_msg=name)
+        scale = np.max(np.abs(np.nan_to_num(y)), axis=0, keepdims=True)
+        err = np.max(np.nan_to_num(np.abs(x - y)) / np.where(scale > 0, scale, 1.0))
+        assert err <= rtol, f"{name}: relative difference {err:.2e}"
+
+
 # ---------------------------------------------------------------------------------------------
 # van Loan Q
 # ---------------------------------------------------------------------------------------------
@@ -192,6 +205,7 @@ def test_numba_equals_filterpy_on_synthetic_drive(fix_every_s: float, closed_loo
     b = run(drive, QC_DRIVE, fn=run_lkf_filterpy, **kw)
     np.testing.assert_array_equal(a.meas_applied, drive.meas_idx >= drive.start)
     _assert_same(a, b)
+    _assert_rel(a, b)
 
 
 def test_numba_equals_filterpy_with_paper_defaults() -> None:
@@ -200,6 +214,7 @@ def test_numba_equals_filterpy_with_paper_defaults() -> None:
     a = run(drive, PAPER_QC_DIAG, P0=PAPER_P0_DIAG)
     b = run(drive, PAPER_QC_DIAG, P0=PAPER_P0_DIAG, fn=run_lkf_filterpy)
     _assert_same(a, b)
+    _assert_rel(a, b)
     # position-only (CUPT, eq. 19) at 4 s in open loop
     drive = simulate_drive(seed=7, fix_every_s=4.0)
     drive.meas_z[:, 2:] = np.nan
@@ -207,8 +222,30 @@ def test_numba_equals_filterpy_with_paper_defaults() -> None:
     a = run(drive, PAPER_QC_DIAG, P0=PAPER_P0_DIAG, closed_loop=False)
     b = run(drive, PAPER_QC_DIAG, P0=PAPER_P0_DIAG, fn=run_lkf_filterpy, closed_loop=False)
     _assert_same(a, b)
+    _assert_rel(a, b)
     assert np.isnan(a.innov[:, 2:]).all()
     assert np.isfinite(a.innov[a.meas_applied, :2]).all()
+
+
+def test_preallocated_outputs_are_overwritten_not_mixed() -> None:
+    """``out=``: the arrays of an earlier run are reused and every element rewritten (a run with
+    another schedule and loop in between leaves no trace); shapes that do not fit get fresh
+    arrays."""
+    drive = simulate_drive(seed=8, fix_every_s=1.0)
+    fresh = run(drive, QC_DRIVE, store_smoother=True)
+    other = simulate_drive(seed=9, fix_every_s=1.0)
+    other.meas_z[::2] = np.nan  # unapplied rows: NaN innovations, applied False
+    buf = run(other, QC_DRIVE * 10, closed_loop=False, store_smoother=True)
+    again = run(drive, QC_DRIVE, store_smoother=True, out=buf)
+    assert again is buf
+    for name in ("nav", "ref", "P_diag", "innov", "S_diag", "nis", "meas_applied", "nav_prior",
+                 "P_prior", "P_post", "Phi"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name), err_msg=name)
+    assert again.closed_loop and again.start == fresh.start
+    short = simulate_drive(seed=8, duration_s=30.0)
+    r = run(short, QC_DRIVE, out=again)
+    assert r is not again and r.nav.shape[0] == short.t_s.size
+    np.testing.assert_array_equal(r.nav, run(short, QC_DRIVE).nav)
 
 
 # ---------------------------------------------------------------------------------------------
