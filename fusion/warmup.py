@@ -113,7 +113,16 @@ def _preprocessing_kernels() -> None:
         run = Path(tmp) / "run"
         simulate_run(run, SimParams(duration_s=170.0, rest0_s=120.0, rest1_s=5.0, stops=0,
                                     encoding="float32"))
-        preprocess(load_recording(run))
+        pre = preprocess(load_recording(run))
+        # the batched sweep kernels (fusion.tuning.batch) with and without truth, on the
+        # argument types a real sweep passes
+        from fusion.pipeline import load_truth
+        from fusion.tuning import parse_sweep, sweep
+
+        space = parse_sweep({"random": {"noise.q_position_m": {"log_uniform": [0.1, 5]}},
+                             "n": 3, "seed": 1})
+        for truth in (load_truth(run / "truth.csv"), None):
+            sweep(pre, None, space, truth=truth)
 
 
 _STEPS = (("navigation filters and smoothers", _nav_kernels),

@@ -1,9 +1,14 @@
 """Benchmark sweeps and autotuning (fusion.tuning): configurations per second.
 
 Usage: .venv/bin/python scripts/bench_sweep.py [--sample DIR] [--sim-minutes 20] [--n 100]
-                                                [--jobs 2] [--no-autotune]
+                                                [--jobs 2] [--no-autotune] [--batch-minutes 60]
+                                                [--batch-n 64]
 
-Runs a seeded random sweep of ``--n`` noise configurations (paper LKF; then the augmented
+First the batched sweep against the one-by-one path on a simulated ``--batch-minutes`` recording:
+``--batch-n`` paper-LKF configurations (random Q, R and P0) in one process, both paths warm,
+interleaved rounds, medians of the process CPU time, printed as ns per configuration-step
+(configurations x IMU samples) with the ratio and the largest relative difference of their rows.
+Then a seeded random sweep of ``--n`` noise configurations (paper LKF; then the augmented
 model on a quarter of that) on the shared sample (when present) and on a simulated recording
 (fusion.simulate, written to a temporary folder), with one and ``--jobs`` processes, and the
 likelihood autotune of the paper's Q. Prints figures; asserts nothing.
@@ -18,6 +23,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import statistics  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
@@ -111,6 +117,50 @@ def bench(name: str, run_dir: Path, n: int, jobs: int, do_tune: bool) -> None:
                   f"{mm['within_2_sigma']:.3f}")
 
 
+BATCH_SPACE = {
+    "noise.q_position_m": {"log_uniform": [0.001, 10]},
+    "noise.q_velocity_m_s": {"log_uniform": [0.001, 5]},
+    "noise.q_heading_rad": {"log_uniform": [1e-5, 0.05]},
+    "noise.r_position_m": {"log_uniform": [0.005, 0.5]},
+    "noise.p0_heading_rad": {"log_uniform": [0.001, 0.1]},
+}
+
+
+def bench_batched(run_dir: Path, n_cfg: int, rounds: int = 3) -> None:
+    pre = preprocess(load_recording(run_dir))
+    prep = PreparedRecording(pre, load_truth(run_dir / "truth.csv"))
+    n = pre.t_gps_s.size
+    space = parse_sweep({"base": {"model": "paper_lkf"}, "random": BATCH_SPACE, "n": n_cfg,
+                         "seed": 5})
+    a = sweep(prep, None, space)  # warm: kernels loaded, measurements and chi2 bounds cached
+    b = sweep(prep, None, space, batched=False)
+    rel = 0.0
+    for ra, rb in zip(a.rows, b.rows, strict=True):
+        for k, v in (rb.metrics or {}).items():
+            w = (ra.metrics or {}).get(k)
+            if v is not None and w is not None and v != 0:
+                rel = max(rel, abs(w - v) / abs(v))
+    t_b: list[float] = []
+    t_o: list[float] = []
+    for _ in range(rounds):
+        for fn, acc in ((lambda: sweep(prep, None, space), t_b),
+                        (lambda: sweep(prep, None, space, batched=False), t_o)):
+            c0 = time.process_time()
+            fn()
+            acc.append(time.process_time() - c0)
+    steps = n_cfg * n
+    nb = statistics.median(t_b) / steps * 1e9
+    no = statistics.median(t_o) / steps * 1e9
+    print(f"\n== batched sweep: {n_cfg} paper-LKF configurations on {n} IMU samples "
+          f"({n / 25 / 60:.0f} min at 25 Hz), one process, {rounds} interleaved rounds, "
+          "median CPU time")
+    print(f"sweep batched:    {nb:.1f} ns per configuration-step "
+          f"({statistics.median(t_b):.2f} s; target <= 40: {'met' if nb <= 40 else 'MISSED'})")
+    print(f"sweep one by one: {no:.1f} ns per configuration-step "
+          f"({statistics.median(t_o):.2f} s); ratio {no / nb:.1f}x")
+    print(f"agreement:        rows differ by {rel:.1e} relative at most (the figures of solve)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sample", type=Path, default=SAMPLE)
@@ -118,7 +168,14 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--no-autotune", action="store_true")
+    ap.add_argument("--batch-minutes", type=float, default=60.0)
+    ap.add_argument("--batch-n", type=int, default=64)
     a = ap.parse_args()
+    if a.batch_minutes > 0:
+        with tempfile.TemporaryDirectory() as tmp:
+            params = dataclasses.replace(SimParams(), seed=22, duration_s=60.0 * a.batch_minutes)
+            simulate_run(Path(tmp) / "run", params)
+            bench_batched(Path(tmp) / "run", a.batch_n)
     if (a.sample / "run.json").is_file():
         bench("shared sample", a.sample, a.n, a.jobs, not a.no_autotune)
     else:

@@ -35,7 +35,10 @@ import numpy as np
 from fusion.config import FilterConfig, parse_config
 from fusion.errors import ConfigError, FusionError
 from fusion.io.truth import Truth
+from fusion.nav.lkf_batch import BLOCK
+from fusion.preparation import FilterInputs
 from fusion.results import Preprocessed
+from fusion.tuning.batch import CHUNK_BYTES, batch_key, score_group
 from fusion.tuning.evaluate import METRICS, PreparedRecording, innovation_log_likelihood
 from fusion.tuning.space import (
     MAX_RUNS,
@@ -167,19 +170,81 @@ def _run_row(prep: PreparedRecording, i: int, values: dict[str, Any],
                     elapsed_s=time.perf_counter() - t0, error=err)
 
 
+def _chunk_configs(n_samples: int) -> int:
+    """Configurations per batched call: whole blocks whose per-sample outputs fit CHUNK_BYTES."""
+    per_block = 7 * n_samples * BLOCK * 8  # nav (5) and the north/east variances, float64
+    return BLOCK * max(1, CHUNK_BYTES // max(per_block, 1))
+
+
+def _run_rows(prep: PreparedRecording, space: SweepSpace, indices: Sequence[int],
+              done: Callable[[int], None] | None = None) -> list[SweepRow]:
+    """The rows of ``indices``: configurations that share their inputs (``batch_key``) in
+    batched filter calls scored together, the others (and a batch that fails) one by one.
+    Each row is the same whichever way it ran and whichever other rows ran with it."""
+    rows: dict[int, SweepRow] = {}
+    singles: list[int] = []
+    groups: dict[tuple[Any, ...], list[tuple[int, FilterConfig, FilterInputs]]] = {}
+    for i in indices:
+        cfg = space.configs[i]
+        try:
+            inp = prep.filter_inputs(cfg)
+            key = batch_key(cfg, inp)
+        except (FusionError, ValueError):
+            key = None  # reported by its row
+        if key is None:
+            singles.append(i)
+        else:
+            groups.setdefault(key, []).append((i, cfg, inp))
+    chunk = _chunk_configs(prep.t.size)
+    for members in groups.values():
+        out = None
+        for s in range(0, len(members), chunk):
+            part = members[s:s + chunk]
+            t0 = time.perf_counter()
+            try:
+                metrics, out = score_group(prep, [c for _, c, _ in part],
+                                           [p for _, _, p in part], out)
+            except (FusionError, ValueError, np.linalg.LinAlgError):
+                singles.extend(i for i, _, _ in part)  # one by one names the failing one
+                continue
+            el = (time.perf_counter() - t0) / len(part)
+            for (i, cfg, _), met in zip(part, metrics, strict=True):
+                rows[i] = SweepRow(index=i, values=space.points[i], config=cfg.to_dict(),
+                                   metrics=met, elapsed_s=el)
+            if done is not None:
+                done(len(part))
+    for i in singles:
+        rows[i] = _run_row(prep, i, space.points[i], space.configs[i])
+        if done is not None:
+            done(1)
+    return [rows[i] for i in indices]
+
+
+def _run_rows_one_by_one(prep: PreparedRecording, space: SweepSpace,
+                         indices: Sequence[int]) -> list[SweepRow]:
+    """Every row by its own filter run and scoring (the reference of the batched path)."""
+    return [_run_row(prep, i, space.points[i], space.configs[i]) for i in indices]
+
+
 # the prepared recording and space of a parallel sweep, inherited by forked workers
 _WORKER: dict[str, Any] = {}
 
 
 def _worker_rows(chunk: Sequence[int]) -> list[SweepRow]:
     prep, space = _WORKER["prep"], _WORKER["space"]
-    return [_run_row(prep, i, space.points[i], space.configs[i]) for i in chunk]
+    return _run_rows(prep, space, chunk)
 
 
 def sweep(pre: Preprocessed | PreparedRecording, base: FilterConfig | None,
           space: SweepSpace | dict[str, Any], truth: Truth | None = None,
-          progress: Progress | None = None, n_jobs: int = 1) -> SweepResult:
+          progress: Progress | None = None, n_jobs: int = 1, *, batched: bool = True
+          ) -> SweepResult:
     """Run every configuration of ``space`` (a SweepSpace or a sweep document) on one recording.
+
+    Configurations that share their filter inputs run in batched filter calls (paper LKF
+    without the smoother: ``fusion.tuning.batch``); ``batched=False`` runs each on its own
+    (the same rows; for benchmarks). Any subset of a sweep's configurations gives each row the
+    value the whole sweep gives it, which is the value ``solve`` of its configuration gives.
 
     ``base`` given: the space's varied values are applied onto ``base.to_dict()`` (instead of
     the sweep document's own "base"); None: onto the document's base.
@@ -226,9 +291,15 @@ def sweep(pre: Preprocessed | PreparedRecording, base: FilterConfig | None,
         finally:
             _WORKER.clear()
     if jobs == 1:
-        for i in range(n):
-            rows[i] = _run_row(prep, i, space.points[i], space.configs[i])
-            progress("sweep", (i + 1) / n)
+        count = [0]
+
+        def step(k: int) -> None:
+            count[0] += k
+            progress("sweep", count[0] / n)
+
+        for r in (_run_rows(prep, space, range(n), step) if batched
+                  else _run_rows_one_by_one(prep, space, range(n))):
+            rows[r.index] = r
     progress("done", 1.0)
     return SweepResult(params=space.params, kind=space.kind,
                        rows=tuple(r for r in rows if r is not None), reference=prep.ref_kind,

@@ -229,7 +229,8 @@ class PreparedRecording:
             if e_w.size:
                 worst = max(worst or 0.0, float(np.max(e_w)))
         ll, _ = innovation_log_likelihood(out.innov, out.S_diag, out.nis)
-        wh, wh_fwd = self._withheld(cfg, meas, out, best)
+        wh, wh_fwd = self._withheld(cfg, meas, best,
+                                    out.nav if out.nav_smoothed is not None else None)
         return {
             "withheld_rms_m": wh,
             "withheld_forward_rms_m": wh_fwd,
@@ -246,10 +247,11 @@ class PreparedRecording:
             "n_updates": int(meas.idx.size),
         }
 
-    def _withheld(self, cfg: FilterConfig, meas: Measurements, out: FilterOutput,
-                  best: FloatArray) -> tuple[float | None, float | None]:
+    def _withheld(self, cfg: FilterConfig, meas: Measurements, best: FloatArray,
+                  forward: FloatArray | None) -> tuple[float | None, float | None]:
         """RMS at the carrier-phase epochs not used (``solve``'s metrics.withheld), without
-        truth only: (smoothed or filtered, forward of a smoothed run)."""
+        truth only: (``best``: smoothed or filtered, ``forward``: the forward pass of a
+        smoothed run, else None)."""
         if self.ref_kind != "carrier_phase":
             return None, None
         ref_tr = self.pre.tracks["carrier_phase"]
@@ -257,7 +259,7 @@ class PreparedRecording:
         used = tr.t_gps_s[meas.k_ep] if cfg.gps_solution == "carrier_phase" else np.zeros(0)
         start = float(self.t[self.alignment(cfg.gps_solution).start_idx])
         vals: list[float | None] = []
-        for nav in (best, out.nav if out.nav_smoothed is not None else None):
+        for nav in (best, forward):
             if nav is None:
                 vals.append(None)
                 continue

@@ -106,3 +106,71 @@ def test_a_sweep_over_windows_is_refused_by_key(sample):
     with pytest.raises(ConfigError) as ei:
         sweep(pre, parse_config({}), space)
     assert ei.value.key == "window_gps_sow"
+
+
+BATCH_SPACE = {"noise.q_position_m": {"log_uniform": [0.01, 5]},
+               "noise.q_heading_rad": {"log_uniform": [1e-4, 0.05]},
+               "noise.r_position_m": {"log_uniform": [0.005, 0.2]},
+               "noise.p0_heading_rad": {"log_uniform": [0.002, 0.1]}}
+
+
+@pytest.mark.parametrize(("loop", "with_truth", "window"),
+                         [("closed", True, False), ("open", True, False),
+                          ("closed", False, False), ("closed", True, True)],
+                         ids=["closed-truth", "open-truth", "closed-no-truth", "closed-window"])
+def test_batched_sweep_rows_are_the_solves_of_configurations_that_differ(
+        sample, loop, with_truth, window):
+    """Configurations that differ in what the batched filter call varies (Q, R, P0) run in one
+    kernel call and are scored together: each row is still the solve of its configuration, and
+    a subset of the sweep (as a chunk of it run elsewhere) gives the same rows."""
+    from fusion.tuning.space import expand
+
+    pre, truth = sample
+    truth = truth if with_truth else None
+    base = {"loop": loop, "update": {"every_s": 2}}
+    if window:
+        sow0 = pre.report["recording"]["start_gps_sow"]
+        base["window_gps_sow"] = [sow0 + 60, sow0 + 500]
+    space = parse_sweep({"base": base, "random": BATCH_SPACE, "n": 4, "seed": 7})
+    prep = PreparedRecording(pre, truth)
+    res = sweep(prep, None, space)
+    for row in res.rows:
+        assert row.error is None
+        m = solve(pre, parse_config(row.config), truth=truth).metrics
+        for key in ("horizontal_rms_m", "heading_rms_deg"):
+            assert row.metrics[key] == pytest.approx(m[key], rel=1e-12), key
+        assert row.metrics["n_updates"] == m["n_updates"]
+        if not with_truth:
+            assert row.metrics["withheld_rms_m"] == pytest.approx(
+                m["withheld"]["fused"]["rms_m"], rel=1e-12)
+    assert len({r.metrics["horizontal_rms_m"] for r in res.rows}) == 4  # they do differ
+    one_by_one = sweep(prep, None, space, batched=False)
+    sub = expand(space.base, space.kind, space.params, [space.points[i] for i in (0, 2, 3)])
+    part = sweep(prep, None, sub)
+    for i, row in zip((0, 2, 3), part.rows, strict=True):
+        assert row.metrics == res.rows[i].metrics
+    for a, b in zip(res.rows, one_by_one.rows, strict=True):
+        for key, v in b.metrics.items():
+            assert a.metrics[key] == (pytest.approx(v, rel=1e-12) if v is not None else None)
+
+
+def test_batched_scoring_equals_the_one_configuration_scoring(sample):
+    """``fusion.tuning.batch.score_group`` (one kernel call, vectorised figures) against
+    ``PreparedRecording.score`` of each configuration, every figure."""
+    from fusion.tuning.batch import batch_key, score_group
+
+    pre, truth = sample
+    prep = PreparedRecording(pre, truth)
+    space = parse_sweep({"base": {"outages_gps_sow": [[pre.report["recording"]["start_gps_sow"]
+                                                        + 300, pre.report["recording"][
+                                                            "start_gps_sow"] + 330]]},
+                         "random": BATCH_SPACE, "n": 5, "seed": 2})
+    inps = [prep.filter_inputs(c) for c in space.configs]
+    assert len({batch_key(c, i) for c, i in zip(space.configs, inps, strict=True)}) == 1
+    rows, res = score_group(prep, space.configs, inps)
+    assert res.n_configs == 5
+    for cfg, row in zip(space.configs, rows, strict=True):
+        ref = prep.score(cfg)
+        assert ref["outage_max_error_m"] is not None
+        for key, v in ref.items():
+            assert row[key] == (pytest.approx(v, rel=1e-12) if v is not None else None), key

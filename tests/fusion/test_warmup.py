@@ -15,7 +15,8 @@ SOLVE = """
 import json, sys
 from pathlib import Path
 from fusion.simulate import SimParams, simulate_run
-from fusion.pipeline import load_recording, parse_config, preprocess, solve
+from fusion.pipeline import load_recording, load_truth, parse_config, preprocess, solve
+from fusion.tuning import parse_sweep, sweep
 from fusion.warmup import kernel_stats
 
 run = Path(sys.argv[1])
@@ -24,6 +25,9 @@ pre = preprocess(load_recording(run))
 for cfg in ({"smoother": True}, {"update": {"every_s": 4}, "loop": "open"},
             {"model": "augmented", "smoother": True}):
     solve(pre, parse_config(cfg))
+space = parse_sweep({"random": {"noise.r_position_m": {"log_uniform": [0.01, 0.1]}}, "n": 4,
+                     "seed": 3})
+sweep(pre, None, space, truth=load_truth(run / "truth.csv"))
 print(json.dumps([k.__dict__ for k in kernel_stats() if k.signatures]))
 """
 
@@ -60,7 +64,8 @@ def test_warmup_reports_every_kernel_it_called() -> None:
     assert {"fusion.nav.kalman._lkf_core", "fusion.nav.smoother._rts_core",
             "fusion.nav.strapdown._integrate_core", "fusion.nav.models.augmented._aug_core",
             "fusion.nav.models.rts._rts_core", "fusion.sensors.attitude._propagate",
-            "fusion.timing.timesync._chi2_exact"} <= names
+            "fusion.timing.timesync._chi2_exact", "fusion.nav.lkf_batch._lkf_batch_core",
+            "fusion.tuning.batch._score_core"} <= names
 
 
 def test_a_failing_step_is_reported_not_raised(monkeypatch) -> None:
