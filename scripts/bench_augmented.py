@@ -1,6 +1,7 @@
 """Augmented filter (fusion.nav.models) against the paper's LKF on the same recording, and timings.
 
 Usage: .venv/bin/python scripts/bench_augmented.py [--run DIR] [--settings JSON]
+                                                    [--memory-minutes 60,120,240] [--memory-only]
 
 DIR defaults to the shared sample ($FIELD_DATA_DIR/samples/theresienwiese-1998, FIELD_DATA_DIR
 being ../shared/field-data beside the repository by default); it needs truth.csv. Prints, per
@@ -8,7 +9,11 @@ configuration (4 s carrier phase, 1 s carrier phase, 1 s pseudorange, 4 s carrie
 30 s and 45 s outages while driving): horizontal RMS / max and heading RMS while driving after
 the rest phase for the paper's LKF, the augmented forward filter and the RTS-smoothed result,
 the share of position errors within 2 sigma, the outage maxima, and the run times. Then the
-time of a 1-hour 25 Hz synthetic recording (forward only and with the smoother).
+time of a 1-hour 25 Hz synthetic recording (forward only and with the smoother), and the peak
+memory of the whole chain with the augmented model and the smoother per recording length: a
+simulated recording of each length (``--memory-minutes``) is written first, then a child process
+loads, preprocesses and solves it; its peak RSS (``ru_maxrss``) is printed with the RSS after the
+imports and after the preprocessing, and the growth per hour between the lengths.
 """
 
 from __future__ import annotations
@@ -104,11 +109,66 @@ def bench_timing() -> None:
               f"{time.perf_counter() - t0:.3f} s")
 
 
+MEM_CHILD = """
+import resource, sys, time
+from pathlib import Path
+from fusion.pipeline import load_recording, parse_config, preprocess, solve
+
+def rss():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+run = Path(sys.argv[1])
+r0 = rss()
+t0 = time.perf_counter()
+pre = preprocess(load_recording(run))
+r1 = rss()
+t1 = time.perf_counter()
+solve(pre, parse_config({"model": "augmented", "smoother": True}))
+print(r0, r1, rss(), t1 - t0, time.perf_counter() - t1)
+"""
+
+
+def bench_memory(minutes: list[float]) -> None:
+    import dataclasses
+    import subprocess
+    import tempfile
+
+    from fusion.simulate import SimParams, simulate_run
+
+    print("\npeak memory, augmented + RTS, whole chain in a child process (load, preprocess, "
+          "solve):")
+    peaks = []
+    for mins in minutes:
+        with tempfile.TemporaryDirectory() as tmp:
+            run = Path(tmp) / "run"
+            simulate_run(run, dataclasses.replace(SimParams(), seed=23,
+                                                  duration_s=60.0 * mins))
+            env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
+            out = subprocess.run([sys.executable, "-c", MEM_CHILD, str(run)], env=env,
+                                 capture_output=True, text=True, check=True).stdout
+            r0, r1, r2, t_pre, t_solve = (float(x) for x in out.split())
+            peaks.append((mins, r2))
+            print(f"{mins:5.0f} min: peak RSS {r2:6.0f} MiB (after imports {r0:.0f}, after "
+                  f"preprocess {r1:.0f}; preprocess {t_pre:.1f} s, solve {t_solve:.1f} s)")
+    if len(peaks) > 1:
+        (m0, p0), (m1, p1) = peaks[0], peaks[-1]
+        print(f"growth: {(p1 - p0) / ((m1 - m0) / 60.0):.0f} MiB per hour "
+              f"({m0:g} -> {m1:g} min); target for 240 min <= 400 MiB: "
+              f"{'met' if m1 >= 240 and p1 <= 400 else 'see the figure above'}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", type=Path, default=FIELD / "samples" / "theresienwiese-1998")
     ap.add_argument("--settings", default="{}", help="AugmentedSettings as JSON")
+    ap.add_argument("--memory-minutes", default="60,120,240",
+                    help="recording lengths of the memory measurement ('' for none)")
+    ap.add_argument("--memory-only", action="store_true")
     a = ap.parse_args()
+    minutes = [float(x) for x in a.memory_minutes.split(",") if x.strip()]
+    if a.memory_only:
+        bench_memory(minutes)
+        return 0
     st = AugmentedSettings.from_dict(json.loads(a.settings))
     if (a.run / "truth.csv").is_file():
         bench_recording(a.run, st)
@@ -116,6 +176,8 @@ def main() -> int:
         print(f"no recording with truth.csv at {a.run}: only the timing runs")
     print()
     bench_timing()
+    if minutes:
+        bench_memory(minutes)
     return 0
 
 

@@ -69,8 +69,11 @@ implementation would compute the same numbers, so none is provided.
 KF in the strict sense (H at the reference, ``nu = z - h(ref) - H dx``) and degrades when the
 INS drifts far from the truth.
 
-Smoothing: ``fusion.nav.models.rts.rts_smooth_total`` over the stored total priors/posteriors and
-Phi (closed-loop resets handled by working on total states about the stored reference).
+Smoothing: the RTS of ``fusion.nav.models.rts.rts_smooth_total`` on total states about the stored
+reference (closed-loop resets handled), in ``_rts_aug_core``: the forward pass keeps only the
+packed posteriors and each predict's linearisation point, the backward pass recomputes Phi_k, Q_k
+and the priors with the forward's own code (the same numbers; a third of the memory of storing
+P_prior, P_post and Phi, and half of that again for the triangle).
 """
 
 from __future__ import annotations
@@ -84,7 +87,6 @@ from numpy.typing import NDArray
 
 from fusion.errors import ProcessingError
 from fusion.nav.models.constraints import detect_standstill
-from fusion.nav.models.rts import rts_smooth_total
 from fusion.nav.models.settings import AugmentedSettings
 from fusion.nav.nblinalg import chol_solve as _solve2
 from fusion.nav.nblinalg import cholesky as _chol2
@@ -318,12 +320,140 @@ def _corrected(f_b, omega, k, sens, nx):
 
 
 @njit(cache=True)
+def _pack(P, out, k, nx) -> None:
+    """Upper triangle of the symmetric P into out[k] (row by row)."""
+    q = 0
+    for i in range(nx):
+        for j in range(i, nx):
+            out[k, q] = P[i, j]
+            q += 1
+
+
+@njit(cache=True)
+def _unpack(pk, k, nx, P) -> None:
+    q = 0
+    for i in range(nx):
+        for j in range(i, nx):
+            P[i, j] = pk[k, q]
+            P[j, i] = pk[k, q]
+            q += 1
+
+
+@njit(cache=True)
+def _rts_aug_core(x_post, x_prior, P_post_pk, lin, dt, qc, beta, start, angle_idx, x_s,  # noqa: C901
+                  P_s_diag) -> int:
+    """RTS over the forward pass (``fusion.nav.models.rts._rts_core``'s equations) without the
+    stored priors and transitions: Phi_k and Q_k are recomputed from the stored linearisation
+    point with the forward's own functions and P_prior[k+1] = Phi_k P_post[k] Phi_k^T + Q_k
+    with the forward's arithmetic, so they are the forward's numbers exactly. Memory: the
+    packed posteriors only (nx (nx + 1) / 2 per sample instead of 3 nx^2)."""
+    n, nx = x_post.shape
+    F = np.zeros((nx, nx))
+    Phi = np.eye(nx)
+    Q = np.zeros((nx, nx))
+    F2 = np.zeros((nx, nx))
+    F3 = np.zeros((nx, nx))
+    A = np.zeros((nx, nx))
+    FA = np.zeros((nx, nx))
+    Pk = np.zeros((nx, nx))
+    Pp = np.zeros((nx, nx))
+    Ps = np.zeros((nx, nx))
+    Pn = np.zeros((nx, nx))
+    L = np.zeros((nx, nx))
+    B = np.zeros((nx, nx))
+    C = np.zeros((nx, nx))
+    E = np.zeros((nx, nx))
+    col = np.zeros(nx)
+    dz = np.zeros(nx)
+    _unpack(P_post_pk, n - 1, nx, Ps)
+    for i in range(nx):
+        x_s[n - 1, i] = x_post[n - 1, i]
+        P_s_diag[n - 1, i] = Ps[i, i]
+    for k in range(n - 2, start - 1, -1):
+        _unpack(P_post_pk, k, nx, Pk)
+        h = dt[k]
+        _fill_F(F, lin[k, 0], lin[k, 1], lin[k, 2], lin[k, 3], beta, nx)
+        _discretise(F, qc, h, nx, Phi, Q, F2, F3, A, FA)
+        # the forward's predict: P_prior[k+1] = Phi P_post[k] Phi^T + Q
+        for i in range(nx):
+            for p in range(nx):
+                acc = 0.0
+                for q in range(nx):
+                    acc += Phi[i, q] * Pk[q, p]
+                A[i, p] = acc
+        for i in range(nx):
+            for p in range(i, nx):
+                acc = Q[i, p]
+                for q in range(nx):
+                    acc += A[i, q] * Phi[p, q]
+                Pp[i, p] = acc
+                Pp[p, i] = acc
+        if not _chol2(Pp, nx, L):
+            return k + 1
+        # B = Phi_k P_post[k]; C^T = P_prior[k+1]^-1 B
+        for i in range(nx):
+            for j in range(nx):
+                acc = 0.0
+                for q in range(nx):
+                    acc += Phi[i, q] * Pk[q, j]
+                B[i, j] = acc
+        for j in range(nx):
+            for i in range(nx):
+                col[i] = B[i, j]
+            _solve2(L, nx, col, col)
+            for i in range(nx):
+                C[j, i] = col[i]
+        for i in range(nx):
+            dz[i] = x_s[k + 1, i] - x_prior[k + 1, i]
+        if angle_idx >= 0:
+            a = dz[angle_idx]
+            dz[angle_idx] = a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+        for i in range(nx):
+            acc = 0.0
+            for q in range(nx):
+                acc += C[i, q] * dz[q]
+            x_s[k, i] = x_post[k, i] + acc
+        for i in range(nx):
+            for j in range(nx):
+                acc = 0.0
+                for q in range(nx):
+                    acc += C[i, q] * (Ps[q, j] - Pp[q, j])
+                E[i, j] = acc
+        for i in range(nx):
+            for j in range(nx):
+                acc = Pk[i, j]
+                for q in range(nx):
+                    acc += E[i, q] * C[j, q]
+                Pn[i, j] = acc
+        for i in range(nx):
+            for j in range(i):
+                a = 0.5 * (Pn[i, j] + Pn[j, i])
+                Pn[i, j] = a
+                Pn[j, i] = a
+        for i in range(nx):
+            for j in range(nx):
+                Ps[i, j] = Pn[i, j]
+            P_s_diag[k, i] = Ps[i, i]
+    for k in range(start):
+        for i in range(nx):
+            x_s[k, i] = x_s[start, i]
+            P_s_diag[k, i] = P_s_diag[start, i]
+    return -1
+
+
+@njit(cache=True)
 def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, meas_z,  # noqa: C901
               meas_R, lever, nhc_on, nhc_every, nhc_min_speed, nhc_R, zupt_mask, zupt_every,
               zupt_R, zupt_max_speed, yaw_on, yaw_z, yaw_R, closed, store,
               nav_out, ref_out, sens_out, Pd_out, innov, S_diag, nis, applied, counts,
-              x_prior, x_post, P_prior, P_post, Phi_out) -> int:
-    """-1 on success; j >= 0: GPS measurement j had S not PD; <= -2: constraint at -code-2."""
+              x_prior, x_post, P_post_pk, lin) -> int:
+    """-1 on success; j >= 0: GPS measurement j had S not PD; <= -2: constraint at -code-2.
+
+    With ``store`` (for the smoother): x_prior, x_post (n, nx); P_post_pk (n, nx (nx + 1) / 2)
+    the upper triangle of the posterior covariance (P is kept exactly symmetric); lin (n, 4)
+    the linearisation point of the predict from k (reference heading, corrected f_x, f_y,
+    omega), from which ``_rts_aug_core`` recomputes Phi_k, Q_k and the prior of k+1.
+    """
     n = f_b.shape[0]
     m = meas_idx.shape[0]
     nx = P0.shape[0]
@@ -366,9 +496,9 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
             for i in range(ns):
                 x_prior[k, 5 + i] = 0.0
                 x_post[k, 5 + i] = 0.0
-            P_prior[k, :, :] = P
-            P_post[k, :, :] = P
-            Phi_out[k, :, :] = np.eye(nx)
+            _pack(P, P_post_pk, k, nx)
+            for i in range(4):
+                lin[k, i] = 0.0
 
     j = 0
     while j < m and meas_idx[j] < start:
@@ -382,7 +512,6 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
                 x_prior[k, i] = ref[i] + dx[i]
             for i in range(ns):
                 x_prior[k, 5 + i] = sens[i] + dx[5 + i]
-            P_prior[k, :, :] = P
         # ---------------- GPS updates at k (eq. 18, 19 with lever arm and time shift)
         while j < m and meas_idx[j] == k:
             mo = 0
@@ -528,10 +657,11 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
                 x_post[k, i] = ref[i] + dx[i]
             for i in range(ns):
                 x_post[k, 5 + i] = sens[i] + dx[5 + i]
-            P_post[k, :, :] = P
+            _pack(P, P_post_pk, k, nx)
         if k == n - 1:
             if store:
-                Phi_out[k, :, :] = np.eye(nx)
+                for i in range(4):
+                    lin[k, i] = 0.0
             break
         # ---------------- predict to k+1
         h = dt[k]
@@ -560,7 +690,10 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
                 P[i, p] = acc
                 P[p, i] = acc
         if store:
-            Phi_out[k, :, :] = Phi
+            lin[k, 0] = ref[4]
+            lin[k, 1] = fx
+            lin[k, 2] = fy
+            lin[k, 3] = w
         mechanise_step(ref, fx, fy, w, h)
     return -1
 
@@ -655,9 +788,9 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
     applied = np.zeros(m, dtype=np.bool_)
     counts = np.zeros(3, dtype=np.int64)
     shp2 = (n, nx) if store else (0, nx)
-    shp3 = (n, nx, nx) if store else (0, nx, nx)
     x_prior, x_post = np.empty(shp2), np.empty(shp2)
-    P_prior, P_post, Phi = np.empty(shp3), np.empty(shp3), np.empty(shp3)
+    P_post_pk = np.empty((n if store else 0, nx * (nx + 1) // 2))
+    lin = np.empty((n if store else 0, 4))
     closed = st.formulation == "ekf"
     bad = _aug_core(nav0_a, start_i, f_b, omega, dt, P0, qc, beta, idx, shift, z, R,
                     np.array(st.lever_arm_b_m, dtype=np.float64), bool(st.nhc), nhc_every,
@@ -665,7 +798,7 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
                     float(st.zupt_sigma_m_s**2), float(st.zupt_max_speed_m_s),
                     bool(st.zupt_yaw_rate), yaw_z, float(yaw_R), closed, store,
                     nav, ref, sens, Pd, innov, S_diag, nis, applied, counts,
-                    x_prior, x_post, P_prior, P_post, Phi)
+                    x_prior, x_post, P_post_pk, lin)
     if bad >= 0:
         raise ProcessingError(f"innovation covariance not positive definite at GPS measurement "
                               f"{bad} (sample {idx[bad]})")
@@ -677,8 +810,14 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
                           n_zupt=int(counts[1]), n_yaw_rate=int(counts[2]), standstill=still,
                           start=start_i, settings=st)
     if store:
-        x_s, P_s_diag, _ = rts_smooth_total(x_post, x_prior, P_post, P_prior, Phi,
-                                            start=start_i, angle_idx=4)
+        x_s = np.empty((n, nx))
+        P_s_diag = np.empty((n, nx))
+        bad = _rts_aug_core(x_post, x_prior, P_post_pk, lin, dt, qc, beta, start_i, 4, x_s,
+                            P_s_diag)
+        if bad >= 0:
+            raise ProcessingError(f"prior covariance not positive definite at sample {bad}: "
+                                  "the smoother needs process noise on every state")
+        del P_post_pk, lin, x_prior, x_post
         res.nav_smoothed = x_s[:, :5]
         res.sensor_smoothed = x_s[:, 5:]
         res.P_smoothed_diag = P_s_diag
