@@ -61,6 +61,7 @@ bench: install-dev
 	$(PY) scripts/bench_kalman.py
 	$(PY) scripts/bench_chain.py
 	$(PY) scripts/bench_sweep.py
+	$(PY) scripts/bench_augmented.py --memory-only
 
 ## the service: upload-to-results, decimated series, memory during a 100 MB upload; and load
 bench-service: install-dev frontend

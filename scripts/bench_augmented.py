@@ -12,7 +12,7 @@ the share of position errors within 2 sigma, the outage maxima, and the run time
 time of a 1-hour 25 Hz synthetic recording (forward only and with the smoother), and the peak
 memory of the whole chain with the augmented model and the smoother per recording length: a
 simulated recording of each length (``--memory-minutes``) is written first, then a child process
-loads, preprocesses and solves it; its peak RSS (``ru_maxrss``) is printed with the RSS after the
+loads, preprocesses and solves it; its peak RSS (``VmHWM``) is printed with the RSS after the
 imports and after the preprocessing, and the growth per hour between the lengths.
 """
 
@@ -115,6 +115,11 @@ from pathlib import Path
 from fusion.pipeline import load_recording, parse_config, preprocess, solve
 
 def rss():
+    # this process's own peak (VmHWM; ru_maxrss would carry the parent's peak across exec)
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return float(line.split()[1]) / 1024.0
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 run = Path(sys.argv[1])
