@@ -70,10 +70,10 @@ KF in the strict sense (H at the reference, ``nu = z - h(ref) - H dx``) and degr
 INS drifts far from the truth.
 
 Smoothing: the RTS of ``fusion.nav.models.rts.rts_smooth_total`` on total states about the stored
-reference (closed-loop resets handled), in ``_rts_aug_core``: the forward pass keeps only the
-packed posteriors and each predict's linearisation point, the backward pass recomputes Phi_k, Q_k
-and the priors with the forward's own code (the same numbers; a third of the memory of storing
-P_prior, P_post and Phi, and half of that again for the triangle).
+reference (closed-loop resets handled), in ``_rts_aug_core``: the forward pass keeps each
+predict's linearisation point and, at the samples with an update only, the packed posterior and
+the prior state; the backward pass recomputes Phi_k, Q_k, the priors and the posteriors between
+updates with the forward's own code (the same numbers), one stretch between updates at a time.
 """
 
 from __future__ import annotations
@@ -340,14 +340,49 @@ def _unpack(pk, k, nx, P) -> None:
 
 
 @njit(cache=True)
-def _rts_aug_core(x_post, x_prior, P_post_pk, lin, dt, qc, beta, start, angle_idx, x_s,  # noqa: C901
-                  P_s_diag) -> int:
-    """RTS over the forward pass (``fusion.nav.models.rts._rts_core``'s equations) without the
-    stored priors and transitions: Phi_k and Q_k are recomputed from the stored linearisation
-    point with the forward's own functions and P_prior[k+1] = Phi_k P_post[k] Phi_k^T + Q_k
-    with the forward's arithmetic, so they are the forward's numbers exactly. Memory: the
-    packed posteriors only (nx (nx + 1) / 2 per sample instead of 3 nx^2)."""
-    n, nx = x_post.shape
+def _predict_P(F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, k, nx, P_in, P_out) -> None:
+    """The forward's predict from k: Phi_k, Q_k from the stored linearisation point, then
+    P_out = Phi P_in Phi^T + Q with the forward's arithmetic (the same numbers)."""
+    _fill_F(F, lin[k, 0], lin[k, 1], lin[k, 2], lin[k, 3], beta, nx)
+    _discretise(F, qc, dt[k], nx, Phi, Q, F2, F3, A, FA)
+    for i in range(nx):
+        for p in range(nx):
+            acc = 0.0
+            for q in range(nx):
+                acc += Phi[i, q] * P_in[q, p]
+            A[i, p] = acc
+    for i in range(nx):
+        for p in range(i, nx):
+            acc = Q[i, p]
+            for q in range(nx):
+                acc += A[i, q] * Phi[p, q]
+            P_out[i, p] = acc
+            P_out[p, i] = acc
+
+
+@njit(cache=True)
+def _fill_segment(ck_P, s, seg_start, seg_end, F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, nx,
+                  seg) -> None:
+    """Posteriors of samples seg_start..seg_end-1 into seg: the checkpoint, then predicts."""
+    _unpack(ck_P, s, nx, seg[0])
+    for t in range(1, seg_end - seg_start):
+        _predict_P(F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, seg_start + t - 1, nx,
+                   seg[t - 1], seg[t])
+
+
+@njit(cache=True)
+def _rts_aug_core(nav, sens, ck_idx, ck_P, ck_x, n_ck, lin, dt, qc, beta, start, angle_idx,  # noqa: C901
+                  seg, x_s, P_s_diag) -> int:
+    """RTS over the forward pass (``fusion.nav.models.rts._rts_core``'s equations) without
+    stored priors, transitions or per-sample covariances: going back one stretch between
+    checkpoints at a time, the posteriors of the stretch are the checkpoint's followed by the
+    forward's predicts (recomputed from ``lin`` with the forward's code: the same numbers, the
+    posterior equals the prior where nothing was updated), P_prior[k+1] is the predict of
+    P_post[k], and x_post is the recorded (nav, sensor) state. ``seg`` holds the longest
+    stretch."""
+    n = nav.shape[0]
+    ns = sens.shape[1]
+    nx = 5 + ns
     F = np.zeros((nx, nx))
     Phi = np.eye(nx)
     Q = np.zeros((nx, nx))
@@ -355,7 +390,6 @@ def _rts_aug_core(x_post, x_prior, P_post_pk, lin, dt, qc, beta, start, angle_id
     F3 = np.zeros((nx, nx))
     A = np.zeros((nx, nx))
     FA = np.zeros((nx, nx))
-    Pk = np.zeros((nx, nx))
     Pp = np.zeros((nx, nx))
     Ps = np.zeros((nx, nx))
     Pn = np.zeros((nx, nx))
@@ -365,29 +399,30 @@ def _rts_aug_core(x_post, x_prior, P_post_pk, lin, dt, qc, beta, start, angle_id
     E = np.zeros((nx, nx))
     col = np.zeros(nx)
     dz = np.zeros(nx)
-    _unpack(P_post_pk, n - 1, nx, Ps)
+    s = n_ck - 1
+    seg_start = ck_idx[s]
+    seg_end = n
+    _fill_segment(ck_P, s, seg_start, seg_end, F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, nx,
+                  seg)
     for i in range(nx):
-        x_s[n - 1, i] = x_post[n - 1, i]
+        for j in range(nx):
+            Ps[i, j] = seg[n - 1 - seg_start, i, j]
+    for i in range(5):
+        x_s[n - 1, i] = nav[n - 1, i]
+    for i in range(ns):
+        x_s[n - 1, 5 + i] = sens[n - 1, i]
+    for i in range(nx):
         P_s_diag[n - 1, i] = Ps[i, i]
     for k in range(n - 2, start - 1, -1):
-        _unpack(P_post_pk, k, nx, Pk)
-        h = dt[k]
-        _fill_F(F, lin[k, 0], lin[k, 1], lin[k, 2], lin[k, 3], beta, nx)
-        _discretise(F, qc, h, nx, Phi, Q, F2, F3, A, FA)
-        # the forward's predict: P_prior[k+1] = Phi P_post[k] Phi^T + Q
-        for i in range(nx):
-            for p in range(nx):
-                acc = 0.0
-                for q in range(nx):
-                    acc += Phi[i, q] * Pk[q, p]
-                A[i, p] = acc
-        for i in range(nx):
-            for p in range(i, nx):
-                acc = Q[i, p]
-                for q in range(nx):
-                    acc += A[i, q] * Phi[p, q]
-                Pp[i, p] = acc
-                Pp[p, i] = acc
+        if k < seg_start:
+            s -= 1
+            seg_end = seg_start
+            seg_start = ck_idx[s]
+            _fill_segment(ck_P, s, seg_start, seg_end, F, Phi, Q, F2, F3, A, FA, lin, dt, qc,
+                          beta, nx, seg)
+        Pk = seg[k - seg_start]
+        # P_prior[k+1] = Phi_k P_post[k] Phi_k^T + Q_k (leaves Phi = Phi_k)
+        _predict_P(F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, k, nx, Pk, Pp)
         if not _chol2(Pp, nx, L):
             return k + 1
         # B = Phi_k P_post[k]; C^T = P_prior[k+1]^-1 B
@@ -403,8 +438,15 @@ def _rts_aug_core(x_post, x_prior, P_post_pk, lin, dt, qc, beta, start, angle_id
             _solve2(L, nx, col, col)
             for i in range(nx):
                 C[j, i] = col[i]
-        for i in range(nx):
-            dz[i] = x_s[k + 1, i] - x_prior[k + 1, i]
+        # x_prior[k+1]: the checkpoint's where k+1 was updated, else the posterior
+        if k + 1 == seg_end:
+            for i in range(nx):
+                dz[i] = x_s[k + 1, i] - ck_x[s + 1, i]
+        else:
+            for i in range(5):
+                dz[i] = x_s[k + 1, i] - nav[k + 1, i]
+            for i in range(ns):
+                dz[5 + i] = x_s[k + 1, 5 + i] - sens[k + 1, i]
         if angle_idx >= 0:
             a = dz[angle_idx]
             dz[angle_idx] = a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
@@ -412,7 +454,7 @@ def _rts_aug_core(x_post, x_prior, P_post_pk, lin, dt, qc, beta, start, angle_id
             acc = 0.0
             for q in range(nx):
                 acc += C[i, q] * dz[q]
-            x_s[k, i] = x_post[k, i] + acc
+            x_s[k, i] = (nav[k, i] if i < 5 else sens[k, i - 5]) + acc
         for i in range(nx):
             for j in range(nx):
                 acc = 0.0
@@ -446,13 +488,16 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
               meas_R, lever, nhc_on, nhc_every, nhc_min_speed, nhc_R, zupt_mask, zupt_every,
               zupt_R, zupt_max_speed, yaw_on, yaw_z, yaw_R, closed, store,
               nav_out, ref_out, sens_out, Pd_out, innov, S_diag, nis, applied, counts,
-              x_prior, x_post, P_post_pk, lin) -> int:
+              ck_idx, ck_P, ck_x, n_ck, lin) -> int:
     """-1 on success; j >= 0: GPS measurement j had S not PD; <= -2: constraint at -code-2.
 
-    With ``store`` (for the smoother): x_prior, x_post (n, nx); P_post_pk (n, nx (nx + 1) / 2)
-    the upper triangle of the posterior covariance (P is kept exactly symmetric); lin (n, 4)
-    the linearisation point of the predict from k (reference heading, corrected f_x, f_y,
-    omega), from which ``_rts_aug_core`` recomputes Phi_k, Q_k and the prior of k+1.
+    With ``store`` (for the smoother): checkpoints at ``start`` and at every sample with an
+    update (GPS or pseudo-measurement): ck_idx (the sample), ck_P (the upper triangle of the
+    posterior covariance; P is kept exactly symmetric), ck_x (the total prior state, before the
+    updates), their number in n_ck[0]; lin (n, 4) the linearisation point of the predict from
+    k (reference heading, corrected f_x, f_y, omega). Between checkpoints nothing changes P but
+    the predicts, which ``_rts_aug_core`` repeats from lin with the same code; the posterior
+    total state is the recorded nav and sensor estimate.
     """
     n = f_b.shape[0]
     m = meas_idx.shape[0]
@@ -490,13 +535,6 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
         sens_out[k, :] = 0.0
         Pd_out[k, :] = P0
         if store:
-            for i in range(5):
-                x_prior[k, i] = nav0[i]
-                x_post[k, i] = nav0[i]
-            for i in range(ns):
-                x_prior[k, 5 + i] = 0.0
-                x_post[k, 5 + i] = 0.0
-            _pack(P, P_post_pk, k, nx)
             for i in range(4):
                 lin[k, i] = 0.0
 
@@ -506,12 +544,15 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
     last_nhc = -(10**9)
     last_zupt = -(10**9)
 
+    xp_k = np.zeros(nx)
+    nc = 0
     for k in range(start, n):
+        upd_k = k == start  # a checkpoint for the smoother
         if store:
             for i in range(5):
-                x_prior[k, i] = ref[i] + dx[i]
+                xp_k[i] = ref[i] + dx[i]
             for i in range(ns):
-                x_prior[k, 5 + i] = sens[i] + dx[5 + i]
+                xp_k[5 + i] = sens[i] + dx[5 + i]
         # ---------------- GPS updates at k (eq. 18, 19 with lever arm and time shift)
         while j < m and meas_idx[j] == k:
             mo = 0
@@ -579,6 +620,7 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
                     S_diag[j, i] = S[a, a]
                     a += 1
             applied[j] = True
+            upd_k = True
             if closed:
                 for i in range(5):
                     ref[i] += dx[i]
@@ -637,6 +679,8 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
                 return -k - 2
             counts[0] += 1
             did = True
+        if did:
+            upd_k = True
         if did and closed:
             for i in range(5):
                 ref[i] += dx[i]
@@ -652,12 +696,13 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
             sens_out[k, i] = sens[i] + dx[5 + i]
         for i in range(nx):
             Pd_out[k, i] = P[i, i]
-        if store:
-            for i in range(5):
-                x_post[k, i] = ref[i] + dx[i]
-            for i in range(ns):
-                x_post[k, 5 + i] = sens[i] + dx[5 + i]
-            _pack(P, P_post_pk, k, nx)
+        if store and upd_k:
+            ck_idx[nc] = k
+            _pack(P, ck_P, nc, nx)
+            for i in range(nx):
+                ck_x[nc, i] = xp_k[i]
+            nc += 1
+            n_ck[0] = nc
         if k == n - 1:
             if store:
                 for i in range(4):
@@ -787,9 +832,15 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
     nis = np.full(m, np.nan)
     applied = np.zeros(m, dtype=np.bool_)
     counts = np.zeros(3, dtype=np.int64)
-    shp2 = (n, nx) if store else (0, nx)
-    x_prior, x_post = np.empty(shp2), np.empty(shp2)
-    P_post_pk = np.empty((n if store else 0, nx * (nx + 1) // 2))
+    # smoother checkpoints: start and every sample with an update (the GPS epochs, ZUPTs at
+    # most every zupt_every and NHCs every nhc_every samples; one per sample at most)
+    span = n - start_i
+    n_ck_max = min(int(np.unique(idx[idx >= start_i]).size) + span // zupt_every
+                   + span // nhc_every + 3, span + 1) if store else 0
+    ck_idx = np.empty(n_ck_max, dtype=np.int64)
+    ck_P = np.empty((n_ck_max, nx * (nx + 1) // 2))
+    ck_x = np.empty((n_ck_max, nx))
+    n_ck = np.zeros(1, dtype=np.int64)
     lin = np.empty((n if store else 0, 4))
     closed = st.formulation == "ekf"
     bad = _aug_core(nav0_a, start_i, f_b, omega, dt, P0, qc, beta, idx, shift, z, R,
@@ -798,7 +849,7 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
                     float(st.zupt_sigma_m_s**2), float(st.zupt_max_speed_m_s),
                     bool(st.zupt_yaw_rate), yaw_z, float(yaw_R), closed, store,
                     nav, ref, sens, Pd, innov, S_diag, nis, applied, counts,
-                    x_prior, x_post, P_post_pk, lin)
+                    ck_idx, ck_P, ck_x, n_ck, lin)
     if bad >= 0:
         raise ProcessingError(f"innovation covariance not positive definite at GPS measurement "
                               f"{bad} (sample {idx[bad]})")
@@ -810,14 +861,17 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
                           n_zupt=int(counts[1]), n_yaw_rate=int(counts[2]), standstill=still,
                           start=start_i, settings=st)
     if store:
+        nc = int(n_ck[0])
+        ends = np.append(ck_idx[1:nc], n)
+        seg = np.empty((int(np.max(ends - ck_idx[:nc])), nx, nx))
         x_s = np.empty((n, nx))
         P_s_diag = np.empty((n, nx))
-        bad = _rts_aug_core(x_post, x_prior, P_post_pk, lin, dt, qc, beta, start_i, 4, x_s,
-                            P_s_diag)
+        bad = _rts_aug_core(nav, sens, ck_idx, ck_P, ck_x, nc, lin, dt, qc, beta, start_i, 4,
+                            seg, x_s, P_s_diag)
         if bad >= 0:
             raise ProcessingError(f"prior covariance not positive definite at sample {bad}: "
                                   "the smoother needs process noise on every state")
-        del P_post_pk, lin, x_prior, x_post
+        del ck_P, ck_x, lin, seg
         res.nav_smoothed = x_s[:, :5]
         res.sensor_smoothed = x_s[:, 5:]
         res.P_smoothed_diag = P_s_diag
