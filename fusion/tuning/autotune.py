@@ -279,7 +279,9 @@ def sweep(pre: Preprocessed | PreparedRecording, base: FilterConfig | None,
             ctx = multiprocessing.get_context("fork")
             _run_row(prep, 0, space.points[0], space.configs[0])  # compile numba before forking
             _WORKER.update(prep=prep, space=space)
-            chunks = [list(range(i, n, jobs * 4)) for i in range(jobs * 4)]
+            # whole blocks of the batched kernel per task (rows do not depend on the split)
+            size = max(BLOCK, -(-n // (jobs * 4 * BLOCK)) * BLOCK)
+            chunks = [list(range(s, min(s + size, n))) for s in range(0, n, size)]
             with ctx.Pool(jobs) as pool:
                 for part in pool.imap_unordered(_worker_rows, [c for c in chunks if c]):
                     for r in part:
