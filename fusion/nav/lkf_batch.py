@@ -37,13 +37,16 @@ from fusion.nav.kalman import (
 
 __all__ = ["LkfBatch", "run_lkf_batch"]
 
-# rows of the per-configuration state array (N_ROWS, C)
+# rows of the state of a block (row r of configuration c at r * BLOCK + c): P's 15 unique
+# entries, dx, the reference, cos and sin of the reference heading
 _P00, _P01, _P02, _P03, _P04, _P11, _P12, _P13, _P14 = 0, 1, 2, 3, 4, 5, 6, 7, 8
 _P22, _P23, _P24, _P33, _P34, _P44 = 9, 10, 11, 12, 13, 14
 _D0, _R0, _COS, _SIN = 15, 20, 25, 26
 N_ROWS = 27
 #: configurations per block: the vectorised inner loop (a multiple of the SIMD width)
 BLOCK = 16
+
+
 @dataclass
 class LkfBatch:
     """What ``run_lkf_batch`` produces for C configurations.

@@ -52,8 +52,10 @@ def test_first_solve_after_warmup_compiles_nothing(tmp_path: Path) -> None:
     compiled = {name: k["cache_misses"] for name, k in stats.items() if k["cache_misses"]}
     assert compiled == {}, f"kernels compiled after the warm-up: {compiled}"
     for name in ("fusion.nav.kalman._lkf_core", "fusion.nav.smoother._rts_core",
-                 "fusion.nav.models.augmented._aug_core", "fusion.nav.models.rts._rts_core",
-                 "fusion.timing.timesync._chi2_exact"):
+                 "fusion.nav.models.augmented._aug_core",
+                 "fusion.nav.models.augmented._rts_aug_core",
+                 "fusion.timing.timesync._chi2_exact", "fusion.nav.lkf_batch._lkf_batch_core",
+                 "fusion.tuning.batch._score_core"):
         assert stats[name]["cache_hits"] >= 1, name
 
 
@@ -63,7 +65,7 @@ def test_warmup_reports_every_kernel_it_called() -> None:
     names = {k.name for k in warmup()}
     assert {"fusion.nav.kalman._lkf_core", "fusion.nav.smoother._rts_core",
             "fusion.nav.strapdown._integrate_core", "fusion.nav.models.augmented._aug_core",
-            "fusion.nav.models.rts._rts_core", "fusion.sensors.attitude._propagate",
+            "fusion.nav.models.augmented._rts_aug_core", "fusion.sensors.attitude._propagate",
             "fusion.timing.timesync._chi2_exact", "fusion.nav.lkf_batch._lkf_batch_core",
             "fusion.tuning.batch._score_core"} <= names
 
