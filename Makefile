@@ -61,6 +61,7 @@ bench: install-dev
 	$(PY) scripts/bench_kalman.py
 	$(PY) scripts/bench_chain.py
 	$(PY) scripts/bench_sweep.py
+	$(PY) scripts/bench_augmented.py --memory-only
 
 ## the service: upload-to-results, decimated series, memory during a 100 MB upload, the service
 ## rows of the performance table (upload -> first solution vs the chain, job wait, 30 uploads at

@@ -69,8 +69,11 @@ implementation would compute the same numbers, so none is provided.
 KF in the strict sense (H at the reference, ``nu = z - h(ref) - H dx``) and degrades when the
 INS drifts far from the truth.
 
-Smoothing: ``fusion.nav.models.rts.rts_smooth_total`` over the stored total priors/posteriors and
-Phi (closed-loop resets handled by working on total states about the stored reference).
+Smoothing: the RTS of ``fusion.nav.models.rts.rts_smooth_total`` on total states about the stored
+reference (closed-loop resets handled), in ``_rts_aug_core``: the forward pass keeps each
+predict's linearisation point and, at the samples with an update only, the packed posterior and
+the prior state; the backward pass recomputes Phi_k, Q_k, the priors and the posteriors between
+updates with the forward's own code (the same numbers), one stretch between updates at a time.
 """
 
 from __future__ import annotations
@@ -84,7 +87,6 @@ from numpy.typing import NDArray
 
 from fusion.errors import ProcessingError
 from fusion.nav.models.constraints import detect_standstill
-from fusion.nav.models.rts import rts_smooth_total
 from fusion.nav.models.settings import AugmentedSettings
 from fusion.nav.nblinalg import chol_solve as _solve2
 from fusion.nav.nblinalg import cholesky as _chol2
@@ -318,12 +320,185 @@ def _corrected(f_b, omega, k, sens, nx):
 
 
 @njit(cache=True)
+def _pack(P, out, k, nx) -> None:
+    """Upper triangle of the symmetric P into out[k] (row by row)."""
+    q = 0
+    for i in range(nx):
+        for j in range(i, nx):
+            out[k, q] = P[i, j]
+            q += 1
+
+
+@njit(cache=True)
+def _unpack(pk, k, nx, P) -> None:
+    q = 0
+    for i in range(nx):
+        for j in range(i, nx):
+            P[i, j] = pk[k, q]
+            P[j, i] = pk[k, q]
+            q += 1
+
+
+@njit(cache=True)
+def _predict_P(F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, k, nx, P_in, P_out) -> None:
+    """The forward's predict from k: Phi_k, Q_k from the stored linearisation point, then
+    P_out = Phi P_in Phi^T + Q with the forward's arithmetic (the same numbers)."""
+    _fill_F(F, lin[k, 0], lin[k, 1], lin[k, 2], lin[k, 3], beta, nx)
+    _discretise(F, qc, dt[k], nx, Phi, Q, F2, F3, A, FA)
+    for i in range(nx):
+        for p in range(nx):
+            acc = 0.0
+            for q in range(nx):
+                acc += Phi[i, q] * P_in[q, p]
+            A[i, p] = acc
+    for i in range(nx):
+        for p in range(i, nx):
+            acc = Q[i, p]
+            for q in range(nx):
+                acc += A[i, q] * Phi[p, q]
+            P_out[i, p] = acc
+            P_out[p, i] = acc
+
+
+@njit(cache=True)
+def _fill_segment(ck_P, s, seg_start, seg_end, F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, nx,
+                  seg) -> None:
+    """Posteriors of samples seg_start..seg_end-1 into seg: the checkpoint, then predicts."""
+    _unpack(ck_P, s, nx, seg[0])
+    for t in range(1, seg_end - seg_start):
+        _predict_P(F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, seg_start + t - 1, nx,
+                   seg[t - 1], seg[t])
+
+
+@njit(cache=True)
+def _rts_aug_core(nav, sens, ck_idx, ck_P, ck_x, n_ck, lin, dt, qc, beta, start, angle_idx,  # noqa: C901
+                  seg, x_s, P_s_diag) -> int:
+    """RTS over the forward pass (``fusion.nav.models.rts._rts_core``'s equations) without
+    stored priors, transitions or per-sample covariances: going back one stretch between
+    checkpoints at a time, the posteriors of the stretch are the checkpoint's followed by the
+    forward's predicts (recomputed from ``lin`` with the forward's code: the same numbers, the
+    posterior equals the prior where nothing was updated), P_prior[k+1] is the predict of
+    P_post[k], and x_post is the recorded (nav, sensor) state. ``seg`` holds the longest
+    stretch."""
+    n = nav.shape[0]
+    ns = sens.shape[1]
+    nx = 5 + ns
+    F = np.zeros((nx, nx))
+    Phi = np.eye(nx)
+    Q = np.zeros((nx, nx))
+    F2 = np.zeros((nx, nx))
+    F3 = np.zeros((nx, nx))
+    A = np.zeros((nx, nx))
+    FA = np.zeros((nx, nx))
+    Pp = np.zeros((nx, nx))
+    Ps = np.zeros((nx, nx))
+    Pn = np.zeros((nx, nx))
+    L = np.zeros((nx, nx))
+    B = np.zeros((nx, nx))
+    C = np.zeros((nx, nx))
+    E = np.zeros((nx, nx))
+    col = np.zeros(nx)
+    dz = np.zeros(nx)
+    s = n_ck - 1
+    seg_start = ck_idx[s]
+    seg_end = n
+    _fill_segment(ck_P, s, seg_start, seg_end, F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, nx,
+                  seg)
+    for i in range(nx):
+        for j in range(nx):
+            Ps[i, j] = seg[n - 1 - seg_start, i, j]
+    for i in range(5):
+        x_s[n - 1, i] = nav[n - 1, i]
+    for i in range(ns):
+        x_s[n - 1, 5 + i] = sens[n - 1, i]
+    for i in range(nx):
+        P_s_diag[n - 1, i] = Ps[i, i]
+    for k in range(n - 2, start - 1, -1):
+        if k < seg_start:
+            s -= 1
+            seg_end = seg_start
+            seg_start = ck_idx[s]
+            _fill_segment(ck_P, s, seg_start, seg_end, F, Phi, Q, F2, F3, A, FA, lin, dt, qc,
+                          beta, nx, seg)
+        Pk = seg[k - seg_start]
+        # P_prior[k+1] = Phi_k P_post[k] Phi_k^T + Q_k (leaves Phi = Phi_k)
+        _predict_P(F, Phi, Q, F2, F3, A, FA, lin, dt, qc, beta, k, nx, Pk, Pp)
+        if not _chol2(Pp, nx, L):
+            return k + 1
+        # B = Phi_k P_post[k]; C^T = P_prior[k+1]^-1 B
+        for i in range(nx):
+            for j in range(nx):
+                acc = 0.0
+                for q in range(nx):
+                    acc += Phi[i, q] * Pk[q, j]
+                B[i, j] = acc
+        for j in range(nx):
+            for i in range(nx):
+                col[i] = B[i, j]
+            _solve2(L, nx, col, col)
+            for i in range(nx):
+                C[j, i] = col[i]
+        # x_prior[k+1]: the checkpoint's where k+1 was updated, else the posterior
+        if k + 1 == seg_end:
+            for i in range(nx):
+                dz[i] = x_s[k + 1, i] - ck_x[s + 1, i]
+        else:
+            for i in range(5):
+                dz[i] = x_s[k + 1, i] - nav[k + 1, i]
+            for i in range(ns):
+                dz[5 + i] = x_s[k + 1, 5 + i] - sens[k + 1, i]
+        if angle_idx >= 0:
+            a = dz[angle_idx]
+            dz[angle_idx] = a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+        for i in range(nx):
+            acc = 0.0
+            for q in range(nx):
+                acc += C[i, q] * dz[q]
+            x_s[k, i] = (nav[k, i] if i < 5 else sens[k, i - 5]) + acc
+        for i in range(nx):
+            for j in range(nx):
+                acc = 0.0
+                for q in range(nx):
+                    acc += C[i, q] * (Ps[q, j] - Pp[q, j])
+                E[i, j] = acc
+        for i in range(nx):
+            for j in range(nx):
+                acc = Pk[i, j]
+                for q in range(nx):
+                    acc += E[i, q] * C[j, q]
+                Pn[i, j] = acc
+        for i in range(nx):
+            for j in range(i):
+                a = 0.5 * (Pn[i, j] + Pn[j, i])
+                Pn[i, j] = a
+                Pn[j, i] = a
+        for i in range(nx):
+            for j in range(nx):
+                Ps[i, j] = Pn[i, j]
+            P_s_diag[k, i] = Ps[i, i]
+    for k in range(start):
+        for i in range(nx):
+            x_s[k, i] = x_s[start, i]
+            P_s_diag[k, i] = P_s_diag[start, i]
+    return -1
+
+
+@njit(cache=True)
 def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, meas_z,  # noqa: C901
               meas_R, lever, nhc_on, nhc_every, nhc_min_speed, nhc_R, zupt_mask, zupt_every,
               zupt_R, zupt_max_speed, yaw_on, yaw_z, yaw_R, closed, store,
               nav_out, ref_out, sens_out, Pd_out, innov, S_diag, nis, applied, counts,
-              x_prior, x_post, P_prior, P_post, Phi_out) -> int:
-    """-1 on success; j >= 0: GPS measurement j had S not PD; <= -2: constraint at -code-2."""
+              ck_idx, ck_P, ck_x, n_ck, lin) -> int:
+    """-1 on success; j >= 0: GPS measurement j had S not PD; <= -2: constraint at -code-2.
+
+    With ``store`` (for the smoother): checkpoints at ``start`` and at every sample with an
+    update (GPS or pseudo-measurement): ck_idx (the sample), ck_P (the upper triangle of the
+    posterior covariance; P is kept exactly symmetric), ck_x (the total prior state, before the
+    updates), their number in n_ck[0]; lin (n, 4) the linearisation point of the predict from
+    k (reference heading, corrected f_x, f_y, omega). Between checkpoints nothing changes P but
+    the predicts, which ``_rts_aug_core`` repeats from lin with the same code; the posterior
+    total state is the recorded nav and sensor estimate.
+    """
     n = f_b.shape[0]
     m = meas_idx.shape[0]
     nx = P0.shape[0]
@@ -360,15 +535,8 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
         sens_out[k, :] = 0.0
         Pd_out[k, :] = P0
         if store:
-            for i in range(5):
-                x_prior[k, i] = nav0[i]
-                x_post[k, i] = nav0[i]
-            for i in range(ns):
-                x_prior[k, 5 + i] = 0.0
-                x_post[k, 5 + i] = 0.0
-            P_prior[k, :, :] = P
-            P_post[k, :, :] = P
-            Phi_out[k, :, :] = np.eye(nx)
+            for i in range(4):
+                lin[k, i] = 0.0
 
     j = 0
     while j < m and meas_idx[j] < start:
@@ -376,13 +544,15 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
     last_nhc = -(10**9)
     last_zupt = -(10**9)
 
+    xp_k = np.zeros(nx)
+    nc = 0
     for k in range(start, n):
+        upd_k = k == start  # a checkpoint for the smoother
         if store:
             for i in range(5):
-                x_prior[k, i] = ref[i] + dx[i]
+                xp_k[i] = ref[i] + dx[i]
             for i in range(ns):
-                x_prior[k, 5 + i] = sens[i] + dx[5 + i]
-            P_prior[k, :, :] = P
+                xp_k[5 + i] = sens[i] + dx[5 + i]
         # ---------------- GPS updates at k (eq. 18, 19 with lever arm and time shift)
         while j < m and meas_idx[j] == k:
             mo = 0
@@ -450,6 +620,7 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
                     S_diag[j, i] = S[a, a]
                     a += 1
             applied[j] = True
+            upd_k = True
             if closed:
                 for i in range(5):
                     ref[i] += dx[i]
@@ -508,6 +679,8 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
                 return -k - 2
             counts[0] += 1
             did = True
+        if did:
+            upd_k = True
         if did and closed:
             for i in range(5):
                 ref[i] += dx[i]
@@ -523,15 +696,17 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
             sens_out[k, i] = sens[i] + dx[5 + i]
         for i in range(nx):
             Pd_out[k, i] = P[i, i]
-        if store:
-            for i in range(5):
-                x_post[k, i] = ref[i] + dx[i]
-            for i in range(ns):
-                x_post[k, 5 + i] = sens[i] + dx[5 + i]
-            P_post[k, :, :] = P
+        if store and upd_k:
+            ck_idx[nc] = k
+            _pack(P, ck_P, nc, nx)
+            for i in range(nx):
+                ck_x[nc, i] = xp_k[i]
+            nc += 1
+            n_ck[0] = nc
         if k == n - 1:
             if store:
-                Phi_out[k, :, :] = np.eye(nx)
+                for i in range(4):
+                    lin[k, i] = 0.0
             break
         # ---------------- predict to k+1
         h = dt[k]
@@ -560,7 +735,10 @@ def _aug_core(nav0, start, f_b, omega, dt, P0, qc, beta, meas_idx, meas_shift, m
                 P[i, p] = acc
                 P[p, i] = acc
         if store:
-            Phi_out[k, :, :] = Phi
+            lin[k, 0] = ref[4]
+            lin[k, 1] = fx
+            lin[k, 2] = fy
+            lin[k, 3] = w
         mechanise_step(ref, fx, fy, w, h)
     return -1
 
@@ -654,10 +832,16 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
     nis = np.full(m, np.nan)
     applied = np.zeros(m, dtype=np.bool_)
     counts = np.zeros(3, dtype=np.int64)
-    shp2 = (n, nx) if store else (0, nx)
-    shp3 = (n, nx, nx) if store else (0, nx, nx)
-    x_prior, x_post = np.empty(shp2), np.empty(shp2)
-    P_prior, P_post, Phi = np.empty(shp3), np.empty(shp3), np.empty(shp3)
+    # smoother checkpoints: start and every sample with an update (the GPS epochs, ZUPTs at
+    # most every zupt_every and NHCs every nhc_every samples; one per sample at most)
+    span = n - start_i
+    n_ck_max = min(int(np.unique(idx[idx >= start_i]).size) + span // zupt_every
+                   + span // nhc_every + 3, span + 1) if store else 0
+    ck_idx = np.empty(n_ck_max, dtype=np.int64)
+    ck_P = np.empty((n_ck_max, nx * (nx + 1) // 2))
+    ck_x = np.empty((n_ck_max, nx))
+    n_ck = np.zeros(1, dtype=np.int64)
+    lin = np.empty((n if store else 0, 4))
     closed = st.formulation == "ekf"
     bad = _aug_core(nav0_a, start_i, f_b, omega, dt, P0, qc, beta, idx, shift, z, R,
                     np.array(st.lever_arm_b_m, dtype=np.float64), bool(st.nhc), nhc_every,
@@ -665,7 +849,7 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
                     float(st.zupt_sigma_m_s**2), float(st.zupt_max_speed_m_s),
                     bool(st.zupt_yaw_rate), yaw_z, float(yaw_R), closed, store,
                     nav, ref, sens, Pd, innov, S_diag, nis, applied, counts,
-                    x_prior, x_post, P_prior, P_post, Phi)
+                    ck_idx, ck_P, ck_x, n_ck, lin)
     if bad >= 0:
         raise ProcessingError(f"innovation covariance not positive definite at GPS measurement "
                               f"{bad} (sample {idx[bad]})")
@@ -677,8 +861,17 @@ def run_augmented(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
                           n_zupt=int(counts[1]), n_yaw_rate=int(counts[2]), standstill=still,
                           start=start_i, settings=st)
     if store:
-        x_s, P_s_diag, _ = rts_smooth_total(x_post, x_prior, P_post, P_prior, Phi,
-                                            start=start_i, angle_idx=4)
+        nc = int(n_ck[0])
+        ends = np.append(ck_idx[1:nc], n)
+        seg = np.empty((int(np.max(ends - ck_idx[:nc])), nx, nx))
+        x_s = np.empty((n, nx))
+        P_s_diag = np.empty((n, nx))
+        bad = _rts_aug_core(nav, sens, ck_idx, ck_P, ck_x, nc, lin, dt, qc, beta, start_i, 4,
+                            seg, x_s, P_s_diag)
+        if bad >= 0:
+            raise ProcessingError(f"prior covariance not positive definite at sample {bad}: "
+                                  "the smoother needs process noise on every state")
+        del ck_P, ck_x, lin, seg
         res.nav_smoothed = x_s[:, :5]
         res.sensor_smoothed = x_s[:, 5:]
         res.P_smoothed_diag = P_s_diag
