@@ -6,7 +6,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -35,6 +35,24 @@ class Settings(BaseSettings):
     # bounded retries when the database is not reachable at start (python -m backend serve)
     DB_CONNECT_ATTEMPTS: int = Field(default=5, ge=1)
     DB_CONNECT_BACKOFF_S: float = Field(default=1.0, ge=0)
+    # --- stored files (README "Several hosts"): empty = the local folder DATA_DIR; or an
+    # S3-compatible bucket s3://<bucket>[/<prefix>] (AWS S3, MinIO, Ceph RGW, Garage), where
+    # DATA_DIR is then only this host's staging area and read cache
+    STORAGE_URL: str = ""
+    S3_ENDPOINT_URL: str | None = None  # e.g. http://minio:9000; None = AWS S3
+    S3_REGION: str | None = None
+    # None: boto3's default chain (AWS_ACCESS_KEY_ID / AWS_SECRET_ACCESS_KEY, profiles, roles)
+    S3_ACCESS_KEY_ID: str | None = None
+    S3_SECRET_ACCESS_KEY: str | None = None
+    S3_MULTIPART_MB: float = Field(default=8.0, ge=5.0)  # part size of multipart uploads
+    S3_TIMEOUT_S: float = Field(default=10.0, gt=0)  # connect / read timeout per request
+    S3_ATTEMPTS: int = Field(default=3, ge=1)  # attempts per request (boto3 standard retries)
+    # the garbage collector of stored objects no database row references (backend.storage.gc)
+    STORAGE_GC_GRACE_S: float = Field(default=6 * 3600.0, ge=0)
+    STORAGE_GC_EVERY_S: float = Field(default=3600.0, gt=0)
+    # sweeps of more configurations than this are split into chunks of this many, run as
+    # separate jobs on every worker (0 = never split)
+    SWEEP_CHUNK_RUNS: int = Field(default=8, ge=0)
     DEMO: bool = False
     HOST: str = "127.0.0.1"
     PORT: int = 8000
@@ -47,6 +65,16 @@ class Settings(BaseSettings):
     COOKIE_SECURE: bool = False
     SESSION_TTL_S: float = Field(default=14 * 24 * 3600.0, gt=0)
     CORS_ORIGINS: str = ""
+
+    @field_validator("STORAGE_URL")
+    @classmethod
+    def _storage_url(cls, v: str) -> str:
+        from backend.storage.factory import parse_storage_url
+
+        v = v.strip()
+        if v:
+            parse_storage_url(v)
+        return v
 
     @property
     def cors_origins(self) -> list[str]:
@@ -73,8 +101,10 @@ class Settings(BaseSettings):
         return self.DATA_DIR / "processed"
 
     def ensure_dirs(self) -> None:
-        for d in (self.DATA_DIR, self.blobs_dir, self.tmp_dir, self.results_dir,
-                  self.processed_dir):
+        dirs = [self.DATA_DIR, self.tmp_dir]
+        if not self.STORAGE_URL:  # with a bucket, nothing is stored here
+            dirs += [self.blobs_dir, self.results_dir, self.processed_dir]
+        for d in dirs:
             d.mkdir(parents=True, exist_ok=True)
 
 

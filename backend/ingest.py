@@ -575,8 +575,10 @@ def store_recording(db: Database, settings: Settings, staged: StagedUpload,
     Returns (recording id, created). A bundle the same owner uploaded before returns its
     existing id (another owner's upload of the same bundle is a new recording).
     """
-    from backend.jobs.tasks import cache_path
+    from backend.jobs.tasks import cache_key
+    from backend.storage import get_store
 
+    store = get_store(settings)
     run_doc = checked.doc
     bhash = bundle_hash(staged.files)
     same = (Recording.bundle_sha256 == bhash,
@@ -587,11 +589,11 @@ def store_recording(db: Database, settings: Settings, staged: StagedUpload,
         return existing, False
     roles = file_roles(checked.entry, run_doc)
     created_blobs: list[str] = []
-    cache: Path | None = None
+    cache: str | None = None
     try:
         try:
             for f in staged.files.values():
-                if blobs.put(settings.blobs_dir, f.path, f.sha256):
+                if blobs.put(store, f.path, f.sha256):
                     created_blobs.append(f.sha256)
             with db.session() as s:
                 rec = Recording(
@@ -607,16 +609,16 @@ def store_recording(db: Database, settings: Settings, staged: StagedUpload,
                 s.add(rec)
                 s.flush()
                 if checked.preprocessed is not None:  # in place before the job is committed
-                    cache = cache_path(settings.processed_dir, rec.id)
-                    cache.parent.mkdir(parents=True, exist_ok=True)
-                    shutil.move(checked.preprocessed, cache)
+                    cache = cache_key(rec.id)
+                    store.put_file(cache, checked.preprocessed, move=True)
                 s.add(Job(kind=JobKind.process, target_id=rec.id, recording_id=rec.id,
                           timeout_s=settings.JOB_TIMEOUT_S))
                 rec_id = rec.id
             return rec_id, True
         except BaseException:
-            if cache is not None:  # the recording was not stored
-                shutil.rmtree(cache.parent, ignore_errors=True)
+            if cache is not None:  # the recording was not stored (else the collector's)
+                with contextlib.suppress(OSError):
+                    store.delete(cache)
             raise
     except IntegrityError:
         # the same bundle was stored concurrently: return that one
@@ -649,9 +651,16 @@ def _drop_unreferenced(db: Database, settings: Settings, shas: list[str]) -> Non
     except OperationalError:  # cannot tell which are referenced: keep them (see reliability.md)
         log.warning("database unreachable: %d new blobs kept until the next cleanup", len(shas))
         return
-    for sha in shas:
-        if sha not in used:
-            blobs.remove(settings.blobs_dir, sha)
+    from backend.storage import get_store
+
+    store = get_store(settings)
+    try:
+        for sha in shas:
+            if sha not in used:
+                blobs.remove(store, sha)
+    except OSError:  # the store went away too: the garbage collector removes them later
+        log.warning("object store unreachable: new blobs kept until the garbage collector "
+                    "runs", exc_info=True)
 
 
 def ingest_folder(db: Database, settings: Settings, folder: Path, name: str | None = None,

@@ -20,6 +20,7 @@ from backend.config import Settings
 from backend.db import Database
 from backend.errors import AppError, not_found
 from backend.schemas import RecordingPublic, SolutionPublic
+from backend.storage import get_store, keys
 from backend.store import recordings as rec_store
 from backend.store import solutions as store
 
@@ -27,8 +28,22 @@ from backend.store import solutions as store
 MAX_VERTICES = 20_000
 
 
-def _read(path: Path) -> dict[str, np.ndarray] | None:
-    if not path.is_file():
+class _Tables:
+    """A solution's stored tables by stem (local files; fetched from the store on first use)."""
+
+    def __init__(self, settings: Settings, sol_id: str) -> None:
+        self.store = get_store(settings)
+        self.sol_id = sol_id
+
+    def __truediv__(self, name: str) -> Path | None:
+        try:
+            return self.store.local_path(keys.result(self.sol_id, name))
+        except FileNotFoundError:
+            return None
+
+
+def _read(path: Path | None) -> dict[str, np.ndarray] | None:
+    if path is None or not path.is_file():
         return None
     tbl = pq.read_table(path)
     return {c: tbl.column(c).to_numpy(zero_copy_only=False).astype(np.float64)
@@ -36,12 +51,12 @@ def _read(path: Path) -> dict[str, np.ndarray] | None:
 
 
 def _solution(db: Database, settings: Settings, sol_id: str) -> tuple[
-        SolutionPublic, RecordingPublic, Path]:
+        SolutionPublic, RecordingPublic, _Tables]:
     store.require_succeeded(db, sol_id)
     sol = store.get(db, sol_id)
     rec = rec_store.get(db, sol.recording_id)
-    d = settings.results_dir / sol_id
-    if not (d / "series.parquet").is_file():
+    d = _Tables(settings, sol_id)
+    if d / "series.parquet" is None:
         raise not_found("result table", "series")
     return sol, rec, d
 

@@ -1,9 +1,11 @@
-"""Series tables on disk (Parquet via pyarrow) and their JSON view for the API.
+"""Series tables (Parquet via pyarrow) in the store and their JSON view for the API.
 
-    DATA_DIR/processed/<recording_id>/<series>.parquet   preprocessed series of a recording
-    DATA_DIR/results/<solution_id>/series.parquet        per-IMU-sample solution table
-                                  /gps.parquet, /innovations.parquet,
-                                  /trajectory_fused.parquet, /trajectory_ins.parquet
+    processed/<recording_id>/<series>.parquet   preprocessed series of a recording
+    results/<solution_id>/series.parquet        per-IMU-sample solution table
+                         /gps.parquet, /innovations.parquet,
+                         /trajectory_fused.parquet, /trajectory_ins.parquet
+
+(keys of backend.storage: under DATA_DIR, or in the bucket of STORAGE_URL)
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import pyarrow.parquet as pq
 
 from backend.decimate import minmax_indices, window
 from backend.errors import AppError
+from backend.storage import ObjectStore
 from fusion.jsonout import finite_json
 
 T = "t_gps_s"
@@ -62,6 +65,20 @@ def write_tables(final_dir: Path, tables: Mapping[str, Mapping[str, Any]]) -> No
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def store_tables(store: ObjectStore, prefix: str, tables: Mapping[str, Mapping[str, Any]],
+                 work_dir: Path) -> None:
+    """Write {file stem: columns} under the store's ``prefix`` (``results/<id>/``): the files
+    are made in ``work_dir`` (a temp folder of this host, removed after), then stored."""
+    work_dir.mkdir(parents=True)
+    try:
+        for stem, cols in tables.items():
+            pq.write_table(table_from_columns(cols), work_dir / f"{stem}.parquet",
+                           compression="zstd")
+        store.put_tree(prefix, work_dir)
+    finally:
+        shutil.rmtree(work_dir, ignore_errors=True)
 
 
 def parquet_columns(path: Path) -> tuple[list[str], int]:

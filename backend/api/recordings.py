@@ -27,6 +27,7 @@ from backend.jobs.dispatch import notify
 from backend.models import Job
 from backend.results import parquet_columns, read_series
 from backend.schemas import Page, RecordingPublic, RecordingUpdate, Series, SeriesColumns
+from backend.storage import get_store, keys
 from backend.store import recordings as store
 
 router = APIRouter(prefix="/recordings", tags=["recordings"])
@@ -121,18 +122,21 @@ def download_file(rec_id: str, name: str, p: Viewer, db: DbDep,
                   settings: SettingsDep) -> FileResponse:
     auth.require(db, p, "recording", rec_id)
     sha, _ = store.file_sha(db, rec_id, name)
-    return FileResponse(blobs.blob_path(settings.blobs_dir, sha), filename=name,
-                        media_type="application/octet-stream")
+    try:
+        path = blobs.local_path(get_store(settings), sha)
+    except FileNotFoundError:
+        raise not_found("file", name) from None
+    return FileResponse(path, filename=name, media_type="application/octet-stream")
 
 
 def _series_path(db: DbDep, settings: SettingsDep, rec_id: str, series: str):  # type: ignore[no-untyped-def]
     rec = store.exists(db, rec_id)
     if series not in (rec.series_names or []):
         raise not_found("series", series)
-    path = settings.processed_dir / rec_id / f"{series}.parquet"
-    if not path.exists():
-        raise not_found("series", series)
-    return path
+    try:
+        return get_store(settings).local_path(keys.processed(rec_id, f"{series}.parquet"))
+    except FileNotFoundError:
+        raise not_found("series", series) from None
 
 
 @router.get("/{rec_id}/series/{series}", response_model=Series, responses=err(404, 422))

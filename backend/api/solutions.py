@@ -37,6 +37,7 @@ from backend.schemas import (
     SolutionList,
     SolutionPublic,
 )
+from backend.storage import get_store, keys
 from backend.store import solutions as store
 
 router = APIRouter(tags=["solutions"])
@@ -109,10 +110,10 @@ def delete_solution(sol_id: str, p: CurrentUser, db: DbDep, settings: SettingsDe
 
 def _table(db: DbDep, settings: SettingsDep, sol_id: str, stem: str) -> Path:
     store.require_succeeded(db, sol_id)
-    p = settings.results_dir / sol_id / f"{stem}.parquet"
-    if not p.exists():
-        raise not_found("result table", stem)
-    return p
+    try:
+        return get_store(settings).local_path(keys.result(sol_id, f"{stem}.parquet"))
+    except FileNotFoundError:
+        raise not_found("result table", stem) from None
 
 
 def _series_route(stem: str):  # type: ignore[no-untyped-def]

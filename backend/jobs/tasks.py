@@ -28,7 +28,8 @@ from backend.db import Database
 from backend.errors import fusion_error_body
 from backend.jobs import state
 from backend.models import Job, JobKind, JobStatus, Recording, RecordingFile, Solution, Sweep
-from backend.results import json_safe, write_tables
+from backend.results import json_safe, store_tables
+from backend.storage import get_store, keys
 
 log = logging.getLogger(__name__)
 
@@ -119,8 +120,9 @@ def materialise(db: Database, settings: Settings, recording_id: str,
     settings.tmp_dir.mkdir(parents=True, exist_ok=True)
     d = settings.tmp_dir / f"job-{job_id or 'none'}-{uuid.uuid4().hex}"
     d.mkdir()
+    store = get_store(settings)
     for name, sha in files:
-        src = blobs.blob_path(settings.blobs_dir, sha)
+        src = blobs.local_path(store, sha)
         try:
             os.link(src, d / name)
         except OSError:
@@ -146,6 +148,11 @@ def cache_path(processed_dir: Path, recording_id: str) -> Path:
     return processed_dir / recording_id / PREPROCESSED_CACHE
 
 
+def cache_key(recording_id: str) -> str:
+    """The store key of a recording's preprocessed inputs."""
+    return keys.processed(recording_id, PREPROCESSED_CACHE)
+
+
 def write_preprocessed(path: Path, pre: Any) -> None:
     """Keep a preprocessed recording (written by the service only, under DATA_DIR; tagged with
     the fusion version so that a new core recomputes it); atomic."""
@@ -162,7 +169,12 @@ def write_preprocessed(path: Path, pre: Any) -> None:
 
 
 def _write_cache(settings: Settings, recording_id: str, pre: Any) -> None:
-    write_preprocessed(cache_path(settings.processed_dir, recording_id), pre)
+    tmp = settings.tmp_dir / f"cache-{uuid.uuid4().hex}" / PREPROCESSED_CACHE
+    try:
+        write_preprocessed(tmp, pre)
+        get_store(settings).put_file(cache_key(recording_id), tmp, move=True)
+    finally:
+        shutil.rmtree(tmp.parent, ignore_errors=True)
 
 
 def _read_cache(settings: Settings, recording_id: str) -> Any | None:
@@ -170,7 +182,10 @@ def _read_cache(settings: Settings, recording_id: str) -> Any | None:
 
     from fusion import __version__
 
-    path = cache_path(settings.processed_dir, recording_id)
+    try:
+        path = get_store(settings).local_path(cache_key(recording_id))
+    except FileNotFoundError:
+        return None
     try:
         with path.open("rb") as fh:
             doc = pickle.load(fh)  # noqa: S301 - our own file under DATA_DIR
@@ -194,8 +209,8 @@ def _process(db: Database, settings: Settings, job: Job, progress: Progress) -> 
             shutil.rmtree(run_dir, ignore_errors=True)
     progress("write", 0.92)
     series = {name: cols for name, cols in pre.series.items() if cols}
-    out = settings.processed_dir / job.recording_id
-    write_tables(out, series)  # replaces the folder: the cache goes in after it
+    store_tables(get_store(settings), keys.processed(job.recording_id), series,
+                 _work_dir(settings, job))  # replaces the folder: the cache goes in after it
     _write_cache(settings, job.recording_id, pre)
     report = json_safe(pre.report)
     rec_info = report.get("recording", {}) if isinstance(report, dict) else {}
@@ -225,7 +240,8 @@ def _solve(db: Database, settings: Settings, job: Job, progress: Progress) -> No
                               "innovations": sol.innovations}
     for which in ("fused", "ins"):
         tables[f"trajectory_{which}"] = trajectory_columns(sol, which=which)
-    write_tables(settings.results_dir / job.solution_id, tables)
+    store_tables(get_store(settings), keys.result(job.solution_id), tables,
+                 _work_dir(settings, job))
     metrics = json_safe(sol.metrics)
     with db.session() as s:
         if not state.finish(s, job.id, JobStatus.succeeded, worker_id=progress.worker_id):
@@ -247,7 +263,7 @@ def _preprocessed_inputs(db: Database, settings: Settings, job: Job, progress: P
             sha = s.scalar(select(RecordingFile.sha256).where(
                 RecordingFile.recording_id == job.recording_id,
                 RecordingFile.name == TRUTH_FILE))
-        truth = (read_truth_csv(blobs.blob_path(settings.blobs_dir, sha), TRUTH_FILE)
+        truth = (read_truth_csv(blobs.local_path(get_store(settings), sha), TRUTH_FILE)
                  if sha else None)
         return pre, truth
     run_dir = materialise(db, settings, job.recording_id, job.id)
@@ -363,9 +379,16 @@ def run_claimed(db: Database, settings: Settings, job_id: str, worker_id: str) -
     return final
 
 
+def _work_dir(settings: Settings, job: Job) -> Path:
+    """A temp folder of this host for a job's output files before they are stored (named
+    tmp/job-<job id>-..., so that the folder of a killed job is found again)."""
+    settings.tmp_dir.mkdir(parents=True, exist_ok=True)
+    return settings.tmp_dir / f"job-{job.id}-out-{uuid.uuid4().hex}"
+
+
 def _cleanup_outputs(settings: Settings, job: Job) -> None:
     if job.kind == JobKind.solve and job.solution_id:
-        shutil.rmtree(settings.results_dir / job.solution_id, ignore_errors=True)
+        get_store(settings).delete_prefix(keys.result(job.solution_id))
 
 
 def discard_partial_outputs(settings: Settings, job: Job) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import shutil
+import logging
 from typing import Any
 
 from sqlalchemy import func, select, update
@@ -14,8 +14,11 @@ from backend.db import Database
 from backend.errors import AppError, not_found
 from backend.models import Job, JobStatus, Recording, RecordingFile, Solution
 from backend.schemas import Page, RecordingPublic, RecordingUpdate
+from backend.storage import get_store, keys
 from backend.store.convert import recording_public
 from backend.store.shares import forget_shares
+
+log = logging.getLogger(__name__)
 
 SORTS: dict[str, tuple[Any, ...]] = {
     "created_at": (Recording.created_at.asc(),),
@@ -109,8 +112,13 @@ def delete(db: Database, settings: Settings, rec_id: str) -> None:
         s.flush()
         used = set(s.scalars(select(RecordingFile.sha256)
                              .where(RecordingFile.sha256.in_(shas))))
-    for sha in shas - used:
-        blobs.remove(settings.blobs_dir, sha)
-    shutil.rmtree(settings.processed_dir / rec_id, ignore_errors=True)
-    for sid in sol_ids:
-        shutil.rmtree(settings.results_dir / sid, ignore_errors=True)
+    store = get_store(settings)
+    try:
+        for sha in shas - used:
+            blobs.remove(store, sha)
+        store.delete_prefix(keys.processed(rec_id))
+        for sid in sol_ids:
+            store.delete_prefix(keys.result(sid))
+    except OSError:  # the rows are gone: the garbage collector removes what is left
+        log.warning("could not remove the stored files of recording %s now", rec_id,
+                    exc_info=True)

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import logging
 import re
-import shutil
 from typing import Any
 
 from sqlalchemy import case, func, select, update
@@ -14,6 +14,7 @@ from backend.db import Database
 from backend.errors import AppError, conflict, fusion_error_body, not_found
 from backend.models import Job, JobKind, JobStatus, Recording, RecordingStatus, Solution
 from backend.schemas import Page, SolutionPublic
+from backend.storage import get_store, keys
 from backend.store.convert import solution_public
 from backend.store.shares import forget_shares
 from fusion.errors import ConfigError
@@ -131,7 +132,11 @@ def delete(db: Database, settings: Settings, sol_id: str) -> None:
                   .values(cancel_requested=True))
         forget_shares(s, "solution", [sol_id])
         s.delete(sol)
-    shutil.rmtree(settings.results_dir / sol_id, ignore_errors=True)
+    try:
+        get_store(settings).delete_prefix(keys.result(sol_id))
+    except OSError:  # the row is gone: the garbage collector removes the files later
+        logging.getLogger(__name__).warning("could not remove the results of %s now", sol_id,
+                                            exc_info=True)
 
 
 def require_succeeded(db: Database, sol_id: str) -> None:

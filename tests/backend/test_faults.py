@@ -228,11 +228,11 @@ def test_disk_full_while_moving_into_the_blob_store(
     real_put = blobs.put
     calls: list[str] = []
 
-    def put(blobs_dir: Path, src: Path, sha256: str) -> bool:
+    def put(store: Any, src: Path, sha256: str) -> bool:
         calls.append(sha256)
         if len(calls) == 4:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real_put(blobs_dir, src, sha256)
+        return real_put(store, src, sha256)
 
     monkeypatch.setattr(blobs, "put", put)
     r = client.post("/api/v1/recordings", files=folder_files(sim_dir))
