@@ -1,4 +1,4 @@
-"""python -m backend serve | migrate | worker | check"""
+"""python -m backend serve | migrate | worker | check | init-storage | gc"""
 
 from __future__ import annotations
 
@@ -30,6 +30,8 @@ def _serve(settings: Settings) -> int:
     if (code := wait_for_database(db, settings)) is not None:  # bounded retries, clear errors
         return code
     settings.ensure_dirs()
+    if (code := _init_storage(settings)) != 0:
+        return code
     recovered = state.recover_stale(db, stale_after_s=settings.HEARTBEAT_STALE_S)
     for old, new in recovered:
         logging.info("job %s was left running by a dead worker: failed, new attempt %s", old, new)
@@ -58,6 +60,25 @@ def _serve(settings: Settings) -> int:
     return 0
 
 
+def _init_storage(settings: Settings) -> int:
+    """With a bucket (STORAGE_URL): reach it (a few attempts) and create it when missing."""
+    if not settings.STORAGE_URL:
+        return 0
+    from backend.storage import StorageUnavailableError, get_store
+    from backend.storage.s3 import S3Store, wait_until_reachable
+
+    store = get_store(settings)
+    assert isinstance(store, S3Store)
+    try:
+        wait_until_reachable(store, settings.DB_CONNECT_ATTEMPTS, settings.DB_CONNECT_BACKOFF_S)
+    except StorageUnavailableError as exc:
+        print(f"error: {exc}. Is the object store running, and are STORAGE_URL and "
+              "S3_ENDPOINT_URL right?", file=sys.stderr)
+        return 3
+    logging.info("stored files in %s", store.describe())
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m backend")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -68,6 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("check", help="exit 0 when the database is at the latest migration")
     wp = sub.add_parser("worker", help="run one local worker in the foreground")
     wp.add_argument("--max-jobs", type=int)
+    sub.add_parser("init-storage", help="reach the bucket of STORAGE_URL, create it if missing")
+    gp = sub.add_parser("gc", help="remove stored objects no database row references")
+    gp.add_argument("--grace-s", type=float, help="default STORAGE_GC_GRACE_S")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -92,6 +116,16 @@ def main(argv: list[str] | None = None) -> int:
         except DatabaseNotAtHeadError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
+        return 0
+    if args.cmd == "init-storage":
+        return _init_storage(settings)
+    if args.cmd == "gc":
+        from backend.db import Database
+        from backend.storage.gc import collect
+
+        rep = collect(Database(settings.DATABASE_URL), settings, args.grace_s)
+        print(f"removed {len(rep.removed)} unreferenced objects, kept {rep.kept_young} "
+              f"younger than the grace period, aborted {rep.aborted_uploads} uploads")
         return 0
     if args.cmd == "worker":
         os.environ["OPENBLAS_NUM_THREADS"] = "1"

@@ -160,6 +160,16 @@ def register(app: FastAPI) -> None:
         return database_unavailable_response(
             f"the database is not reachable; try again in {DB_RETRY_AFTER_S} s", drained)
 
+    from backend.storage import StorageUnavailableError
+
+    @app.exception_handler(StorageUnavailableError)
+    async def _storage(request: Request, exc: Exception) -> JSONResponse:
+        log.warning("object store unavailable during %s %s: %s", request.method,
+                    request.url.path, exc)
+        return envelope(503, body("storage_unavailable", "the object store is not reachable; "
+                                  f"try again in {DB_RETRY_AFTER_S} s"),
+                        {"Retry-After": str(DB_RETRY_AFTER_S)})
+
     @app.exception_handler(AppError)
     async def _app(_: Request, exc: AppError) -> JSONResponse:
         headers = exc.headers

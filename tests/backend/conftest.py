@@ -12,6 +12,7 @@ import pytest
 import sqlalchemy as sa
 from fastapi.testclient import TestClient
 from field_data import field_data_path
+from s3_server import MotoServer
 
 from backend.config import Settings
 from backend.db import Database, upgrade_to_head
@@ -94,10 +95,36 @@ def db(db_url: str) -> Iterator[Database]:
     database.dispose()
 
 
+@pytest.fixture(scope="session")
+def s3_server() -> Iterator[MotoServer]:
+    """moto's S3 server on a free loopback port for the test session."""
+    server = MotoServer().start()
+    yield server
+    server.stop()
+
+
+def s3_settings_env(server: MotoServer) -> dict[str, str]:
+    """A new bucket (created) on ``server`` as the settings' STORAGE_URL and credentials."""
+    env = server.settings_env()
+    from backend.storage.factory import get_store
+    from backend.storage.s3 import S3Store
+
+    store = get_store(Settings(**env))
+    assert isinstance(store, S3Store)
+    store.ensure_bucket()
+    return env
+
+
 @pytest.fixture
-def settings(db_url: str, tmp_path: Path) -> Settings:
+def settings(db_url: str, tmp_path: Path, request: pytest.FixtureRequest) -> Settings:
+    """TEST_STORAGE=s3 (make test-s3): every API test stores its files in a new bucket of a
+    moto server instead of the data folder."""
+    extra: dict[str, str] = {}
+    if os.environ.get("TEST_STORAGE") == "s3":
+        extra = s3_settings_env(request.getfixturevalue("s3_server"))
     return Settings(DATABASE_URL=db_url, DATA_DIR=tmp_path / "data", JOB_BACKEND="none",
-                    WORKERS=0, MAX_UPLOAD_MB=50, FRONTEND_DIST=tmp_path / "no-frontend")
+                    WORKERS=0, MAX_UPLOAD_MB=50, FRONTEND_DIST=tmp_path / "no-frontend",
+                    **extra)
 
 
 @pytest.fixture
