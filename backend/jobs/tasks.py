@@ -26,7 +26,7 @@ from backend import blobs
 from backend.config import Settings
 from backend.db import Database
 from backend.errors import fusion_error_body
-from backend.jobs import state
+from backend.jobs import chunks, state
 from backend.models import Job, JobKind, JobStatus, Recording, RecordingFile, Solution, Sweep
 from backend.results import json_safe, store_tables
 from backend.storage import get_store, keys
@@ -306,11 +306,21 @@ def _sweep(db: Database, settings: Settings, job: Job, progress: Progress) -> No
     from fusion.pipeline import parse_config
     from fusion.tuning import autotune, parse_sweep, sweep
 
+    spec: dict[str, Any] | None
     with db.session() as s:
         row = s.get(Sweep, job.target_id)
-        if row is None:
+        spec = dict(row.spec) if row is not None else None
+    if spec is None:  # a chunk of a sweep split over the workers, or a deleted sweep
+        chunk = chunks.read_spec(settings, job.target_id)
+        if chunk is None:
             raise state.JobLostError(job.id)
-        spec = dict(row.spec)
+        _sweep_chunk(db, settings, job, progress, chunk)
+        return
+    if job.kind == JobKind.sweep:
+        space = parse_sweep(spec)
+        if chunks.should_split(settings, len(space)):
+            _sweep_split(db, settings, job, progress, space)
+            return
     pre, truth = _preprocessed_inputs(db, settings, job, progress)
     work = progress.scaled(0.2, 0.98)
     if job.kind == JobKind.sweep:
@@ -332,6 +342,80 @@ def _sweep(db: Database, settings: Settings, job: Job, progress: Progress) -> No
             raise state.JobLostError(job.id)
         s.execute(update(Sweep).where(Sweep.id == job.target_id).values(
             result=result, summary=summary))
+
+
+def _sweep_split(db: Database, settings: Settings, job: Job, progress: Progress,
+                 space: Any) -> None:
+    """A sweep as chunks on every worker (backend.jobs.chunks); this job coordinates, runs
+    chunks too and stores the merged result."""
+    t0 = time.perf_counter()
+    targets = chunks.start(db, settings, job, chunks.plan(len(space), settings.SWEEP_CHUNK_RUNS))
+    docs = chunks.run_all(db, settings, job, targets, progress.worker_id,
+                          progress.scaled(0.02, 0.98), run_claimed)
+    res, workers = chunks.merge(space, docs, time.perf_counter() - t0)
+    summary = _sweep_summary(res)
+    summary["chunks"] = {"n": len(targets), "workers": workers}
+    progress("write", 0.99)
+    result = res.to_dict()
+    with db.session() as s:
+        if not state.finish(s, job.id, JobStatus.succeeded, worker_id=progress.worker_id):
+            raise state.JobLostError(job.id)
+        s.execute(update(Sweep).where(Sweep.id == job.target_id).values(
+            result=result, summary=summary))
+    chunks.forget(db, settings, job.target_id)
+
+
+# the prepared recording of the last chunk this process ran: the next chunk of the same sweep
+# skips the preparation (fusion.tuning.PreparedRecording is reusable across sweeps)
+_PREPARED: dict[str, tuple[Any, Any]] = {}
+
+
+def _prepared_recording(db: Database, settings: Settings, job: Job, progress: Progress) -> Any:
+    from fusion.tuning.evaluate import PreparedRecording
+
+    try:
+        path = get_store(settings).local_path(cache_key(job.recording_id))
+        st = path.stat()
+        ident: Any = (str(path), st.st_mtime_ns, st.st_size)
+    except FileNotFoundError:
+        ident = None
+    hit = _PREPARED.get(job.recording_id)
+    if hit is not None and ident is not None and hit[0] == ident:
+        return hit[1]
+    pre, truth = _preprocessed_inputs(db, settings, job, progress, share=0.1)
+    prep = PreparedRecording(pre, truth)
+    _PREPARED.clear()
+    _PREPARED[job.recording_id] = (ident, prep)
+    return prep
+
+
+def _sweep_chunk(db: Database, settings: Settings, job: Job, progress: Progress,
+                 chunk: dict[str, Any]) -> None:
+    """One chunk: the same fusion.tuning.sweep on configurations [lo, hi) of the sweep; its
+    rows (indexes of the whole sweep) stored for the coordinator."""
+    import json
+
+    from fusion.tuning import parse_sweep, sweep
+    from fusion.tuning.space import expand
+
+    with db.session() as s:
+        row = s.get(Sweep, chunk["sweep_id"])
+        if row is None:
+            raise state.JobLostError(job.id)
+        spec = dict(row.spec)
+    space = parse_sweep(spec)
+    lo, hi = int(chunk["lo"]), int(chunk["hi"])
+    part = expand(space.base, space.kind, space.params, list(space.points[lo:hi]), space.seed)
+    prep = _prepared_recording(db, settings, job, progress)
+    res = sweep(prep, None, part, progress=progress.scaled(0.1, 0.98))
+    doc = {"rows": [{**r.to_dict(), "index": r.index + lo} for r in res.rows],
+           "reference": res.reference, "prepare_s": res.prepare_s, "elapsed_s": res.elapsed_s,
+           "worker_id": progress.worker_id}
+    get_store(settings).put_bytes(keys.chunk(job.target_id, "rows.json"),
+                                  json.dumps(doc).encode())
+    with db.session() as s:
+        if not state.finish(s, job.id, JobStatus.succeeded, worker_id=progress.worker_id):
+            raise state.JobLostError(job.id)
 
 
 TASKS: dict[JobKind, Callable[[Database, Settings, Job, Progress], None]] = {
@@ -365,6 +449,8 @@ def run_claimed(db: Database, settings: Settings, job_id: str, worker_id: str) -
         final, error = JobStatus.failed, {"code": "timeout", "message": str(exc), "details": []}
     except FusionError as exc:
         final, error = JobStatus.failed, fusion_error_body(exc)
+    except chunks.ChunkFailedError as exc:  # a chunk of the sweep failed for good
+        final, error = JobStatus.failed, exc.error
     except Exception as exc:
         log.exception("job %s failed", job_id)
         tb = traceback.format_exception_only(type(exc), exc)[-1].strip()

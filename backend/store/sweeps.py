@@ -12,6 +12,7 @@ from backend import auth
 from backend.config import Settings
 from backend.db import Database
 from backend.errors import AppError, conflict, not_found
+from backend.jobs.chunks import all_chunk_targets
 from backend.models import Job, JobKind, JobStatus, Recording, RecordingStatus, Sweep
 from backend.schemas import Page, SweepPublic
 from backend.store.convert import job_public, latest_job
@@ -130,4 +131,10 @@ def delete_(db: Database, sweep_id: str) -> None:
         s.execute(update(Job).where(Job.target_id == sweep_id, Job.status == JobStatus.running)
                   .values(cancel_requested=True))
         s.execute(delete(Job).where(Job.target_id == sweep_id))
+        # its chunks (backend.jobs.chunks): running ones stop at their next progress report
+        chunk_ids = all_chunk_targets(sweep_id)
+        s.execute(update(Job).where(Job.target_id.in_(chunk_ids),
+                                    Job.status == JobStatus.running)
+                  .values(cancel_requested=True))
+        s.execute(delete(Job).where(Job.target_id.in_(chunk_ids)))
         s.delete(sw)
