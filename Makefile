@@ -8,7 +8,7 @@ HOST ?= 127.0.0.1
 PORT ?= 8000
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: run test install install-dev frontend migrate lint typecheck unit e2e bench bench-service demo matrix sync-sweep clean
+.PHONY: run test test-s3 install install-dev frontend migrate lint typecheck unit e2e bench bench-service demo matrix sync-sweep clean
 
 $(VENV)/.installed: pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -57,15 +57,22 @@ test: install-dev frontend
 unit: install-dev
 	$(BIN)/pytest -ra tests/fusion tests/backend
 
+## The whole API test suite with every stored file in an S3 bucket (a moto server on loopback,
+## started and stopped by the tests) instead of the data folder.
+test-s3: install-dev
+	TEST_STORAGE=s3 $(BIN)/pytest -ra tests/backend
+
 bench: install-dev
 	$(PY) scripts/bench_kalman.py
 	$(PY) scripts/bench_chain.py
 	$(PY) scripts/bench_sweep.py
 
-## the service: upload-to-results, decimated series, memory during a 100 MB upload; and load
+## the service: upload-to-results, decimated series, memory during a 100 MB upload; load; a
+## sweep of 64 configurations over the 60-minute recording on 1 and on 2 workers
 bench-service: install-dev frontend
 	$(PY) scripts/bench_service.py
 	$(PY) scripts/load_test.py
+	$(PY) scripts/bench_sweep_workers.py
 
 ## The configuration matrix (tests/fusion/test_config_matrix.py, tests/backend/
 ## test_config_matrix_api.py) with many more drawn combinations than CI runs; hypothesis prints

@@ -129,9 +129,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.cmd == "worker":
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
-        from backend.jobs.local import worker_loop
+        from backend.jobs.local import worker_id_for, worker_loop
+        from fusion.warmup import warmup
 
         settings.ensure_dirs()
+        if (code := _init_storage(settings)) != 0:
+            return code
+        warmup()  # the numba kernels loaded (or compiled) before the first job
+        logging.info("worker %s ready", worker_id_for(os.getpid()))
         worker_loop(settings, max_jobs=args.max_jobs)
         return 0
     return 1
