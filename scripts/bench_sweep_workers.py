@@ -6,7 +6,8 @@ Usage: .venv/bin/python scripts/bench_sweep_workers.py [--n 64] [--rounds 2] [--
 One API process (no embedded workers) and ``python -m backend worker`` processes on one
 database and data folder. Each round starts the workers fresh (timed from when every worker is
 ready: imports and kernel loading excluded), runs the same seeded random sweep through the API
-and times it from submission to the stored result; the rounds alternate 1 and 2 workers.
+once to warm them (each worker keeps the prepared recording) and then times it from submission
+to the stored result; the rounds alternate 1 and 2 workers.
 Prints the median times and their ratio (target <= 0.6); asserts nothing.
 """
 
@@ -94,7 +95,7 @@ def sweep_once(client: httpx.Client, rec_id: str, n: int) -> tuple[float, dict[s
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=64)
-    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--chunk", type=int, default=8)
     ap.add_argument("--minutes", type=float, default=60.0)
     args = ap.parse_args()
@@ -136,6 +137,7 @@ def main() -> None:
             for r in range(args.rounds):
                 for k in (1, 2) if r % 2 == 0 else (2, 1):
                     workers = start_workers(k, env, Path(tmp))
+                    sweep_once(client, rec["id"], args.n)  # warm: every worker has prepared
                     dt, done = sweep_once(client, rec["id"], args.n)
                     stop(workers)
                     workers = []

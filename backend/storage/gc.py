@@ -21,7 +21,7 @@ from typing import Any
 from sqlalchemy import select
 
 from backend.db import Database
-from backend.models import FINISHED, Job, Recording, RecordingFile, Solution
+from backend.models import FINISHED, Job, JobKind, Recording, RecordingFile, Solution
 from backend.storage import keys
 from backend.storage.factory import get_store
 
@@ -40,8 +40,15 @@ def _referenced(db: Database) -> dict[str, set[str]]:
         shas = set(s.scalars(select(RecordingFile.sha256).distinct()))
         recs = set(s.scalars(select(Recording.id)))
         sols = set(s.scalars(select(Solution.id)))
-        # a chunk's objects live while one of its jobs is not finished
-        chunks = set(s.scalars(select(Job.target_id).where(Job.status.not_in(list(FINISHED)))))
+        # a chunk's objects live while one of its jobs or a job of its sweep is not finished
+        active = list(s.execute(select(Job.target_id, Job.kind)
+                                .where(Job.status.not_in(list(FINISHED)))))
+    from backend.jobs.chunks import all_chunk_targets
+
+    chunks = {target for target, _ in active}
+    for target, kind in active:
+        if kind == JobKind.sweep:
+            chunks.update(all_chunk_targets(target))
     return {keys.BLOBS: shas, keys.PROCESSED: recs, keys.RESULTS: sols, keys.CHUNKS: chunks}
 
 

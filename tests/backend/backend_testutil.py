@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from backend.config import Settings
+from backend.storage import get_store, keys
 
 
 def folder_files(folder: Path, exclude: tuple[str, ...] = ()) -> list[tuple[str, tuple]]:
@@ -14,9 +15,14 @@ def folder_files(folder: Path, exclude: tuple[str, ...] = ()) -> list[tuple[str,
 
 
 def stored_files(settings: Settings) -> list[Path]:
-    """Every file under blobs/ and tmp/ (what an upload may leave behind)."""
-    out: list[Path] = []
-    for d in (settings.blobs_dir, settings.tmp_dir):
-        if d.exists():
-            out += [p for p in d.rglob("*") if p.is_file()]
+    """Every stored blob (as its key) and every file under tmp/ (what an upload may leave
+    behind), in the local folder or the bucket of STORAGE_URL."""
+    out = [Path(o.key) for o in get_store(settings).iter_objects(keys.BLOBS + "/")]
+    if settings.tmp_dir.exists():
+        out += [p for p in settings.tmp_dir.rglob("*") if p.is_file()]
     return out
+
+
+def stored_keys(settings: Settings, prefix: str) -> list[str]:
+    """The keys of the stored objects under ``prefix`` (``results/<id>/``, ``blobs/``)."""
+    return sorted(o.key for o in get_store(settings).iter_objects(prefix))

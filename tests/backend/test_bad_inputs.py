@@ -673,7 +673,7 @@ def test_path_in_client_name_never_reaches_the_store(client: TestClient, setting
     r = client.post("/api/v1/recordings", files=files)
     assert r.status_code == 201, r.text
     assert sorted(x["name"] for x in r.json()["files"]) == sorted(sim_files)
-    stored = [p.name for p in settings.blobs_dir.rglob("*") if p.is_file()]
+    stored = [p.name for p in stored_files(settings) if "blobs" in p.parts]
     assert len(stored) == len(sim_files)
     assert all(len(n) == 64 and set(n) <= set("0123456789abcdef") for n in stored)
     assert not (settings.DATA_DIR.parent / "run.json").exists()

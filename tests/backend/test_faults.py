@@ -21,7 +21,7 @@ from typing import Any
 
 import httpx
 import pytest
-from backend_testutil import folder_files, stored_files
+from backend_testutil import folder_files, stored_files, stored_keys
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
@@ -31,6 +31,7 @@ from backend.db import Database
 from backend.jobs import state, tasks
 from backend.jobs.local import LocalWorkerPool, sweep_stale_temp
 from backend.models import Job, JobStatus, Recording, RecordingFile
+from backend.storage import get_store, keys
 
 REPO = Path(__file__).resolve().parents[2]
 FINAL = ("succeeded", "failed", "cancelled")
@@ -133,7 +134,7 @@ def test_killed_job_out_of_attempts_is_failed_and_its_outputs_not_served(
         r = client.get(f"/api/v1/solutions/{sol['id']}/series")
         assert r.status_code == 404 and "no results" in r.json()["error"]["message"], r.text
         assert client.get(f"/api/v1/solutions/{sol['id']}/trajectory.csv").status_code == 404
-        assert not partial.exists() and not (settings.results_dir / sol["id"]).exists()
+        assert not partial.exists() and stored_keys(settings, keys.result(sol["id"])) == []
         assert not list(settings.tmp_dir.glob(f"job-{job['id']}-*"))
         # a manual retry runs to the end
         r = client.post(f"/api/v1/jobs/{job['id']}/retry")
@@ -156,7 +157,7 @@ def test_job_timeout_fails_the_job_and_removes_outputs(
     assert tasks.execute(db, settings, rec["job"]["id"]) == JobStatus.succeeded
     # the preprocessed recording is kept for the solve jobs (it used to be deleted at once by
     # write_tables replacing the folder it had just been written to)
-    assert (settings.processed_dir / rec["id"] / tasks.PREPROCESSED_CACHE).is_file()
+    assert get_store(settings).exists(tasks.cache_key(rec["id"]))
     # far below the time of any solve (the cached preprocessing makes a solve take ~50 ms)
     short = settings.model_copy(update={"JOB_TIMEOUT_S": 0.001})
     with TestClient(__import__("backend.main", fromlist=["create_app"]).create_app(short, db)
@@ -174,7 +175,7 @@ def test_job_timeout_fails_the_job_and_removes_outputs(
     assert "0.001 s" in job["error"]["message"]
     s = client.get(f"/api/v1/solutions/{sol['id']}").json()
     assert s["status"] == "failed" and s["metrics"] is None
-    assert not (settings.results_dir / sol["id"]).exists()
+    assert stored_keys(settings, keys.result(sol["id"])) == []
     assert not list(settings.tmp_dir.glob("job-*"))
 
 

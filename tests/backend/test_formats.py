@@ -13,11 +13,11 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select
 
 import fusion.formats
-from backend.blobs import blob_path
 from backend.config import Settings
 from backend.db import Database
-from backend.jobs.tasks import cache_path, execute
+from backend.jobs.tasks import cache_key, execute
 from backend.models import JobKind, RecordingFile
+from backend.storage import get_store, keys
 
 
 def test_formats_lists_the_registry(client: TestClient) -> None:
@@ -68,24 +68,24 @@ def test_upload_check_result_is_the_processing_result(
     r = client.post("/api/v1/recordings", files=folder_files(sim_dir))
     assert r.status_code == 201, r.text
     rec = r.json()
-    cache = cache_path(settings.processed_dir, rec["id"])
-    assert cache.is_file()
-    doc = pickle.loads(cache.read_bytes())  # noqa: S301 - written by this test's service
+    store, cache = get_store(settings), cache_key(rec["id"])
+    assert store.exists(cache)
+    doc = pickle.loads(store.get_bytes(cache))  # noqa: S301 - written by this test's service
     doc["pre"].report["upload_check_marker"] = {"kept": True}
-    cache.write_bytes(pickle.dumps(doc))
+    store.put_bytes(cache, pickle.dumps(doc))
 
     assert execute(db, settings, rec["job"]["id"]) == "succeeded"
     rec = client.get(f"/api/v1/recordings/{rec['id']}").json()
     assert rec["status"] == "ready", rec["error"]
     assert rec["report"]["upload_check_marker"] == {"kept": True}
-    assert cache.is_file()  # kept for the solve jobs
+    assert store.exists(cache)  # kept for the solve jobs
 
     run = json.loads((sim_dir / "run.json").read_text())
     with db.session() as s:
         daq_sha = s.scalar(select(RecordingFile.sha256).where(
             RecordingFile.recording_id == rec["id"], RecordingFile.name == run["daq_file"]))
     assert daq_sha is not None
-    blob_path(settings.blobs_dir, daq_sha).unlink()  # a relinked folder would miss it
+    store.delete(keys.blob(daq_sha))  # a relinked folder would miss it
     r = client.post(f"/api/v1/recordings/{rec['id']}/solutions",
                     json={"name": "cached", "config": {"update": {"every_s": 2}}})
     assert r.status_code == 202, r.text
@@ -105,10 +105,10 @@ def test_upload_without_check_is_processed_by_the_job(
         r = c.post("/api/v1/recordings", files=folder_files(sim_dir))
         assert r.status_code == 201, r.text
         rec = r.json()
-        assert not cache_path(off.processed_dir, rec["id"]).exists()
+        assert not get_store(off).exists(cache_key(rec["id"]))
         assert execute(db, off, rec["job"]["id"]) == "succeeded"
         assert c.get(f"/api/v1/recordings/{rec['id']}").json()["status"] == "ready"
-        assert cache_path(off.processed_dir, rec["id"]).is_file()
+        assert get_store(off).exists(cache_key(rec["id"]))
 
 
 def test_job_kind_filter_takes_the_job_kinds(client: TestClient, sim_dir: Path) -> None:

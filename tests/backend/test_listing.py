@@ -7,8 +7,8 @@ from pathlib import Path
 from backend_testutil import folder_files
 from fastapi.testclient import TestClient
 
-from backend.blobs import blob_path
 from backend.config import Settings
+from backend.storage import get_store, keys
 
 
 def _upload(client: TestClient, sim_dir: Path, i: int, name: str, tags: str) -> dict:
@@ -54,9 +54,10 @@ def test_pagination_sort_filter(client: TestClient, settings: Settings, sim_dir:
     own = next(f["sha256"] for f in recs[0]["files"] if f["name"] == "notes.txt")
     assert client.delete(f"/api/v1/recordings/{recs[0]['id']}").status_code == 204
     assert client.get(f"/api/v1/recordings/{recs[0]['id']}").status_code == 404
-    assert blob_path(settings.blobs_dir, shared).exists()
-    assert not blob_path(settings.blobs_dir, own).exists()
+    store = get_store(settings)
+    assert store.exists(keys.blob(shared))
+    assert not store.exists(keys.blob(own))
     for r in recs[1:]:
         assert client.delete(f"/api/v1/recordings/{r['id']}").status_code == 204
-    assert not any(p.is_file() for p in settings.blobs_dir.rglob("*"))
+    assert list(store.iter_objects(keys.BLOBS + "/")) == []
     assert client.get("/api/v1/jobs").json()["total"] == 0

@@ -11,12 +11,13 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from backend_testutil import folder_files
+from backend_testutil import folder_files, stored_keys
 from fastapi.testclient import TestClient
 
 from backend.config import Settings
 from backend.db import Database
 from backend.jobs.tasks import execute
+from backend.storage import get_store, keys
 
 TRAJ = ["gps_week", "gps_sow", "north_m", "east_m", "v_north_m_s", "v_east_m_s", "heading_deg",
         "sd_north_m", "sd_east_m", "sd_heading_deg"]
@@ -38,7 +39,7 @@ def _check_processed(client: TestClient, settings: Settings, rec: dict) -> None:
     assert rec["duration_s"] > 100 and rec["report"]["recording"]["n_samples"] > 1000
     assert rec["job"]["status"] == "succeeded" and rec["job"]["progress"] == 1.0
     # series decimation against the full Parquet table
-    full = pq.read_table(settings.processed_dir / rec["id"] / "imu.parquet")
+    full = pq.read_table(get_store(settings).local_path(keys.processed(rec["id"], "imu.parquet")))
     fz = full.column("omega_z_deg_s").to_numpy()
     s = client.get(f"/api/v1/recordings/{rec['id']}/series/imu",
                    params={"max_points": 300, "fields": "omega_z_deg_s,f_x_m_s2"}).json()
@@ -183,12 +184,12 @@ def test_simulated_recording_end_to_end(client: TestClient, db: Database, settin
     _check_downloads(client, rec, sols)
     # delete one solution, then the recording: results and blobs go
     assert client.delete(f"/api/v1/solutions/{sols[0]['id']}").status_code == 204
-    assert not (settings.results_dir / sols[0]["id"]).exists()
+    assert stored_keys(settings, keys.result(sols[0]["id"])) == []
     assert client.delete(f"/api/v1/recordings/{rec['id']}").status_code == 204
     assert client.get(f"/api/v1/solutions/{sols[1]['id']}").status_code == 404
-    assert not (settings.results_dir / sols[1]["id"]).exists()
-    assert not (settings.processed_dir / rec["id"]).exists()
-    assert not any(p.is_file() for p in settings.blobs_dir.rglob("*"))
+    assert stored_keys(settings, keys.result(sols[1]["id"])) == []
+    assert stored_keys(settings, keys.processed(rec["id"])) == []
+    assert stored_keys(settings, keys.BLOBS + "/") == []
 
 
 def test_sample_end_to_end(client: TestClient, db: Database, settings: Settings,

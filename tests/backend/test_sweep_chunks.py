@@ -4,11 +4,13 @@ run again, deleting a sweep removes its chunks."""
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from datetime import timedelta
 from pathlib import Path
 
+import pytest
 from backend_testutil import folder_files
 from fastapi.testclient import TestClient
 from sqlalchemy import select, update
@@ -21,6 +23,7 @@ from backend.models import Job, JobStatus, utcnow
 from backend.storage import get_store, keys
 
 API = "/api/v1"
+REPO = Path(__file__).resolve().parents[2]
 GRID = {"noise.q_position_m": [0.1, 1.0, 3.0], "update.every_s": [1, 4]}  # 6 configurations
 
 
@@ -83,6 +86,9 @@ def test_lost_chunk_is_failed_and_run_again(client: TestClient, db: Database,
     assert parent is not None
     targets = chunks.start(db, cfg, parent, chunks.plan(6, 2))
     assert len(targets) == 3 and len(_chunk_objects(cfg)) == 3  # the specs
+    from backend.storage.gc import collect
+
+    assert collect(db, cfg, grace_s=0).removed == []  # kept while their sweep is active
     # chunk 1 is claimed by a worker that then dies (its heartbeat stops)
     with db.session() as s:
         lost = s.scalar(select(Job.id).where(Job.target_id == targets[1]))
@@ -132,3 +138,52 @@ def test_deleting_a_sweep_removes_its_chunk_jobs(client: TestClient, db: Databas
 
     rep = collect(db, settings, grace_s=0)  # the specs: no job references them any more
     assert sorted(rep.removed) == sorted(keys.chunk(t, "spec.json") for t in targets)
+
+
+@pytest.mark.redis
+def test_celery_workers_share_the_chunks(settings: Settings, db: Database, db_url: str,
+                                         sim_dir: Path, tmp_path: Path) -> None:
+    """Celery mode: the sweep's job goes to one worker, its chunks to the queue as one group;
+    both workers run chunks."""
+    from test_workers import _end, _redis_url_or_skip, _start_celery_worker
+
+    from backend.main import create_app
+
+    redis_url = _redis_url_or_skip()
+    queue = f"test-chunks-{os.getpid()}-{int(time.time())}"
+    cset = settings.model_copy(update={"JOB_BACKEND": "celery", "REDIS_URL": redis_url,
+                                       "SWEEP_CHUNK_RUNS": 1})
+    env = {**os.environ, "DATABASE_URL": db_url, "DATA_DIR": str(settings.DATA_DIR),
+           "JOB_BACKEND": "celery", "REDIS_URL": redis_url, "CELERY_QUEUE": queue,
+           "SWEEP_CHUNK_RUNS": "1", "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO),
+           **{k: v for k, v in cset.model_dump().items()
+              if k.startswith(("STORAGE_", "S3_")) and isinstance(v, str)}}
+    procs = [_start_celery_worker(env, queue, tmp_path / f"celery{i}.log") for i in (1, 2)]
+    os.environ["CELERY_QUEUE"] = queue
+    try:
+        with TestClient(create_app(cset, db)) as c:
+            rec = c.post(f"{API}/recordings", files=folder_files(sim_dir)).json()
+            _final(c, f"{API}/recordings/{rec['id']}", 180)
+            sw = c.post(f"{API}/recordings/{rec['id']}/sweeps",
+                        json={"sweep": {"grid": GRID}}).json()
+            got = _final(c, f"{API}/sweeps/{sw['id']}", 300)
+        logs = "".join((tmp_path / f"celery{i}.log").read_text() for i in (1, 2))
+        assert got["status"] == "succeeded", (got, logs[-3000:])
+        workers = got["summary"]["chunks"]["workers"]
+        assert got["summary"]["chunks"]["n"] == 6
+        assert len(workers) == 2 and all(w.startswith("celery:") for w in workers), workers
+        assert [r["index"] for r in got["result"]["rows"]] == list(range(6))
+    finally:
+        os.environ.pop("CELERY_QUEUE", None)
+        for p in procs:
+            _end(p)
+
+
+def _final(c: TestClient, path: str, timeout_s: float) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        doc = c.get(path).json()
+        if doc["status"] in ("ready", "failed", "succeeded", "cancelled"):
+            return doc
+        time.sleep(0.3)
+    raise AssertionError(f"{path} not finished after {timeout_s} s")

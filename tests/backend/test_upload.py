@@ -11,11 +11,12 @@ from backend_testutil import folder_files, stored_files
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
-from backend.blobs import blob_path
+from backend import blobs
 from backend.config import Settings
 from backend.db import Database
 from backend.main import create_app
 from backend.models import Job, Recording, RecordingFile
+from backend.storage import get_store
 
 
 def _count(db: Database, model) -> int:
@@ -42,7 +43,7 @@ def test_upload_sample_and_reupload(client: TestClient, settings: Settings, db: 
     for p in sample_dir.iterdir():
         sha = hashlib.sha256(p.read_bytes()).hexdigest()
         assert by_name[p.name]["sha256"] == sha
-        assert blob_path(settings.blobs_dir, sha).read_bytes() == p.read_bytes()
+        assert blobs.local_path(get_store(settings), sha).read_bytes() == p.read_bytes()
     assert not any(settings.tmp_dir.iterdir())
 
     again = client.post("/api/v1/recordings", files=files)
