@@ -263,7 +263,7 @@ def test_sweep_removes_only_stale_temp(settings: Settings) -> None:
     new = settings.tmp_dir / "upload-new"
     half = settings.results_dir / ".abc.123"
     for d in (old, new, half):
-        d.mkdir()
+        d.mkdir(parents=True)
         (d / "x").write_bytes(b"1")
     t = time.time() - 7200
     os.utime(old, (t, t))
