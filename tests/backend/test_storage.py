@@ -203,7 +203,8 @@ def test_store_disappears_mid_upload(proxied: tuple[Settings, Proxy], db: Databa
             assert s.scalar(select(func.count()).select_from(RecordingFile)) == 0
         proxy.up()
         left = _bucket_objects(st)
-        assert left, "the files stored before the failure are still there (orphans)"
+        n_small = sum(1 for p in sim_dir.iterdir() if p.is_file())
+        assert len(left) == n_small, "the files stored before the failure stay (orphans)"
         assert not any(k.endswith(hashlib.sha256(big.read_bytes()).hexdigest())
                        for k in left), "the half-uploaded file never became visible"
         assert _multipart_uploads(st), "the cut was inside the multipart upload"
