@@ -187,9 +187,11 @@ class S3Store(ObjectStore):
 
     def iter_objects(self, prefix: str = "") -> Iterator[ObjectInfo]:
         paginator = self.client.get_paginator("list_objects_v2")
-        pages = self._call(f"listing {prefix}", lambda: list(paginator.paginate(
-            Bucket=self.bucket, Prefix=self.prefix + prefix)))
-        for page in pages:
+        pages = iter(paginator.paginate(Bucket=self.bucket, Prefix=self.prefix + prefix))
+        while True:  # page by page (1000 keys each), not the whole listing in memory
+            page = self._call(f"listing {prefix}", next, pages, None)
+            if page is None:
+                return
             for o in page.get("Contents", []):
                 key = o["Key"][len(self.prefix):]
                 yield ObjectInfo(key, int(o["Size"]), o["LastModified"].timestamp())
