@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
 from typing import Any
 
 from backend.storage.base import ObjectStore
 
 _lock = threading.Lock()
-_stores: dict[tuple[Any, ...], ObjectStore] = {}
+_stores: OrderedDict[tuple[Any, ...], ObjectStore] = OrderedDict()
+MAX_STORES = 8  # a service has one configuration; tests make many (a bucket each)
 
 
 def parse_storage_url(url: str) -> tuple[str, str]:
@@ -32,6 +34,9 @@ def get_store(settings: Any) -> ObjectStore:
         if store is None:
             store = _make(settings)
             _stores[key] = store
+            while len(_stores) > MAX_STORES:
+                _stores.popitem(last=False)
+        _stores.move_to_end(key)
         return store
 
 
