@@ -28,7 +28,7 @@ def get_store(settings: Any) -> ObjectStore:
     """One store per configuration and process (the S3 client is thread-safe and reused)."""
     key = (settings.STORAGE_URL, str(settings.DATA_DIR), settings.S3_ENDPOINT_URL,
            settings.S3_REGION, settings.S3_ACCESS_KEY_ID, settings.S3_SECRET_ACCESS_KEY,
-           settings.S3_MULTIPART_MB)
+           settings.S3_MULTIPART_MB, settings.S3_CACHE_MB)
     with _lock:
         store = _stores.get(key)
         if store is None:
@@ -51,4 +51,4 @@ def _make(settings: Any) -> ObjectStore:
     return S3Store(bucket, prefix, settings.DATA_DIR / "cache", settings.S3_ENDPOINT_URL,
                    settings.S3_REGION, settings.S3_ACCESS_KEY_ID,
                    settings.S3_SECRET_ACCESS_KEY, settings.S3_MULTIPART_MB,
-                   settings.S3_TIMEOUT_S, settings.S3_ATTEMPTS)
+                   settings.S3_TIMEOUT_S, settings.S3_ATTEMPTS, settings.S3_CACHE_MB)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 import time
 import uuid
 from collections.abc import Iterator
@@ -30,9 +31,14 @@ def _unavailable(exc: BaseException, what: str) -> StorageUnavailableError:
 class S3Store(ObjectStore):
     kind = "s3"
 
+    #: copies used within this many seconds are never pruned from the cache (a reader may be
+    #: about to open one)
+    CACHE_KEEP_S = 600.0
+
     def __init__(self, bucket: str, prefix: str, cache_dir: Path, endpoint_url: str | None,
                  region: str | None, access_key_id: str | None, secret_access_key: str | None,
-                 multipart_mb: float = 8.0, timeout_s: float = 10.0, attempts: int = 3) -> None:
+                 multipart_mb: float = 8.0, timeout_s: float = 10.0, attempts: int = 3,
+                 cache_mb: float = 4096.0) -> None:
         import boto3
         from boto3.s3.transfer import TransferConfig
         from botocore.config import Config
@@ -53,6 +59,9 @@ class S3Store(ObjectStore):
             aws_access_key_id=access_key_id or None,
             aws_secret_access_key=secret_access_key or None, config=cfg)
         self.endpoint_url = endpoint_url
+        self.cache_bytes = int(cache_mb * 1024 * 1024)
+        self._cache_lock = threading.Lock()
+        self._cached_since_prune = 0
 
     # --- helpers ---------------------------------------------------------------------------
     def _k(self, key: str) -> str:
@@ -119,6 +128,7 @@ class S3Store(ObjectStore):
             dst.parent.mkdir(parents=True, exist_ok=True)
             os.replace(src, dst)
             dst.with_name(dst.name + ".etag").write_text(etag)
+            self._added_to_cache()
 
     def put_bytes(self, key: str, data: bytes) -> None:
         self._call(f"storing {key}", self.client.put_object, Bucket=self.bucket,
@@ -146,6 +156,7 @@ class S3Store(ObjectStore):
         tag = dst.with_name(dst.name + ".etag")
         with contextlib.suppress(OSError):
             if dst.is_file() and tag.read_text() == etag:
+                os.utime(dst)  # recently used: pruned last
                 return dst
         dst.parent.mkdir(parents=True, exist_ok=True)
         tmp = dst.with_name(f".{dst.name}.{uuid.uuid4().hex}.part")
@@ -157,7 +168,37 @@ class S3Store(ObjectStore):
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
+        self._added_to_cache()
         return dst
+
+    def _added_to_cache(self) -> None:
+        with self._cache_lock:
+            self._cached_since_prune += 1
+            if self._cached_since_prune < 16:
+                return
+            self._cached_since_prune = 0
+        with contextlib.suppress(OSError):
+            self.prune_cache()
+
+    def prune_cache(self) -> int:
+        """Keep this host's cache under ``S3_CACHE_MB``: remove the least recently used copies
+        (never one used in the last CACHE_KEEP_S); returns the bytes freed."""
+        files = []
+        for p in self.cache_dir.rglob("*"):
+            if p.is_file() and not p.name.endswith((".etag", ".part")):
+                with contextlib.suppress(OSError):
+                    st = p.stat()
+                    files.append((st.st_mtime, st.st_size, p))
+        total = sum(f[1] for f in files)
+        freed = 0
+        cutoff = time.time() - self.CACHE_KEEP_S
+        for mtime, size, p in sorted(files, key=lambda f: f[0]):
+            if total - freed <= self.cache_bytes or mtime >= cutoff:
+                break
+            p.unlink(missing_ok=True)
+            p.with_name(p.name + ".etag").unlink(missing_ok=True)
+            freed += size
+        return freed
 
     def get_bytes(self, key: str) -> bytes:
         resp = self._call(key, self.client.get_object, Bucket=self.bucket, Key=self._k(key))

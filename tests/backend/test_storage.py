@@ -101,6 +101,26 @@ def test_multipart_upload(s3_server: MotoServer, settings: Settings, tmp_path: P
     assert hashlib.sha256(got.read_bytes()).hexdigest() == sha
 
 
+def test_host_cache_is_pruned(s3_server: MotoServer, settings: Settings,
+                              tmp_path: Path) -> None:
+    """A bucket's local copies are only a cache: beyond S3_CACHE_MB the least recently used
+    go (read again from the bucket when needed)."""
+    env = s3_settings_env(s3_server)
+    st = get_store(settings.model_copy(update={**env, "S3_CACHE_MB": 1.0}))
+    assert isinstance(st, S3Store)
+    st.CACHE_KEEP_S = 0.0
+    data = {f"results/s/{i}.bin": os.urandom(600 * 1024) for i in range(4)}
+    for i, (k, b) in enumerate(data.items()):
+        st.put_bytes(k, b)
+        p = st.local_path(k)
+        os.utime(p, (time.time() - 100 + i, time.time() - 100 + i))  # read in this order
+    cached = [p for p in st.cache_dir.rglob("*.bin")]
+    assert len(cached) == 4
+    assert st.prune_cache() == 3 * 600 * 1024
+    assert [p.name for p in st.cache_dir.rglob("*.bin")] == ["3.bin"]  # the newest kept
+    assert st.local_path("results/s/0.bin").read_bytes() == data["results/s/0.bin"]
+
+
 def test_upload_and_download_through_the_api(store_settings: Settings, db: Database,
                                              sim_dir: Path) -> None:
     with TestClient(create_app(store_settings, db)) as client:
