@@ -2,7 +2,8 @@
 workers in two others, each with its own DATA_DIR; stored files in an S3 bucket (moto's server
 on loopback), jobs claimed from the database. A recording uploaded through the API is processed
 by a worker, swept in chunks by both workers, solved, and its results downloaded through the
-API."""
+API (chunks of one configuration, so that the second worker, polling every 0.5 s, surely
+takes some)."""
 
 from __future__ import annotations
 
@@ -67,7 +68,7 @@ def service(tmp_path: Path, s3_server: MotoServer,
     upgrade_to_head(db_url)
     store_env = s3_settings_env(s3_server)
     base = {**os.environ, **store_env, "DATABASE_URL": db_url, "JOB_BACKEND": "local",
-            "DEMO": "0", "OPENBLAS_NUM_THREADS": "1", "SWEEP_CHUNK_RUNS": "2",
+            "DEMO": "0", "OPENBLAS_NUM_THREADS": "1", "SWEEP_CHUNK_RUNS": "1",
             "HEARTBEAT_STALE_S": "30", "AUTH_MODE": "local"}
     dirs = [tmp_path / n for n in ("api", "worker1", "worker2")]
     port = free_port()
@@ -108,7 +109,7 @@ def test_api_and_two_workers_share_only_the_bucket(
     sw = _wait(lambda: client.get(f"/sweeps/{sw['id']}").json(),
                lambda x: x["status"] in ("succeeded", "failed"), 300, "the sweep")
     assert sw["status"] == "succeeded", sw
-    assert sw["summary"]["chunks"]["n"] == 4
+    assert sw["summary"]["chunks"]["n"] == 8
     assert len(sw["summary"]["chunks"]["workers"]) == 2, "both workers ran chunks"
     assert [row["index"] for row in sw["result"]["rows"]] == list(range(8))
     assert sw["result"]["n_failed"] == 0
