@@ -26,3 +26,10 @@ def stored_files(settings: Settings) -> list[Path]:
 def stored_keys(settings: Settings, prefix: str) -> list[str]:
     """The keys of the stored objects under ``prefix`` (``results/<id>/``, ``blobs/``)."""
     return sorted(o.key for o in get_store(settings).iter_objects(prefix))
+
+
+def storage_env(settings: Settings) -> dict[str, str]:
+    """The storage variables of ``settings`` for a worker process the test starts (so that it
+    uses the same bucket with TEST_STORAGE=s3)."""
+    return {k: str(v) for k, v in settings.model_dump().items()
+            if k.startswith(("STORAGE_", "S3_")) and v is not None}

@@ -11,7 +11,7 @@ from datetime import timedelta
 from pathlib import Path
 
 import pytest
-from backend_testutil import folder_files
+from backend_testutil import folder_files, storage_env
 from fastapi.testclient import TestClient
 from sqlalchemy import select, update
 
@@ -105,7 +105,8 @@ def test_lost_chunk_is_failed_and_run_again(client: TestClient, db: Database,
         with db.session() as s:
             done = s.scalar(select(Job.id).where(Job.target_id == targets[2],
                                                  Job.status == JobStatus.succeeded))
-        if done:
+            phase = s.scalar(select(Job.phase).where(Job.id == parent.id))
+        if done and phase == "sweep: 2/3 chunks":  # the coordinator saw it done
             break
         time.sleep(0.2)
     with db.session() as s:
@@ -156,8 +157,7 @@ def test_celery_workers_share_the_chunks(settings: Settings, db: Database, db_ur
     env = {**os.environ, "DATABASE_URL": db_url, "DATA_DIR": str(settings.DATA_DIR),
            "JOB_BACKEND": "celery", "REDIS_URL": redis_url, "CELERY_QUEUE": queue,
            "SWEEP_CHUNK_RUNS": "1", "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO),
-           **{k: v for k, v in cset.model_dump().items()
-              if k.startswith(("STORAGE_", "S3_")) and isinstance(v, str)}}
+           **storage_env(settings)}
     procs = [_start_celery_worker(env, queue, tmp_path / f"celery{i}.log") for i in (1, 2)]
     os.environ["CELERY_QUEUE"] = queue
     try:

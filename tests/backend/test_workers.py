@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from backend_testutil import folder_files
+from backend_testutil import folder_files, storage_env
 from fastapi.testclient import TestClient
 
 from backend.config import Settings
@@ -132,7 +132,7 @@ def test_celery_worker_completes_job(settings: Settings, db: Database, db_url: s
     cset = settings.model_copy(update={"JOB_BACKEND": "celery", "REDIS_URL": redis_url})
     env = {**os.environ, "DATABASE_URL": db_url, "DATA_DIR": str(settings.DATA_DIR),
            "JOB_BACKEND": "celery", "REDIS_URL": redis_url, "CELERY_QUEUE": queue,
-           "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+           "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO), **storage_env(settings)}
     log = open(tmp_path / "celery.log", "w")  # noqa: SIM115
     proc = subprocess.Popen(
         [sys.executable, "-m", "celery", "-A", "backend.jobs.celery_app", "worker",
@@ -206,7 +206,7 @@ def test_celery_worker_killed_mid_job_is_reaped_and_retried(
                                        "HEARTBEAT_STALE_S": stale_s})
     env = {**os.environ, "DATABASE_URL": db_url, "DATA_DIR": str(settings.DATA_DIR),
            "JOB_BACKEND": "celery", "REDIS_URL": redis_url, "CELERY_QUEUE": queue,
-           "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
+           "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO), **storage_env(settings)}
     log_path = tmp_path / "celery.log"
     first = _start_celery_worker(env, queue, log_path)
     second: subprocess.Popen | None = None
