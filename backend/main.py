@@ -29,7 +29,7 @@ from backend.api import (
 )
 from backend.config import Settings, get_settings
 from backend.db import Database, check_at_head
-from backend.jobs.state import JobReaper
+from backend.jobs.reaper import JobReaper
 
 API = "/api/v1"
 DEFAULT_DIST = Path(__file__).resolve().parent.parent / "frontend" / "dist"

@@ -133,12 +133,13 @@ def dispatch(settings: Settings, job_ids: list[str]) -> None:
         return
     from celery import group
 
-    from backend.jobs.celery_app import app, run_job
+    from backend.jobs.celery_app import RUN_JOB, app
 
     app.conf.broker_url = settings.REDIS_URL
     queue = os.environ.get("CELERY_QUEUE", "fieldrun")
     try:
-        group(run_job.si(i).set(queue=queue) for i in job_ids).apply_async()
+        group(app.signature(RUN_JOB, args=(i,), immutable=True).set(queue=queue)
+              for i in job_ids).apply_async()
     except Exception:  # the chunks stay queued: the coordinator runs them itself
         log.exception("could not send %d chunks to the broker", len(job_ids))
 

@@ -19,19 +19,19 @@ def notify(settings: Settings, job_ids: list[str]) -> None:
     if not job_ids:
         return
     if settings.JOB_BACKEND != "celery":
-        from backend.jobs.local import wake
+        from backend.jobs.wakeup import wake
 
         wake(len(job_ids))
         return
     import os
 
-    from backend.jobs.celery_app import app
+    from backend.jobs.celery_app import RUN_JOB, app
 
     queue = os.environ.get("CELERY_QUEUE", "fieldrun")
     app.conf.broker_url = settings.REDIS_URL
     for job_id in job_ids:
         try:
-            app.send_task("backend.run_job", args=[job_id], queue=queue)
+            app.send_task(RUN_JOB, args=[job_id], queue=queue)
         except Exception:  # the job stays queued; `requeue_all` at the next start sends it again
             log.exception("could not send job %s to the broker", job_id)
 

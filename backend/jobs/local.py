@@ -2,11 +2,12 @@
 the database with a conditional UPDATE, heartbeat, and record a final state.
 
 Workers are woken by the pool's own channel, not by polling: a counting semaphore shared by the
-server process and its workers is released once per job queued (``wake``, called by
-``backend.jobs.dispatch.notify`` after the job rows are committed). The database stays the source
-of truth: a woken worker still claims with the conditional UPDATE (a spurious wake-up claims
-nothing), and a slow fallback poll (``FALLBACK_POLL_S``) covers jobs queued by other processes
-(another server on the same database, the CLI) and any notification that was lost.
+server process and its workers is released once per job queued (``backend.jobs.wakeup.wake``,
+called by ``backend.jobs.dispatch.notify`` after the job rows are committed). The database
+stays the source of truth: a woken worker still claims with the conditional UPDATE (a spurious
+wake-up claims nothing), and a slow fallback poll (``FALLBACK_POLL_S``) covers jobs queued by
+other processes (another server on the same database, the CLI) and any notification that was
+lost.
 
 A supervisor thread in the server process restarts dead workers, fails the job of a worker that
 died or exceeded its time limit (killing that worker) and queues a new attempt.
@@ -29,6 +30,7 @@ from sqlalchemy import select
 from backend.config import Settings
 from backend.db import Database
 from backend.jobs import state
+from backend.jobs.wakeup import set_waker, wake, waker
 from backend.models import Job, JobStatus, utcnow
 
 log = logging.getLogger(__name__)
@@ -42,21 +44,6 @@ STALE_TMP_S = 24 * 3600.0
 SWEEP_EVERY_S = 600.0
 
 
-_waker: Any = None  # this process's end of its pool's semaphore (server or worker)
-
-
-def set_waker(sem: Any) -> None:
-    global _waker
-    _waker = sem
-
-
-def wake(n_jobs: int) -> None:
-    """Tell the local workers that ``n_jobs`` jobs were queued (no-op without a pool here)."""
-    sem = _waker
-    if sem is None:
-        return
-    for _ in range(max(0, n_jobs)):
-        sem.release()
 
 
 def worker_id_for(pid: int) -> str:
@@ -269,7 +256,7 @@ class LocalWorkerPool:
         if self._sup is not None:
             self._sup.join(timeout_s)
         self.stop_event.set()
-        if _waker is self.wakeup:
+        if waker() is self.wakeup:
             set_waker(None)
         for _ in self.procs:  # idle workers waiting on the semaphore see the stop at once
             self.wakeup.release()

@@ -16,7 +16,7 @@ from sqlalchemy import select, update
 from backend.config import Settings
 from backend.db import Database
 from backend.errors import AppError
-from backend.jobs import state
+from backend.jobs import reaper, state
 from backend.main import create_app
 from backend.models import Job, JobKind, JobStatus, Recording, utcnow
 
@@ -166,7 +166,7 @@ def _wait_for(pred: Any, timeout_s: float, what: str) -> Any:
 def test_reap_interval_keeps_within_twice_the_stale_limit() -> None:
     for stale in (0.5, 4.0, 60.0, 600.0):
         # a dead worker's last heartbeat is followed by a pass at most stale + interval later
-        assert state.reap_interval_s(stale) <= stale
+        assert reaper.reap_interval_s(stale) <= stale
 
 
 def test_api_process_reaper_fails_and_retries_a_job_whose_heartbeat_is_stale(
