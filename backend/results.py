@@ -84,15 +84,6 @@ def parquet_columns(path: Path) -> tuple[list[str], int]:
     return list(meta.schema.names), meta.num_rows
 
 
-def read_series(path: Path, fields: list[str] | None, t0: float | None, t1: float | None,
-                max_points: int) -> dict[str, Any]:
-    """The API's Series object for a Parquet table with a t_gps_s column (backend.series_view:
-    cached columns, min/max decimation)."""
-    from backend.series_view import series_window, to_json
-
-    return to_json(series_window(path, fields, t0, t1, max_points))
-
-
 def csv_lines(path: Path, columns: list[str], batch_rows: int = 4096) -> Iterator[bytes]:
     """Stream a Parquet table as CSV (header first), batch by batch."""
     yield (",".join(columns) + "\n").encode()

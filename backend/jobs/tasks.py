@@ -335,8 +335,13 @@ def _sweep(db: Database, settings: Settings, job: Job, progress: Progress) -> No
                        method=spec.get("method", "Nelder-Mead"),
                        max_evaluations=int(spec.get("max_evaluations", 120)), progress=work)
         summary = _tune_summary(res)
+    _store_sweep(db, job, progress, res.to_dict(), summary)
+
+
+def _store_sweep(db: Database, job: Job, progress: Progress, result: dict[str, Any],
+                 summary: dict[str, Any]) -> None:
+    """The job's last step: succeeded (if still this worker's) with the sweep's result."""
     progress("write", 0.99)
-    result = res.to_dict()
     with db.session() as s:
         if not state.finish(s, job.id, JobStatus.succeeded, worker_id=progress.worker_id):
             raise state.JobLostError(job.id)
@@ -355,13 +360,7 @@ def _sweep_split(db: Database, settings: Settings, job: Job, progress: Progress,
     res, workers = chunks.merge(space, docs, time.perf_counter() - t0)
     summary = _sweep_summary(res)
     summary["chunks"] = {"n": len(targets), "workers": workers}
-    progress("write", 0.99)
-    result = res.to_dict()
-    with db.session() as s:
-        if not state.finish(s, job.id, JobStatus.succeeded, worker_id=progress.worker_id):
-            raise state.JobLostError(job.id)
-        s.execute(update(Sweep).where(Sweep.id == job.target_id).values(
-            result=result, summary=summary))
+    _store_sweep(db, job, progress, res.to_dict(), summary)
     chunks.forget(db, settings, job.target_id)
 
 
