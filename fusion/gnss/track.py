@@ -130,11 +130,14 @@ def velocity_spline(
     sd_m: ArrayLike | None = None,
     max_gap_s: float | None = None,
     min_points: int = 5,
+    cv: Literal["reinsch", "bspline"] = "reinsch",
 ) -> F64:
     """Derivative of a cubic smoothing spline of each coordinate (scipy make_smoothing_spline).
 
     ``smoothing`` is the spline's lambda (None: chosen by cross-validation per segment and
-    coordinate, see ``_cv_lambda``); ``sd_m`` (scalar or per epoch) weights the epochs by 1/sd^2.
+    coordinate, see ``_cv_lambda``; ``cv="bspline"`` makes the same choice with scipy's fits,
+    ``_cv_lambda_bspline``, the slower reference); ``sd_m`` (scalar or per epoch) weights the
+    epochs by 1/sd^2.
     Segments are split at gaps (default 1.5 x the nominal interval); segments shorter than
     ``min_points`` get central differences.
     """
@@ -146,6 +149,7 @@ def velocity_spline(
     if sd_m is not None:
         sd = np.broadcast_to(np.asarray(sd_m, dtype=np.float64), tt.shape)
         w_all = 1.0 / np.maximum(sd, 1e-6) ** 2
+    choose = _cv_lambda if cv == "reinsch" else _cv_lambda_bspline
     for s in _segments(tt, max_gap_s):
         ts, ps = tt[s], pp[s]
         if ts.size < max(min_points, 5):
@@ -154,7 +158,7 @@ def velocity_spline(
         w = None if w_all is None else w_all[s] / np.mean(w_all[s])
         x = ts - ts[0]  # well-conditioned abscissa
         for c in range(ps.shape[1]):
-            lam = smoothing if smoothing is not None else _cv_lambda(x, ps[:, c], w)
+            lam = smoothing if smoothing is not None else choose(x, ps[:, c], w)
             spl = make_smoothing_spline(x, ps[:, c], w=w, lam=lam)
             v[s, c] = spl.derivative()(x)
     return v
@@ -170,30 +174,103 @@ def _cv_lambda(x: F64, y: F64, w: F64 | None, folds: int = 3) -> float | None:
     scipy's own GCV (``lam=None``) does O(n) Python work per trial lambda, seconds for a
     1-hour 1 Hz session. Here a chunk of ``_CV_CHUNK`` epochs from the middle of the segment
     leaves every ``folds``-th epoch out in turn, and the lambda of least held-out error on a
-    log grid is used for the whole segment.
+    log grid is used for the whole segment. The trial fits are the same cubic smoothing
+    splines as scipy's ``make_smoothing_spline`` (sum w (y - f)^2 + lam int f''^2), solved in
+    their Reinsch form (``_reinsch_fit``: one banded solve per lambda instead of a B-spline
+    set-up); ``_cv_lambda_bspline`` is the same choice through scipy, kept as the reference.
     """
     n = x.size
     if n < 8 * folds:
         return None  # short segment: scipy's GCV on the whole of it is cheap
+    xc, yc, wc = _cv_chunk(x, y, w)
+    err = np.zeros(_CV_LAMBDAS.size)
+    for train, test in _cv_folds(xc.size, folds):
+        xt, yt, wt = xc[train], yc[train], wc[train]
+        for k, lam in enumerate(_CV_LAMBDAS):
+            g, gam = _reinsch_fit(xt, yt, wt, float(lam))
+            f = _natural_cubic_eval(xt, g, gam, xc[test])
+            err[k] += float(np.sum(wc[test] * (f - yc[test]) ** 2))
+    return float(_CV_LAMBDAS[int(np.argmin(err))])
+
+
+def _cv_lambda_bspline(x: F64, y: F64, w: F64 | None, folds: int = 3) -> float | None:
+    """``_cv_lambda`` with scipy's ``make_smoothing_spline`` for every trial fit (reference).
+
+    The same chunk, folds and grid; about 25x slower (24 scipy fits per coordinate).
+    """
+    if x.size < 8 * folds:
+        return None
     from scipy.interpolate import make_smoothing_spline
 
-    starts = [0] if n <= _CV_CHUNK else [(n - _CV_CHUNK) // 2]
-    best = []
-    for a in starts:
-        sl = slice(a, min(a + _CV_CHUNK, n))
-        xc, yc = x[sl] - x[a], y[sl]
-        wc = np.ones(xc.size) if w is None else w[sl]
-        err = np.zeros(_CV_LAMBDAS.size)
-        for f in range(folds):
-            test = np.zeros(xc.size, dtype=bool)
-            test[f::folds] = True
-            test[0] = test[-1] = False  # keep the ends: no extrapolation
-            train = ~test
-            for k, lam in enumerate(_CV_LAMBDAS):
-                spl = make_smoothing_spline(xc[train], yc[train], w=wc[train], lam=float(lam))
-                err[k] += float(np.sum(wc[test] * (spl(xc[test]) - yc[test]) ** 2))
-        best.append(float(_CV_LAMBDAS[int(np.argmin(err))]))
-    return float(np.median(best))
+    xc, yc, wc = _cv_chunk(x, y, w)
+    err = np.zeros(_CV_LAMBDAS.size)
+    for train, test in _cv_folds(xc.size, folds):
+        for k, lam in enumerate(_CV_LAMBDAS):
+            spl = make_smoothing_spline(xc[train], yc[train], w=wc[train], lam=float(lam))
+            err[k] += float(np.sum(wc[test] * (spl(xc[test]) - yc[test]) ** 2))
+    return float(_CV_LAMBDAS[int(np.argmin(err))])
+
+
+def _cv_chunk(x: F64, y: F64, w: F64 | None) -> tuple[F64, F64, F64]:
+    n = x.size
+    a = 0 if n <= _CV_CHUNK else (n - _CV_CHUNK) // 2
+    sl = slice(a, min(a + _CV_CHUNK, n))
+    wc = np.ones(sl.stop - a) if w is None else w[sl]
+    return x[sl] - x[a], y[sl], wc
+
+
+def _cv_folds(n: int, folds: int) -> list[tuple[NDArray[np.bool_], NDArray[np.bool_]]]:
+    out = []
+    for f in range(folds):
+        test = np.zeros(n, dtype=bool)
+        test[f::folds] = True
+        test[0] = test[-1] = False  # keep the ends: no extrapolation
+        out.append((~test, test))
+    return out
+
+
+def _reinsch_fit(x: F64, y: F64, w: F64, lam: float) -> tuple[F64, F64]:
+    """Cubic smoothing spline minimising sum w (y - f(x))^2 + lam int f''^2 (natural ends).
+
+    Reinsch form (Green & Silverman, Nonparametric Regression and GLMs, sec. 2.3):
+    (R + lam Q^T W^-1 Q) gamma = Q^T y, g = y - lam W^-1 Q gamma, with Q the n x (n-2)
+    second-difference and R the (n-2) x (n-2) tridiagonal matrix of the knot spacings; the
+    pentadiagonal system is one banded Cholesky solve. Returns the fitted values ``g`` at the
+    knots and the second derivatives ``gamma`` there (zero at both ends).
+    """
+    from scipy.linalg import solveh_banded
+
+    h = np.diff(x)
+    ih = 1.0 / h
+    a = ih[:-1]  # Q[j-1, j]
+    b = -(ih[:-1] + ih[1:])  # Q[j, j]
+    c = ih[1:]  # Q[j+1, j]
+    d = 1.0 / w
+    m = x.size - 2
+    ab = np.zeros((3, m))
+    ab[2] = (h[:-1] + h[1:]) / 3.0 + lam * (a * a * d[:-2] + b * b * d[1:-1] + c * c * d[2:])
+    ab[1, 1:] = h[1:-1] / 6.0 + lam * (b[:-1] * a[1:] * d[1:-2] + c[:-1] * b[1:] * d[2:-1])
+    ab[0, 2:] = lam * c[:-2] * a[2:] * d[2:-2]
+    qty = a * y[:-2] + b * y[1:-1] + c * y[2:]
+    gam_in = solveh_banded(ab, qty, check_finite=False)
+    qg = np.zeros(x.size)
+    qg[:-2] += a * gam_in
+    qg[1:-1] += b * gam_in
+    qg[2:] += c * gam_in
+    gam = np.zeros(x.size)
+    gam[1:-1] = gam_in
+    return y - lam * d * qg, gam
+
+
+def _natural_cubic_eval(x: F64, g: F64, gam: F64, t: F64) -> F64:
+    """Value at ``t`` (inside [x0, x_end]) of the cubic spline with knot values ``g`` and
+    second derivatives ``gam``."""
+    i = np.clip(np.searchsorted(x, t, side="right") - 1, 0, x.size - 2)
+    h = x[i + 1] - x[i]
+    a = (x[i + 1] - t) / h
+    bb = 1.0 - a
+    curv = ((a**3 - a) * gam[i] + (bb**3 - bb) * gam[i + 1]) * h * h / 6.0
+    return a * g[i] + bb * g[i + 1] + curv
 
 
 def _velocity(method: VelocityMethod, t: F64, p: F64, sd_m: F64 | None) -> F64 | None:
