@@ -351,15 +351,15 @@ def solution_figures(s: ReportSolution) -> list[Figure]:
         nis = _col(inn, "nis")
         dof = _col(inn, "dof")
         if nis is not None:
-            from scipy.stats import chi2
+            from fusion.evaluation.metrics import chi2_ppf
 
             fig = go.Figure()
             x = it - t0
             if dof is not None:
                 d = np.where(np.isfinite(dof) & (dof > 0), dof, np.nan)
-                fig.add_trace(_line(go, "χ² 97.5 %", x, chi2.ppf(0.975, d), COLORS["reference"],
+                fig.add_trace(_line(go, "χ² 97.5 %", x, chi2_ppf(0.975, d), COLORS["reference"],
                                     dash="dash"))
-                fig.add_trace(_line(go, "χ² 2.5 %", x, chi2.ppf(0.025, d), COLORS["reference"],
+                fig.add_trace(_line(go, "χ² 2.5 %", x, chi2_ppf(0.025, d), COLORS["reference"],
                                     dash="dot"))
             fig.add_trace(_line(go, "NIS", x, nis, COLORS["fused"], markers=True))
             lay = _layout("NIS vs χ²(dof) 95 %", _time_axis(t0), "NIS (dimensionless)",

@@ -77,15 +77,24 @@ def error_metrics(
     return out
 
 
+def chi2_ppf(q: float, dof: FloatArray) -> FloatArray:
+    """Chi-square quantile, 2 P^-1(dof/2, q) with P the regularised lower incomplete gamma.
+
+    What scipy.stats.chi2.ppf computes (its ``_ppf``), without importing scipy.stats (about
+    0.6 s of a CLI run; scipy.special is loaded by scipy.optimize anyway).
+    """
+    from scipy.special import gammaincinv
+
+    return np.asarray(2.0 * gammaincinv(np.asarray(dof, dtype=np.float64) / 2.0, q))
+
+
 def nis_diagnostics(nis: FloatArray, dof: FloatArray) -> dict[str, Any]:
     """NIS against its chi-square distribution: mean/dof and the fraction outside 95 % bounds."""
-    from scipy.stats import chi2
-
     ok = np.isfinite(nis) & (dof > 0)
     if not np.any(ok):
         return {"n": 0}
     v, d = nis[ok], dof[ok]
-    lo, hi = chi2.ppf(0.025, d), chi2.ppf(0.975, d)
+    lo, hi = chi2_ppf(0.025, d), chi2_ppf(0.975, d)
     return {
         "n": int(v.size),
         "mean_nis": float(np.mean(v)),

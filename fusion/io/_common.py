@@ -1,6 +1,6 @@
 """Shared helpers of the readers: file access, text decoding, strict numeric tables.
 
-Every text table is parsed twice at most: a fast pass with pandas' C parser, and, only when
+Every text table is parsed twice at most: a fast pass with numpy's C parser, and, only when
 the fast pass fails or yields a non-finite value, a line-by-line scan whose sole purpose is to
 name the first bad line and column. The line scan is the authority: a number is what
 ``NUMBER_RE`` matches (no 'nan', 'inf', '1_000', hex or quoted values).
@@ -8,7 +8,6 @@ name the first bad line and column. The line scan is the authority: a number is 
 
 from __future__ import annotations
 
-import csv
 import io
 import os
 import re
@@ -99,24 +98,23 @@ def blank_comments(text: str) -> str:
 
 
 def _fast_table(text: str, sep: str) -> npt.NDArray[np.float64] | None:
-    """pandas C parse of a comment-free text; None when anything is off."""
-    import pandas as pd  # here, not at import: ``import fusion`` does not load pandas
+    """numpy's C parse of a comment-free text (``sep``: one character, or r"\\s+" for runs of
+    blanks); None when anything is off (a bad token, a ragged row, a non-finite value).
 
-    try:
-        frame = pd.read_csv(
-            io.StringIO(text),
-            sep=sep,
-            header=None,
-            dtype=np.float64,
-            quoting=csv.QUOTE_NONE,
-            engine="c",
-            skip_blank_lines=True,
-            na_filter=True,
-        )
-    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
+    numpy, not pandas: importing pandas costs about 0.6 s of a CLI run; the values are the
+    same (both round every token correctly).
+    """
+    if not text.strip():
         return None
-    values = frame.to_numpy(dtype=np.float64)
-    if values.ndim != 2 or not np.isfinite(values).all():
+    delimiter = None if sep == r"\s+" else sep
+    try:
+        values = np.loadtxt(
+            io.StringIO(text), dtype=np.float64, delimiter=delimiter, comments=None, ndmin=2,
+            quotechar=None,
+        )
+    except ValueError:
+        return None
+    if values.size == 0 or not np.isfinite(values).all():
         return None
     return values
 
@@ -224,7 +222,7 @@ def parse_table(
 ) -> npt.NDArray[np.float64]:
     """A numeric table separated by blanks, tabs, commas or semicolons (mixed allowed).
 
-    '#' and '%' start comments. Fast pandas pass; on any trouble the strict line scan names
+    '#' and '%' start comments. Fast numpy pass; on any trouble the strict line scan names
     the first bad line and column.
     """
     body = blank_comments(text) if ("#" in text or "%" in text) else text
