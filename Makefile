@@ -65,6 +65,7 @@ test-s3: install-dev
 bench: install-dev
 	$(PY) scripts/bench_kalman.py
 	$(PY) scripts/bench_chain.py
+	$(PY) scripts/bench_cli.py
 	$(PY) scripts/bench_sweep.py
 	$(PY) scripts/bench_augmented.py --memory-only
 
