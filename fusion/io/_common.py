@@ -1,6 +1,6 @@
 """Shared helpers of the readers: file access, text decoding, strict numeric tables.
 
-Every text table is parsed twice at most: a fast pass with numpy's C parser, and, only when
+Every text table is parsed twice at most: a fast C parse (numpy or pandas), and, only when
 the fast pass fails or yields a non-finite value, a line-by-line scan whose sole purpose is to
 name the first bad line and column. The line scan is the authority: a number is what
 ``NUMBER_RE`` matches (no 'nan', 'inf', '1_000', hex or quoted values).
@@ -8,6 +8,7 @@ name the first bad line and column. The line scan is the authority: a number is 
 
 from __future__ import annotations
 
+import csv
 import io
 import os
 import re
@@ -97,15 +98,23 @@ def blank_comments(text: str) -> str:
     return "".join(pieces)
 
 
-def _fast_table(text: str, sep: str) -> npt.NDArray[np.float64] | None:
-    """numpy's C parse of a comment-free text (``sep``: one character, or r"\\s+" for runs of
-    blanks); None when anything is off (a bad token, a ragged row, a non-finite value).
+#: tables up to this many characters are parsed by numpy, larger ones by pandas (see _fast_table)
+NUMPY_TABLE_MAX_CHARS = 2_000_000
 
-    numpy, not pandas: importing pandas costs about 0.6 s of a CLI run; the values are the
-    same (both round every token correctly).
+
+def _fast_table(text: str, sep: str) -> npt.NDArray[np.float64] | None:
+    """C parse of a comment-free text (``sep``: one character, or r"\\s+" for runs of blanks);
+    None when anything is off (a bad token, a ragged row, a non-finite value).
+
+    Up to ``NUMPY_TABLE_MAX_CHARS`` numpy's ``loadtxt``, above it pandas' reader: importing
+    pandas costs about 0.6 s (most of it for a 12-minute recording's CLI run), its parser is
+    about 3x faster per line (0.05 s against 0.16 s for 90,000 lines of 8 values). Both give
+    the same values (every token correctly rounded) and fail on the same input.
     """
     if not text.strip():
         return None
+    if len(text) > NUMPY_TABLE_MAX_CHARS:
+        return _pandas_table(text, sep)
     delimiter = None if sep == r"\s+" else sep
     try:
         values = np.loadtxt(
@@ -115,6 +124,28 @@ def _fast_table(text: str, sep: str) -> npt.NDArray[np.float64] | None:
     except ValueError:
         return None
     if values.size == 0 or not np.isfinite(values).all():
+        return None
+    return values
+
+
+def _pandas_table(text: str, sep: str) -> npt.NDArray[np.float64] | None:
+    import pandas as pd  # here, not at import: ``import fusion`` does not load pandas
+
+    try:
+        frame = pd.read_csv(
+            io.StringIO(text),
+            sep=sep,
+            header=None,
+            dtype=np.float64,
+            quoting=csv.QUOTE_NONE,
+            engine="c",
+            skip_blank_lines=True,
+            na_filter=True,
+        )
+    except (ValueError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        return None
+    values = frame.to_numpy(dtype=np.float64)
+    if values.ndim != 2 or not np.isfinite(values).all():
         return None
     return values
 
