@@ -66,6 +66,7 @@ bench: install-dev
 	$(PY) scripts/bench_kalman.py
 	$(PY) scripts/bench_chain.py
 	$(PY) scripts/bench_cli.py
+	$(PY) scripts/bench_readers.py
 	$(PY) scripts/bench_sweep.py
 	$(PY) scripts/bench_augmented.py --memory-only
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
@@ -82,7 +81,9 @@ def test_real_with_velocity(real_dir: Path) -> None:
     assert np.hypot(sol.v_n_m_s, sol.v_e_m_s).max() == pytest.approx(16.3, abs=0.1)
 
 
-def test_speed_3600_lines(sample_dir: Path, tmp_path: Path) -> None:
+def test_3600_lines_read_whole(sample_dir: Path, tmp_path: Path) -> None:
+    """An hour of epochs: every one read, in order, one second apart (speed:
+    scripts/bench_readers.py)."""
     src = _data_lines(sample_dir / "rover1_cp.pos")
     t0 = 2374 * 604800.0
     out = [LLH_HEAD]
@@ -91,12 +92,9 @@ def test_speed_3600_lines(sample_dir: Path, tmp_path: Path) -> None:
         out.append(f"{_calendar(t0 + i)} " + " ".join(tok[2:]))
     p = tmp_path / "long.pos"
     p.write_text("\n".join(out) + "\n")
-    read_pos(p)
-    t = time.perf_counter()
     sol = read_pos(p)
-    elapsed = time.perf_counter() - t
     assert sol.n_epochs == 3600
-    assert elapsed < 0.1, f"{elapsed:.3f} s"
+    np.testing.assert_allclose(np.diff(sol.t_gps_s), 1.0, atol=1e-6)
 
 
 def _pos_from_sample(sample_dir: Path) -> PosSolution:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -246,12 +245,11 @@ def test_trajectory_derivatives_and_circuit_geometry() -> None:
 
 
 @pytest.mark.slow
-def test_an_hour_at_25_hz_takes_seconds(tmp_path: Path) -> None:
-    t = time.perf_counter()
+def test_an_hour_at_25_hz(tmp_path: Path) -> None:
+    """An hour of samples at 25 Hz with the DAQ clock's error (timed in
+    scripts/bench_readers.py)."""
     res = simulate_run(tmp_path, SimParams(duration_s=3600.0, encoding="float32"))
-    elapsed = time.perf_counter() - t
     assert res.n_samples == pytest.approx(3600 * 25 * (1 + 42e-6), abs=2)
-    assert elapsed < 20.0, elapsed
 
 
 def test_pos_files_centre_equals_truth(small: SimResult) -> None:
