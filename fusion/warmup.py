@@ -119,10 +119,12 @@ def _preprocessing_kernels() -> None:
         from fusion.pipeline import load_truth
         from fusion.tuning import parse_sweep, sweep
 
-        space = parse_sweep({"random": {"noise.q_position_m": {"log_uniform": [0.1, 5]}},
-                             "n": 3, "seed": 1})
-        for truth in (load_truth(run / "truth.csv"), None):
-            sweep(pre, None, space, truth=truth)
+        # (3 configurations: the batched kernel scoring in it; 2: run_lkf each, _score_core)
+        for n_cfg in (3, 2):
+            space = parse_sweep({"random": {"noise.q_position_m": {"log_uniform": [0.1, 5]}},
+                                 "n": n_cfg, "seed": 1})
+            for truth in (load_truth(run / "truth.csv"), None):
+                sweep(pre, None, space, truth=truth)
 
 
 _STEPS = (("navigation filters and smoothers", _nav_kernels),

@@ -35,7 +35,7 @@ from fusion.nav.kalman import (
     _wrap_pi,
 )
 
-__all__ = ["LkfBatch", "run_lkf_batch"]
+__all__ = ["IN_OUTAGE", "N_ACC", "SCORED", "LkfBatch", "Scoring", "run_lkf_batch"]
 
 # rows of the state of a block (row r of configuration c at r * BLOCK + c): P's 15 unique
 # entries, dx, the reference, cos and sin of the reference heading
@@ -66,6 +66,10 @@ class LkfBatch:
     meas_applied: NDArray[np.bool_]
     start: int
     closed_loop: bool
+    #: with ``scoring``: the horizontal errors at the scored samples (C, ns) and the running
+    #: sums (C, N_ACC) of ``_score_block``
+    e_h: NDArray[np.float64] | None = None
+    acc: NDArray[np.float64] | None = None
 
     @property
     def n_configs(self) -> int:
@@ -252,15 +256,83 @@ def _batch_predict(st, h, fx, fy, w, q, nb) -> None:
         st[(_COS) * BLOCK + c] = co * cb - si * sb
         st[(_SIN) * BLOCK + c] = si * cb + co * sb
 
+#: running sums per configuration of the in-kernel scoring (see ``_score_block``)
+N_ACC = 10
+SCORED, IN_OUTAGE = 1, 2
+
+
+@njit(cache=True)
+def _score_block(sa, st, k, fl, a, ref, ref_psi, e_h_out, c0, nb) -> None:
+    """Sample k of a block (the state in ``st``) into its running sums ``sa`` (N_ACC * BLOCK,
+    row r of configuration c at ``r * BLOCK + c``): ``PreparedRecording.score``'s figures in
+    sample order. When ``fl`` has SCORED (the a-th scored sample): its horizontal error into
+    ``e_h_out[a, c0 + c]``, sum and count of e_h^2 where finite (rows 0, 1), max e_h (2), sum
+    and count of the heading error^2 in degrees (3, 4) and of the velocity error^2 (5, 6) there,
+    the counts of |error / sigma| <= 2 and of usable north/east sigmas (7, 8); when it has
+    IN_OUTAGE, the max of the finite horizontal errors (hypot) in the outages (9, -1: none).
+    Branch-free over the block (a skipped term adds 0.0 to a sum >= 0: the same bits)."""
+    inf = math.inf
+    two_pi = 2.0 * math.pi
+    deg = 180.0 / math.pi
+    rn = ref[k, 0]
+    re = ref[k, 1]
+    if fl & SCORED:
+        rvn = ref[k, 2]
+        rve = ref[k, 3]
+        rpsi = ref_psi[k]
+        for c in range(nb):
+            en = st[_R0 * BLOCK + c] + st[_D0 * BLOCK + c] - rn
+            ee = st[(_R0 + 1) * BLOCK + c] + st[(_D0 + 1) * BLOCK + c] - re
+            eh = math.sqrt(en * en + ee * ee)
+            e_h_out[a, c0 + c] = eh
+            fin = abs(eh) < inf
+            sa[0 * BLOCK + c] += eh * eh if fin else 0.0
+            sa[1 * BLOCK + c] += 1.0 if fin else 0.0
+            mx = sa[2 * BLOCK + c]
+            sa[2 * BLOCK + c] = eh if fin and eh > mx else mx
+            x = st[(_R0 + 4) * BLOCK + c] + st[(_D0 + 4) * BLOCK + c] - rpsi
+            ep = abs(x - two_pi * math.floor((x + math.pi) / two_pi)) * deg
+            fp = fin and abs(ep) < inf
+            sa[3 * BLOCK + c] += ep * ep if fp else 0.0
+            sa[4 * BLOCK + c] += 1.0 if fp else 0.0
+            evn = st[(_R0 + 2) * BLOCK + c] + st[(_D0 + 2) * BLOCK + c] - rvn
+            eve = st[(_R0 + 3) * BLOCK + c] + st[(_D0 + 3) * BLOCK + c] - rve
+            ev = math.sqrt(evn * evn + eve * eve)
+            fv = fin and abs(ev) < inf
+            sa[5 * BLOCK + c] += ev * ev if fv else 0.0
+            sa[6 * BLOCK + c] += 1.0 if fv else 0.0
+            sd_n = math.sqrt(max(st[_P00 * BLOCK + c], 0.0))
+            sd_e = math.sqrt(max(st[_P11 * BLOCK + c], 0.0))
+            ok_n = abs(en) < inf and sd_n < inf and sd_n > 0.0
+            ok_e = abs(ee) < inf and sd_e < inf and sd_e > 0.0
+            sa[8 * BLOCK + c] += (1.0 if ok_n else 0.0) + (1.0 if ok_e else 0.0)
+            sa[7 * BLOCK + c] += ((1.0 if ok_n and abs(en / sd_n) <= 2.0 else 0.0)
+                                  + (1.0 if ok_e and abs(ee / sd_e) <= 2.0 else 0.0))
+    if fl & IN_OUTAGE:
+        for c in range(nb):
+            en = st[_R0 * BLOCK + c] + st[_D0 * BLOCK + c] - rn
+            ee = st[(_R0 + 1) * BLOCK + c] + st[(_D0 + 1) * BLOCK + c] - re
+            ew = math.hypot(en, ee)
+            if abs(ew) < inf and ew > sa[9 * BLOCK + c]:
+                sa[9 * BLOCK + c] = ew
+
 
 @njit(cache=True)
 def _lkf_batch_core(nav0, start, f_b, omega, dt, P0, qb, meas_idx, meas_shift, meas_z, meas_R,
-                    closed_loop, st, nav_out, Pd_out, innov, S_diag, nis, applied) -> int:
+                    closed_loop, st, nav_out, Pd_out, innov, S_diag, nis, applied, flags, ref,
+                    ref_psi, e_h_out, acc) -> int:
     """All blocks of BLOCK configurations, one after the other. ``P0`` (5, C), ``qb``
     (C / BLOCK, 5 * BLOCK) Qc per block (row-major as ``st``), ``meas_R`` (m, 5, C); C a
-    multiple of BLOCK; nav_out (5, C, n), Pd_out (2, C, n). Returns -1, or j * C + c for
-    the first measurement j whose S was not positive definite in configuration c."""
+    multiple of BLOCK. Records: nav_out (r, C, n) the first r components of the state (none
+    when its last axis is not n), Pd_out (2, C, n) (or not recorded, the same). Scores when
+    ``flags`` has n entries (``_score_block``): e_h_out (ns, C), acc (C, N_ACC). Returns -1,
+    or j * C + c for the first measurement j whose S was not positive definite in
+    configuration c."""
     n = f_b.shape[0]
+    n_rec = nav_out.shape[0] if nav_out.shape[2] == n else 0
+    rec_p = Pd_out.shape[2] == n
+    do_score = flags.shape[0] == n
+    sa = np.empty(N_ACC * BLOCK)
     m = meas_idx.shape[0]
     C = P0.shape[1]
     W = np.zeros((5, 5))
@@ -288,12 +360,6 @@ def _lkf_batch_core(nav0, start, f_b, omega, dt, P0, qb, meas_idx, meas_shift, m
             nis[j, c] = np.nan
     for blk in range(C // BLOCK):
         c0 = blk * BLOCK
-        for k in range(min(start, n)):
-            for c in range(BLOCK):
-                for i in range(5):
-                    nav_out[i, c0 + c, k] = nav0[i]
-                Pd_out[0, c0 + c, k] = P0[0, c0 + c]
-                Pd_out[1, c0 + c, k] = P0[1, c0 + c]
         qc = qb[blk]
         for q in range(N_ROWS * BLOCK):
             st[q] = 0.0
@@ -305,6 +371,22 @@ def _lkf_batch_core(nav0, start, f_b, omega, dt, P0, qb, meas_idx, meas_shift, m
             st[_P22 * BLOCK + c] = P0[2, c0 + c]
             st[_P33 * BLOCK + c] = P0[3, c0 + c]
             st[_P44 * BLOCK + c] = P0[4, c0 + c]
+        for q in range(N_ACC * BLOCK):
+            sa[q] = 0.0
+        for c in range(BLOCK):
+            sa[2 * BLOCK + c] = -1.0
+            sa[9 * BLOCK + c] = -1.0
+        a_sc = 0
+        for k in range(min(start, n)):
+            for c in range(BLOCK):
+                for i in range(n_rec):
+                    nav_out[i, c0 + c, k] = nav0[i]
+                if rec_p:
+                    Pd_out[0, c0 + c, k] = P0[0, c0 + c]
+                    Pd_out[1, c0 + c, k] = P0[1, c0 + c]
+            if do_score and flags[k] != 0:  # the state is nav0 (+ dx = 0) and P0 here
+                _score_block(sa, st, k, flags[k], a_sc, ref, ref_psi, e_h_out, c0, BLOCK)
+                a_sc += flags[k] & SCORED
         j = 0
         while j < m and meas_idx[j] < start:
             j += 1
@@ -334,16 +416,35 @@ def _lkf_batch_core(nav0, start, f_b, omega, dt, P0, qb, meas_idx, meas_shift, m
                 refresh = TRIG_REFRESH_STEPS
             refresh -= 1
             # records: one contiguous series per component and configuration
-            for i in range(5):
+            for i in range(n_rec):
                 for c in range(BLOCK):
                     nav_out[i, c0 + c, k] = st[(_R0 + i) * BLOCK + c] + st[(_D0 + i) * BLOCK + c]
-            for c in range(BLOCK):
-                Pd_out[0, c0 + c, k] = st[_P00 * BLOCK + c]
-                Pd_out[1, c0 + c, k] = st[_P11 * BLOCK + c]
+            if rec_p:
+                for c in range(BLOCK):
+                    Pd_out[0, c0 + c, k] = st[_P00 * BLOCK + c]
+                    Pd_out[1, c0 + c, k] = st[_P11 * BLOCK + c]
+            if do_score and flags[k] != 0:
+                _score_block(sa, st, k, flags[k], a_sc, ref, ref_psi, e_h_out, c0, BLOCK)
+                a_sc += flags[k] & SCORED
             if k == n - 1:
                 break
             _batch_predict(st, dt[k], f_b[k, 0], f_b[k, 1], omega[k], qc, BLOCK)
+        if do_score:
+            for c in range(BLOCK):
+                for i in range(N_ACC):
+                    acc[c0 + c, i] = sa[i * BLOCK + c]
     return -1
+
+
+@dataclass(frozen=True)
+class Scoring:
+    """What ``run_lkf_batch`` scores in the kernel: ``flags`` (n,) per sample, SCORED and/or
+    IN_OUTAGE bits; ``ref`` (n, >= 4) the reference north, east, v_n, v_e; ``ref_psi`` (n,)
+    its heading (rad)."""
+
+    flags: NDArray[np.int64]
+    ref: NDArray[np.float64]
+    ref_psi: NDArray[np.float64]
 
 
 def _fits(a: NDArray | None, shape: tuple[int, ...], dtype: type = np.float64) -> bool:
@@ -354,9 +455,14 @@ def _fits(a: NDArray | None, shape: tuple[int, ...], dtype: type = np.float64) -
 def run_lkf_batch(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: NDArray,
                   dt_s: NDArray, P0_diag: NDArray, qc_diag: NDArray, meas_idx: NDArray,
                   meas_shift_s: NDArray, meas_z: NDArray, meas_R_diag: NDArray,
-                  closed_loop: bool = True, out: LkfBatch | None = None) -> LkfBatch:
+                  closed_loop: bool = True, out: LkfBatch | None = None,
+                  record: str = "all", scoring: Scoring | None = None) -> LkfBatch:
     """``run_lkf`` for C configurations at once: ``P0_diag`` (C, 5), ``qc_diag`` (C, 5) and
     ``meas_R_diag`` (C, m, 5) per configuration, everything else shared (as ``run_lkf``).
+
+    ``record``: the per-sample outputs written: "all" (nav and P_ne), "ne" (nav's north and
+    east only, no P_ne) or "none" (empty along the sample axis). ``scoring``: score in the
+    kernel against a reference (``Scoring``): ``e_h`` and ``acc`` of the result.
 
     ``out``: an earlier batch whose arrays are overwritten when their shapes fit. Raises
     ``ProcessingError`` naming the configuration whose innovation covariance was not positive
@@ -397,14 +503,18 @@ def run_lkf_batch(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
     n, m = omega.shape[0], idx.shape[0]
     nb = -(-C // BLOCK)
     cp = nb * BLOCK
+    if record not in ("all", "ne", "none"):
+        raise ValueError(f"record must be 'all', 'ne' or 'none', got {record!r}")
+    nav_shape = (5, cp, n) if record == "all" else (2, cp, n) if record == "ne" else (5, cp, 0)
+    p_shape = (2, cp, n) if record == "all" else (2, cp, 0)
     if out is not None and all((
-            _fits(out.nav_all, (5, cp, n)), _fits(out.P_ne_all, (2, cp, n)),
+            _fits(out.nav_all, nav_shape), _fits(out.P_ne_all, p_shape),
             _fits(out.innov, (m, 5, C)), _fits(out.S_diag, (m, 5, C)), _fits(out.nis, (m, C)),
             _fits(out.meas_applied, (m,), np.bool_))):
         res = out
         res.start, res.closed_loop = start, bool(closed_loop)
     else:
-        res = LkfBatch(nav_all=np.empty((5, cp, n)), P_ne_all=np.empty((2, cp, n)),
+        res = LkfBatch(nav_all=np.empty(nav_shape), P_ne_all=np.empty(p_shape),
                        innov=np.empty((m, 5, C)), S_diag=np.empty((m, 5, C)),
                        nis=np.empty((m, C)), meas_applied=np.empty(m, dtype=np.bool_),
                        start=start, closed_loop=bool(closed_loop))
@@ -417,11 +527,23 @@ def run_lkf_batch(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
     qb = np.ascontiguousarray(qc[pad].reshape(nb, BLOCK, 5).transpose(0, 2, 1)
                               ).reshape(nb, 5 * BLOCK)
     st = np.empty(N_ROWS * BLOCK)
+    if scoring is None:
+        flags, ref, ref_psi = np.zeros(0, np.int64), np.zeros((0, 4)), np.zeros(0)
+        e_h, acc = np.zeros((0, 0)), np.zeros((0, N_ACC))
+    else:
+        if scoring.flags.shape != (n,) or scoring.ref.shape[0] != n \
+                or scoring.ref_psi.shape != (n,):
+            raise ValueError(f"scoring arrays must have the {n} samples")
+        flags = np.ascontiguousarray(scoring.flags, dtype=np.int64)
+        ref = np.ascontiguousarray(scoring.ref[:, :4], dtype=np.float64)
+        ref_psi = np.ascontiguousarray(scoring.ref_psi, dtype=np.float64)
+        e_h = np.empty((int(np.count_nonzero(flags & SCORED)), cp))
+        acc = np.empty((cp, N_ACC))
     bad_jc = _lkf_batch_core(nav0_a, start, f_b, omega, dt, np.ascontiguousarray(P0[pad].T),
                              qb, idx, shift, z,
                              np.ascontiguousarray(R[pad].transpose(1, 2, 0)), bool(closed_loop),
                              st, res.nav_all, res.P_ne_all, innov, S_diag, nis,
-                             res.meas_applied)
+                             res.meas_applied, flags, ref, ref_psi, e_h, acc)
     if bad_jc >= 0:
         from fusion.errors import ProcessingError
 
@@ -432,4 +554,8 @@ def run_lkf_batch(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
         res.innov[...] = innov[..., :C]
         res.S_diag[...] = S_diag[..., :C]
         res.nis[...] = nis[..., :C]
+    if scoring is not None:
+        res.e_h, res.acc = e_h[:, :C].T, acc[:C]
+    else:
+        res.e_h = res.acc = None
     return res

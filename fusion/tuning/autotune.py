@@ -170,9 +170,10 @@ def _run_row(prep: PreparedRecording, i: int, values: dict[str, Any],
                     elapsed_s=time.perf_counter() - t0, error=err)
 
 
-def _chunk_configs(n_samples: int) -> int:
-    """Configurations per batched call: whole blocks whose per-sample outputs fit CHUNK_BYTES."""
-    per_block = 7 * n_samples * BLOCK * 8  # nav (5) and the north/east variances, float64
+def _chunk_configs(n_samples: int, per_sample: int) -> int:
+    """Configurations per batched call: whole blocks whose per-sample outputs (``per_sample``
+    float64 per configuration and sample) fit CHUNK_BYTES."""
+    per_block = per_sample * n_samples * BLOCK * 8
     return BLOCK * max(1, CHUNK_BYTES // max(per_block, 1))
 
 
@@ -195,7 +196,9 @@ def _run_rows(prep: PreparedRecording, space: SweepSpace, indices: Sequence[int]
             singles.append(i)
         else:
             groups.setdefault(key, []).append((i, cfg, inp))
-    chunk = _chunk_configs(prep.t.size)
+    # scored in the kernel: the scored horizontal errors, and north and east for the
+    # withheld epochs of a carrier-phase reference
+    chunk = _chunk_configs(prep.t.size, 3 if prep.ref_kind == "carrier_phase" else 1)
     for members in groups.values():
         out = None
         for s in range(0, len(members), chunk):

@@ -23,7 +23,7 @@ from numba import njit
 
 from fusion.config import FilterConfig
 from fusion.nav.kalman import LkfResult, run_lkf
-from fusion.nav.lkf_batch import LkfBatch, run_lkf_batch
+from fusion.nav.lkf_batch import IN_OUTAGE, SCORED, LkfBatch, Scoring, run_lkf_batch
 from fusion.preparation import FilterInputs
 
 FloatArray = npt.NDArray[np.float64]
@@ -72,28 +72,55 @@ def score_group(prep: Any, cfgs: Sequence[FilterConfig], inps: Sequence[FilterIn
     inp0 = inps[0]
     nav0, i0, f_b, omega, dt, _, _, idx, shift, z, _ = inp0.args()
     closed = cfgs[0].loop == "closed"
-    if len(cfgs) >= MIN_BATCH:
-        P0 = np.stack([i.P0_diag for i in inps])
-        qc = np.stack([i.qc_diag for i in inps])
-        R = np.stack([i.R_diag for i in inps])
-        res = run_lkf_batch(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
-                            closed_loop=closed, out=out)
-    else:  # too few to fill a block: run_lkf each (the same numbers), scored the same way
-        one: Any = run_lkf  # (the 11 positional inputs of FilterInputs.args)
-        res = _stack([one(*i.args(), closed_loop=closed) for i in inps])
     C = len(cfgs)
     cfg0 = cfgs[0]
     meas = inp0.meas
     tr = prep.track(cfg0.gps_solution)
     t = prep.t
     sc = prep._scored(cfg0.gps_solution)
-    nav, P_ne = res.nav, res.P_ne  # (5, C, n), (2, C, n)
-    # one pass of a kernel over the scored samples (sums in sample order: the figures equal
-    # the numpy ones of PreparedRecording.score to rounding)
-    e_h = np.empty((C, sc.size))
-    acc = np.empty((C, 9))
-    _score_core(nav, P_ne, np.ascontiguousarray(sc, dtype=np.int64), prep.ref, prep.ref_psi,
-                e_h, acc)
+    # outages (configured and the track's own gaps while filtering): max error inside
+    natural = [(a, b) for a, b in tr.outages() if b > t[i0] and a < t[-1]]
+    windows = []
+    for a, b in meas.outages + natural:
+        lo_i, hi_i = int(np.searchsorted(t, a, "left")), int(np.searchsorted(t, b, "right"))
+        if hi_i > lo_i:
+            windows.append(slice(lo_i, hi_i))
+    worst: list[float | None] = [None] * C
+    if len(cfgs) >= MIN_BATCH:
+        P0 = np.stack([i.P0_diag for i in inps])
+        qc = np.stack([i.qc_diag for i in inps])
+        R = np.stack([i.R_diag for i in inps])
+        # scored in the kernel (running sums in sample order, as _score_core): no per-sample
+        # output but the scored horizontal errors (the percentile) and, for the withheld
+        # epochs, the north and east tracks
+        flags = np.zeros(t.size, dtype=np.int64)
+        flags[sc] = SCORED
+        for sl in windows:
+            flags[sl] |= IN_OUTAGE
+        res = run_lkf_batch(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
+                            closed_loop=closed, out=out,
+                            record="ne" if prep.ref_kind == "carrier_phase" else "none",
+                            scoring=Scoring(flags, prep.ref, prep.ref_psi))
+        assert res.e_h is not None and res.acc is not None
+        e_h, acc = res.e_h, res.acc
+        if windows:
+            for r in np.flatnonzero(acc[:, 9] >= 0.0).tolist():
+                worst[r] = float(acc[r, 9])
+    else:  # too few to fill a block: run_lkf each (the same numbers), scored the same way
+        one: Any = run_lkf  # (the 11 positional inputs of FilterInputs.args)
+        res = _stack([one(*i.args(), closed_loop=closed) for i in inps])
+        nav, P_ne = res.nav, res.P_ne  # (5, C, n), (2, C, n)
+        # one pass of a kernel over the scored samples (the sums of the batched kernel)
+        e_h = np.empty((C, sc.size))
+        acc = np.empty((C, 9))
+        _score_core(nav, P_ne, np.ascontiguousarray(sc, dtype=np.int64), prep.ref,
+                    prep.ref_psi, e_h, acc)
+        for sl in windows:
+            e_w = np.hypot(nav[0, :, sl] - prep.ref[sl, 0], nav[1, :, sl] - prep.ref[sl, 1])
+            fin_w = np.isfinite(e_w)
+            w_max = np.max(np.where(fin_w, e_w, -np.inf), axis=1)
+            for r in np.flatnonzero(fin_w.any(axis=1)).tolist():
+                worst[r] = max(worst[r] or 0.0, float(w_max[r]))
     h_rms: list[float | None] = [None] * C
     h_p95: list[float | None] = [None] * C
     h_max: list[float | None] = [None] * C
@@ -136,20 +163,6 @@ def score_group(prep: Any, cfgs: Sequence[FilterConfig], inps: Sequence[FilterIn
                 lo, hi = prep._chi2_bounds(d)
                 nis_ratio[r] = float(np.mean(v) / np.mean(d))
                 frac[r] = float(np.mean((v < lo) | (v > hi)))
-    # outages (configured and the track's own gaps while filtering): max error inside
-    natural = [(a, b) for a, b in tr.outages() if b > t[i0] and a < t[-1]]
-    worst: list[float | None] = [None] * C
-    for a, b in meas.outages + natural:
-        lo_i, hi_i = int(np.searchsorted(t, a, "left")), int(np.searchsorted(t, b, "right"))
-        if hi_i <= lo_i:
-            continue
-        sl = slice(lo_i, hi_i)
-        e_w = np.hypot(nav[0, :, sl] - prep.ref[sl, 0], nav[1, :, sl] - prep.ref[sl, 1])
-        fin = np.isfinite(e_w)
-        has = fin.any(axis=1)
-        w_max = np.max(np.where(fin, e_w, -np.inf), axis=1)
-        for r in np.flatnonzero(has).tolist():
-            worst[r] = max(worst[r] or 0.0, float(w_max[r]))
     # innovation log-likelihood (the diagonal log det, as innovation_log_likelihood)
     ll: list[float | None] = [None] * C
     ok = np.isfinite(nis_t)

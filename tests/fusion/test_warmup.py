@@ -28,6 +28,9 @@ for cfg in ({"smoother": True}, {"update": {"every_s": 4}, "loop": "open"},
 space = parse_sweep({"random": {"noise.r_position_m": {"log_uniform": [0.01, 0.1]}}, "n": 4,
                      "seed": 3})
 sweep(pre, None, space, truth=load_truth(run / "truth.csv"))
+# two configurations: run_lkf each, scored by fusion.tuning.batch._score_core
+sweep(pre, None, parse_sweep({"random": {"noise.r_position_m": {"log_uniform": [0.01, 0.1]}},
+                              "n": 2, "seed": 3}), truth=load_truth(run / "truth.csv"))
 print(json.dumps([k.__dict__ for k in kernel_stats() if k.signatures]))
 """
 
