@@ -66,8 +66,8 @@ class LkfBatch:
     meas_applied: NDArray[np.bool_]
     start: int
     closed_loop: bool
-    #: with ``scoring``: the horizontal errors at the scored samples (C, ns) and the running
-    #: sums (C, N_ACC) of ``_score_block``
+    #: with ``scoring``: the horizontal errors at the scored samples (ns, C padded to whole
+    #: blocks) and the running sums (C, N_ACC) of ``_score_block``
     e_h: NDArray[np.float64] | None = None
     acc: NDArray[np.float64] | None = None
 
@@ -555,7 +555,7 @@ def run_lkf_batch(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
         res.S_diag[...] = S_diag[..., :C]
         res.nis[...] = nis[..., :C]
     if scoring is not None:
-        res.e_h, res.acc = e_h[:, :C].T, acc[:C]
+        res.e_h, res.acc = e_h, acc[:C]
     else:
         res.e_h = res.acc = None
     return res

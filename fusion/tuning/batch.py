@@ -102,7 +102,7 @@ def score_group(prep: Any, cfgs: Sequence[FilterConfig], inps: Sequence[FilterIn
                             record="ne" if prep.ref_kind == "carrier_phase" else "none",
                             scoring=Scoring(flags, prep.ref, prep.ref_psi))
         assert res.e_h is not None and res.acc is not None
-        e_h, acc = res.e_h, res.acc
+        e_h, acc = res.e_h, res.acc  # (ns, C), (C, N_ACC)
         if windows:
             for r in np.flatnonzero(acc[:, 9] >= 0.0).tolist():
                 worst[r] = float(acc[r, 9])
@@ -111,10 +111,11 @@ def score_group(prep: Any, cfgs: Sequence[FilterConfig], inps: Sequence[FilterIn
         res = _stack([one(*i.args(), closed_loop=closed) for i in inps])
         nav, P_ne = res.nav, res.P_ne  # (5, C, n), (2, C, n)
         # one pass of a kernel over the scored samples (the sums of the batched kernel)
-        e_h = np.empty((C, sc.size))
+        e_h_c = np.empty((C, sc.size))
         acc = np.empty((C, 9))
         _score_core(nav, P_ne, np.ascontiguousarray(sc, dtype=np.int64), prep.ref,
-                    prep.ref_psi, e_h, acc)
+                    prep.ref_psi, e_h_c, acc)
+        e_h = np.ascontiguousarray(e_h_c.T)
         for sl in windows:
             e_w = np.hypot(nav[0, :, sl] - prep.ref[sl, 0], nav[1, :, sl] - prep.ref[sl, 1])
             fin_w = np.isfinite(e_w)
@@ -126,16 +127,13 @@ def score_group(prep: Any, cfgs: Sequence[FilterConfig], inps: Sequence[FilterIn
     h_max: list[float | None] = [None] * C
     psi_rms: list[float | None] = [None] * C
     v_rms: list[float | None] = [None] * C
-    fin = np.isfinite(e_h)
-    same = bool((fin == fin[:1]).all())
-    p95 = (np.percentile(e_h[:, fin[0]] if not fin[0].all() else e_h, 95, axis=1)
-           if same and fin[0].any() else None)
+    p95 = np.empty(C)
+    _p95_columns(e_h, C, p95)
     for r in range(C):
         if acc[r, 1] > 0:
             h_rms[r] = math.sqrt(acc[r, 0] / acc[r, 1])
             h_max[r] = float(acc[r, 2])
-            h_p95[r] = float(p95[r]) if p95 is not None else float(
-                np.percentile(e_h[r, fin[r]], 95))
+            h_p95[r] = float(p95[r])
         if acc[r, 4] > 0:
             psi_rms[r] = math.sqrt(acc[r, 3] / acc[r, 4])
         if acc[r, 6] > 0:
@@ -258,3 +256,67 @@ def _score_core(nav, P_ne, sc, ref, ref_psi, e_h_out, acc) -> None:
         acc[c, 6] = n_v
         acc[c, 7] = n_in
         acc[c, 8] = n_ok
+
+
+#: the order-preserving radix of the selection in ``_p95_columns`` (sign, exponent and the
+#: top 4 mantissa bits of a non-negative float64)
+_RADIX_SHIFT = 48
+
+
+@njit(cache=True)
+def _p95_columns(e_h, n_cols, out) -> None:
+    """``np.percentile(x, 95)`` (numpy's "linear" method, its interpolation to the bit) of the
+    finite values x of each column of ``e_h`` (ns, >= n_cols), NaN when none: the columns
+    transposed by tiles, then the two order statistics by a radix selection (the errors are
+    >= 0, so their bits sort as the values) instead of a partition of a copy."""
+    ns = e_h.shape[0]
+    et = np.empty((n_cols, ns))
+    tile = 256
+    for a0 in range(0, ns, tile):
+        a1 = min(a0 + tile, ns)
+        for c in range(n_cols):
+            for a in range(a0, a1):
+                et[c, a] = e_h[a, c]
+    hist = np.zeros(1 << (63 - _RADIX_SHIFT), dtype=np.int64)
+    buf = np.empty(ns)
+    for c in range(n_cols):
+        col = et[c]
+        bits = col.view(np.int64)
+        hist[:] = 0
+        n = 0
+        for a in range(ns):
+            if abs(col[a]) < math.inf:
+                hist[bits[a] >> _RADIX_SHIFT] += 1
+                n += 1
+        if n == 0:
+            out[c] = math.nan
+            continue
+        v = (n - 1) * 0.95  # numpy's virtual index of q = 95 / 100
+        lo = int(math.floor(v))
+        g = v - math.floor(v)
+        r_lo = n - 1 if v >= n - 1 else lo
+        r_hi = n - 1 if v >= n - 1 else lo + 1
+        below = 0  # values in bins before b_lo
+        b = 0
+        while below + hist[b] <= r_lo:
+            below += hist[b]
+            b += 1
+        b_lo = b
+        cum = below
+        while cum + hist[b] <= r_hi:
+            cum += hist[b]
+            b += 1
+        b_hi = b
+        m = 0
+        for a in range(ns):
+            x = col[a]
+            if abs(x) < math.inf:
+                key = bits[a] >> _RADIX_SHIFT
+                if key >= b_lo and key <= b_hi:
+                    buf[m] = x
+                    m += 1
+        sel = np.sort(buf[:m])
+        xa = sel[r_lo - below]
+        xb = sel[r_hi - below]
+        d = xb - xa
+        out[c] = xb - d * (1.0 - g) if g >= 0.5 else xa + d * g

@@ -56,3 +56,28 @@ def test_bad_settings_name_the_configuration() -> None:
     P0[1, 3] = -1.0
     with pytest.raises(ValueError, match="configuration 1: P0_diag"):
         run_lkf_batch(*args, P0, qc, *meas, R)
+
+
+def test_the_p95_selection_is_numpys_percentile_to_the_bit() -> None:
+    """The sweep's p95 (a radix selection over the scored errors of every configuration) is
+    np.percentile of each column's finite values, ties, NaN and infinities included."""
+    from fusion.tuning.batch import _p95_columns
+
+    rng = np.random.default_rng(7)
+    for trial in range(60):
+        ns, n_cols = int(rng.integers(1, 2000)), int(rng.integers(1, 5))
+        e = np.abs(rng.standard_normal((ns, n_cols + 1))) * 10 ** rng.uniform(-3, 3, (ns, 1))
+        if trial % 3 == 0:
+            e[rng.random(e.shape) < 0.2] = np.nan
+        if trial % 4 == 0:
+            e = np.round(e, 1)
+        if trial % 7 == 0:
+            e[:, 0] = np.inf
+        out = np.empty(n_cols)
+        _p95_columns(e, n_cols, out)
+        for c in range(n_cols):
+            x = e[:, c][np.isfinite(e[:, c])]
+            if x.size:
+                assert out[c] == np.percentile(x, 95)
+            else:
+                assert np.isnan(out[c])
