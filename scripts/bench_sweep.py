@@ -159,6 +159,8 @@ def bench_batched(run_dir: Path, n_cfg: int, rounds: int = 3) -> None:
     print(f"sweep one by one: {no:.1f} ns per configuration-step "
           f"({statistics.median(t_o):.2f} s); ratio {no / nb:.1f}x")
     print(f"agreement:        rows differ by {rel:.1e} relative at most (the figures of solve)")
+    la = os.getloadavg()
+    print(f"load average:     {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} (on {os.cpu_count()} cores)")
 
 
 def main() -> None:
