@@ -66,8 +66,8 @@ class LkfBatch:
     meas_applied: NDArray[np.bool_]
     start: int
     closed_loop: bool
-    #: with ``scoring``: the horizontal errors at the scored samples (ns, C padded to whole
-    #: blocks) and the running sums (C, N_ACC) of ``_score_block``
+    #: with ``scoring``: the horizontal errors at the scored samples (C padded to whole
+    #: blocks, ns) and the running sums (C, N_ACC) of ``_score_block``
     e_h: NDArray[np.float64] | None = None
     acc: NDArray[np.float64] | None = None
 
@@ -261,12 +261,26 @@ N_ACC = 10
 SCORED, IN_OUTAGE = 1, 2
 
 
+#: scored samples whose errors a block keeps (sample-major, as the state) before storing them
+#: configuration-major in e_h_out
+E_TILE = 256
+
+
 @njit(cache=True)
-def _score_block(sa, st, k, fl, a, ref, ref_psi, e_h_out, c0, nb) -> None:
+def _flush_tile(e_tile, e_h_out, c0, a0, na) -> None:
+    """The errors of the scored samples a0 .. a0 + na - 1 of a block from its tile to
+    e_h_out (C, ns): one contiguous run per configuration."""
+    for c in range(BLOCK):
+        for a in range(na):
+            e_h_out[c0 + c, a0 + a] = e_tile[a * BLOCK + c]
+
+
+@njit(cache=True)
+def _score_block(sa, st, k, fl, a, ref, ref_psi, e_tile, nb) -> None:
     """Sample k of a block (the state in ``st``) into its running sums ``sa`` (N_ACC * BLOCK,
     row r of configuration c at ``r * BLOCK + c``): ``PreparedRecording.score``'s figures in
     sample order. When ``fl`` has SCORED (the a-th scored sample): its horizontal error into
-    ``e_h_out[a, c0 + c]``, sum and count of e_h^2 where finite (rows 0, 1), max e_h (2), sum
+    ``e_tile[a * BLOCK + c]``, sum and count of e_h^2 where finite (rows 0, 1), max e_h (2), sum
     and count of the heading error^2 in degrees (3, 4) and of the velocity error^2 (5, 6) there,
     the counts of |error / sigma| <= 2 and of usable north/east sigmas (7, 8); when it has
     IN_OUTAGE, the max of the finite horizontal errors (hypot) in the outages (9, -1: none).
@@ -284,7 +298,7 @@ def _score_block(sa, st, k, fl, a, ref, ref_psi, e_h_out, c0, nb) -> None:
             en = st[_R0 * BLOCK + c] + st[_D0 * BLOCK + c] - rn
             ee = st[(_R0 + 1) * BLOCK + c] + st[(_D0 + 1) * BLOCK + c] - re
             eh = math.sqrt(en * en + ee * ee)
-            e_h_out[a, c0 + c] = eh
+            e_tile[a * BLOCK + c] = eh
             fin = abs(eh) < inf
             sa[0 * BLOCK + c] += eh * eh if fin else 0.0
             sa[1 * BLOCK + c] += 1.0 if fin else 0.0
@@ -325,7 +339,7 @@ def _lkf_batch_core(nav0, start, f_b, omega, dt, P0, qb, meas_idx, meas_shift, m
     (C / BLOCK, 5 * BLOCK) Qc per block (row-major as ``st``), ``meas_R`` (m, 5, C); C a
     multiple of BLOCK. Records: nav_out (r, C, n) the first r components of the state (none
     when its last axis is not n), Pd_out (2, C, n) (or not recorded, the same). Scores when
-    ``flags`` has n entries (``_score_block``): e_h_out (ns, C), acc (C, N_ACC). Returns -1,
+    ``flags`` has n entries (``_score_block``): e_h_out (C, ns), acc (C, N_ACC). Returns -1,
     or j * C + c for the first measurement j whose S was not positive definite in
     configuration c."""
     n = f_b.shape[0]
@@ -333,6 +347,7 @@ def _lkf_batch_core(nav0, start, f_b, omega, dt, P0, qb, meas_idx, meas_shift, m
     rec_p = Pd_out.shape[2] == n
     do_score = flags.shape[0] == n
     sa = np.empty(N_ACC * BLOCK)
+    e_tile = np.empty(E_TILE * BLOCK)
     m = meas_idx.shape[0]
     C = P0.shape[1]
     W = np.zeros((5, 5))
@@ -385,8 +400,10 @@ def _lkf_batch_core(nav0, start, f_b, omega, dt, P0, qb, meas_idx, meas_shift, m
                     Pd_out[0, c0 + c, k] = P0[0, c0 + c]
                     Pd_out[1, c0 + c, k] = P0[1, c0 + c]
             if do_score and flags[k] != 0:  # the state is nav0 (+ dx = 0) and P0 here
-                _score_block(sa, st, k, flags[k], a_sc, ref, ref_psi, e_h_out, c0, BLOCK)
+                _score_block(sa, st, k, flags[k], a_sc % E_TILE, ref, ref_psi, e_tile, BLOCK)
                 a_sc += flags[k] & SCORED
+                if (flags[k] & SCORED) and a_sc % E_TILE == 0:
+                    _flush_tile(e_tile, e_h_out, c0, a_sc - E_TILE, E_TILE)
         j = 0
         while j < m and meas_idx[j] < start:
             j += 1
@@ -424,12 +441,15 @@ def _lkf_batch_core(nav0, start, f_b, omega, dt, P0, qb, meas_idx, meas_shift, m
                     Pd_out[0, c0 + c, k] = st[_P00 * BLOCK + c]
                     Pd_out[1, c0 + c, k] = st[_P11 * BLOCK + c]
             if do_score and flags[k] != 0:
-                _score_block(sa, st, k, flags[k], a_sc, ref, ref_psi, e_h_out, c0, BLOCK)
+                _score_block(sa, st, k, flags[k], a_sc % E_TILE, ref, ref_psi, e_tile, BLOCK)
                 a_sc += flags[k] & SCORED
+                if (flags[k] & SCORED) and a_sc % E_TILE == 0:
+                    _flush_tile(e_tile, e_h_out, c0, a_sc - E_TILE, E_TILE)
             if k == n - 1:
                 break
             _batch_predict(st, dt[k], f_b[k, 0], f_b[k, 1], omega[k], qc, BLOCK)
         if do_score:
+            _flush_tile(e_tile, e_h_out, c0, a_sc - a_sc % E_TILE, a_sc % E_TILE)
             for c in range(BLOCK):
                 for i in range(N_ACC):
                     acc[c0 + c, i] = sa[i * BLOCK + c]
@@ -537,7 +557,7 @@ def run_lkf_batch(nav0: NDArray, start: int, f_b_m_s2: NDArray, omega_z_rad_s: N
         flags = np.ascontiguousarray(scoring.flags, dtype=np.int64)
         ref = np.ascontiguousarray(scoring.ref[:, :4], dtype=np.float64)
         ref_psi = np.ascontiguousarray(scoring.ref_psi, dtype=np.float64)
-        e_h = np.empty((int(np.count_nonzero(flags & SCORED)), cp))
+        e_h = np.empty((cp, int(np.count_nonzero(flags & SCORED))))
         acc = np.empty((cp, N_ACC))
     bad_jc = _lkf_batch_core(nav0_a, start, f_b, omega, dt, np.ascontiguousarray(P0[pad].T),
                              qb, idx, shift, z,

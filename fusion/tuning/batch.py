@@ -115,7 +115,7 @@ def score_group(prep: Any, cfgs: Sequence[FilterConfig], inps: Sequence[FilterIn
         acc = np.empty((C, 9))
         _score_core(nav, P_ne, np.ascontiguousarray(sc, dtype=np.int64), prep.ref,
                     prep.ref_psi, e_h_c, acc)
-        e_h = np.ascontiguousarray(e_h_c.T)
+        e_h = e_h_c
         for sl in windows:
             e_w = np.hypot(nav[0, :, sl] - prep.ref[sl, 0], nav[1, :, sl] - prep.ref[sl, 1])
             fin_w = np.isfinite(e_w)
@@ -269,14 +269,8 @@ def _p95_columns(e_h, n_cols, out) -> None:
     finite values x of each column of ``e_h`` (ns, >= n_cols), NaN when none: the columns
     transposed by tiles, then the two order statistics by a radix selection (the errors are
     >= 0, so their bits sort as the values) instead of a partition of a copy."""
-    ns = e_h.shape[0]
-    et = np.empty((n_cols, ns))
-    tile = 256
-    for a0 in range(0, ns, tile):
-        a1 = min(a0 + tile, ns)
-        for c in range(n_cols):
-            for a in range(a0, a1):
-                et[c, a] = e_h[a, c]
+    ns = e_h.shape[1]
+    et = e_h
     hist = np.zeros(1 << (63 - _RADIX_SHIFT), dtype=np.int64)
     buf = np.empty(ns)
     for c in range(n_cols):
