@@ -266,15 +266,14 @@ _RADIX_SHIFT = 48
 @njit(cache=True)
 def _p95_columns(e_h, n_cols, out) -> None:
     """``np.percentile(x, 95)`` (numpy's "linear" method, its interpolation to the bit) of the
-    finite values x of each column of ``e_h`` (ns, >= n_cols), NaN when none: the columns
-    transposed by tiles, then the two order statistics by a radix selection (the errors are
-    >= 0, so their bits sort as the values) instead of a partition of a copy."""
+    finite values x of each of the first n_cols rows of ``e_h`` (>= n_cols, ns), NaN when
+    none: the two order statistics by a radix selection (the errors are >= 0, so their bits
+    sort as the values) instead of a partition of a copy."""
     ns = e_h.shape[1]
-    et = e_h
     hist = np.zeros(1 << (63 - _RADIX_SHIFT), dtype=np.int64)
     buf = np.empty(ns)
     for c in range(n_cols):
-        col = et[c]
+        col = e_h[c]
         bits = col.view(np.int64)
         hist[:] = 0
         n = 0

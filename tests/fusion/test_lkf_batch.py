@@ -74,7 +74,7 @@ def test_the_p95_selection_is_numpys_percentile_to_the_bit() -> None:
         if trial % 7 == 0:
             e[:, 0] = np.inf
         out = np.empty(n_cols)
-        _p95_columns(e, n_cols, out)
+        _p95_columns(np.ascontiguousarray(e.T), n_cols, out)  # one row per configuration
         for c in range(n_cols):
             x = e[:, c][np.isfinite(e[:, c])]
             if x.size:
