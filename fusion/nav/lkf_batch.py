@@ -10,6 +10,9 @@ not depend on the configuration, such as the powers of dt and the small rotation
 are computed once for all), so column c equals ``run_lkf`` with that configuration's P0, Qc and
 R bit for bit.
 
+With ``scoring`` the kernel also accumulates a sweep row's error sums per configuration
+(``_score_block``) and ``record`` can drop the per-sample outputs.
+
 The configurations run in blocks of ``BLOCK`` (the vectorised inner loop; the last block padded).
 The per-sample outputs are one contiguous series per component and configuration (what scoring
 across configurations reads), the per-measurement ones have the configuration axis last (see

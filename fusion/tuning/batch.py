@@ -5,9 +5,11 @@ Configurations of the paper's LKF without the smoother that share the GPS soluti
 schedule and observations (the measurement arrays), the input means and the loop differ only
 in P0, Qc and R: ``fusion.nav.lkf_batch.run_lkf_batch`` runs them in one kernel call, column c
 equal to ``run_lkf`` of configuration c bit for bit. The figures are those of
-``PreparedRecording.score`` (and so of ``solve``): the per-sample errors in one kernel pass over
-every configuration (sums in sample order: equal to numpy's pairwise sums to rounding), the
-percentile, the NIS figures and the likelihood from numpy with the configuration axis first.
+``PreparedRecording.score`` (and so of ``solve``): the error sums scored inside the batched
+kernel (``Scoring``; sums in sample order: equal to numpy's pairwise sums to rounding; groups
+below ``MIN_BATCH`` by ``_score_core``, the same sums), the percentile by ``_p95_columns``
+(``np.percentile`` to the bit), the NIS figures and the likelihood from numpy with the
+configuration axis first.
 Everything else (the augmented model, the smoother) is scored one configuration at a time.
 """
 
