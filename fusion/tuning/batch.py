@@ -5,9 +5,11 @@ Configurations of the paper's LKF without the smoother that share the GPS soluti
 schedule and observations (the measurement arrays), the input means and the loop differ only
 in P0, Qc and R: ``fusion.nav.lkf_batch.run_lkf_batch`` runs them in one kernel call, column c
 equal to ``run_lkf`` of configuration c bit for bit. The figures are those of
-``PreparedRecording.score`` (and so of ``solve``): the per-sample errors in one kernel pass over
-every configuration (sums in sample order: equal to numpy's pairwise sums to rounding), the
-percentile, the NIS figures and the likelihood from numpy with the configuration axis first.
+``PreparedRecording.score`` (and so of ``solve``): the error sums scored inside the batched
+kernel (``Scoring``; sums in sample order: equal to numpy's pairwise sums to rounding; groups
+below ``MIN_BATCH`` by ``_score_core``, the same sums), the percentile by ``_p95_columns``
+(``np.percentile`` to the bit), the NIS figures and the likelihood from numpy with the
+configuration axis first.
 Everything else (the augmented model, the smoother) is scored one configuration at a time.
 """
 
@@ -23,7 +25,7 @@ from numba import njit
 
 from fusion.config import FilterConfig
 from fusion.nav.kalman import LkfResult, run_lkf
-from fusion.nav.lkf_batch import LkfBatch, run_lkf_batch
+from fusion.nav.lkf_batch import IN_OUTAGE, SCORED, LkfBatch, Scoring, run_lkf_batch
 from fusion.preparation import FilterInputs
 
 FloatArray = npt.NDArray[np.float64]
@@ -72,43 +74,68 @@ def score_group(prep: Any, cfgs: Sequence[FilterConfig], inps: Sequence[FilterIn
     inp0 = inps[0]
     nav0, i0, f_b, omega, dt, _, _, idx, shift, z, _ = inp0.args()
     closed = cfgs[0].loop == "closed"
-    if len(cfgs) >= MIN_BATCH:
-        P0 = np.stack([i.P0_diag for i in inps])
-        qc = np.stack([i.qc_diag for i in inps])
-        R = np.stack([i.R_diag for i in inps])
-        res = run_lkf_batch(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
-                            closed_loop=closed, out=out)
-    else:  # too few to fill a block: run_lkf each (the same numbers), scored the same way
-        one: Any = run_lkf  # (the 11 positional inputs of FilterInputs.args)
-        res = _stack([one(*i.args(), closed_loop=closed) for i in inps])
     C = len(cfgs)
     cfg0 = cfgs[0]
     meas = inp0.meas
     tr = prep.track(cfg0.gps_solution)
     t = prep.t
     sc = prep._scored(cfg0.gps_solution)
-    nav, P_ne = res.nav, res.P_ne  # (5, C, n), (2, C, n)
-    # one pass of a kernel over the scored samples (sums in sample order: the figures equal
-    # the numpy ones of PreparedRecording.score to rounding)
-    e_h = np.empty((C, sc.size))
-    acc = np.empty((C, 9))
-    _score_core(nav, P_ne, np.ascontiguousarray(sc, dtype=np.int64), prep.ref, prep.ref_psi,
-                e_h, acc)
+    # outages (configured and the track's own gaps while filtering): max error inside
+    natural = [(a, b) for a, b in tr.outages() if b > t[i0] and a < t[-1]]
+    windows = []
+    for a, b in meas.outages + natural:
+        lo_i, hi_i = int(np.searchsorted(t, a, "left")), int(np.searchsorted(t, b, "right"))
+        if hi_i > lo_i:
+            windows.append(slice(lo_i, hi_i))
+    worst: list[float | None] = [None] * C
+    if len(cfgs) >= MIN_BATCH:
+        P0 = np.stack([i.P0_diag for i in inps])
+        qc = np.stack([i.qc_diag for i in inps])
+        R = np.stack([i.R_diag for i in inps])
+        # scored in the kernel (running sums in sample order, as _score_core): no per-sample
+        # output but the scored horizontal errors (the percentile) and, for the withheld
+        # epochs, the north and east tracks
+        flags = np.zeros(t.size, dtype=np.int64)
+        flags[sc] = SCORED
+        for sl in windows:
+            flags[sl] |= IN_OUTAGE
+        res = run_lkf_batch(nav0, i0, f_b, omega, dt, P0, qc, idx, shift, z, R,
+                            closed_loop=closed, out=out,
+                            record="ne" if prep.ref_kind == "carrier_phase" else "none",
+                            scoring=Scoring(flags, prep.ref, prep.ref_psi))
+        assert res.e_h is not None and res.acc is not None
+        e_h, acc = res.e_h, res.acc  # (ns, C), (C, N_ACC)
+        if windows:
+            for r in np.flatnonzero(acc[:, 9] >= 0.0).tolist():
+                worst[r] = float(acc[r, 9])
+    else:  # too few to fill a block: run_lkf each (the same numbers), scored the same way
+        one: Any = run_lkf  # (the 11 positional inputs of FilterInputs.args)
+        res = _stack([one(*i.args(), closed_loop=closed) for i in inps])
+        nav, P_ne = res.nav, res.P_ne  # (5, C, n), (2, C, n)
+        # one pass of a kernel over the scored samples (the sums of the batched kernel)
+        e_h_c = np.empty((C, sc.size))
+        acc = np.empty((C, 9))
+        _score_core(nav, P_ne, np.ascontiguousarray(sc, dtype=np.int64), prep.ref,
+                    prep.ref_psi, e_h_c, acc)
+        e_h = e_h_c
+        for sl in windows:
+            e_w = np.hypot(nav[0, :, sl] - prep.ref[sl, 0], nav[1, :, sl] - prep.ref[sl, 1])
+            fin_w = np.isfinite(e_w)
+            w_max = np.max(np.where(fin_w, e_w, -np.inf), axis=1)
+            for r in np.flatnonzero(fin_w.any(axis=1)).tolist():
+                worst[r] = max(worst[r] or 0.0, float(w_max[r]))
     h_rms: list[float | None] = [None] * C
     h_p95: list[float | None] = [None] * C
     h_max: list[float | None] = [None] * C
     psi_rms: list[float | None] = [None] * C
     v_rms: list[float | None] = [None] * C
-    fin = np.isfinite(e_h)
-    same = bool((fin == fin[:1]).all())
-    p95 = (np.percentile(e_h[:, fin[0]] if not fin[0].all() else e_h, 95, axis=1)
-           if same and fin[0].any() else None)
+    p95 = np.empty(C)
+    _p95_columns(e_h, C, p95)
     for r in range(C):
         if acc[r, 1] > 0:
             h_rms[r] = math.sqrt(acc[r, 0] / acc[r, 1])
             h_max[r] = float(acc[r, 2])
-            h_p95[r] = float(p95[r]) if p95 is not None else float(
-                np.percentile(e_h[r, fin[r]], 95))
+            h_p95[r] = float(p95[r])
         if acc[r, 4] > 0:
             psi_rms[r] = math.sqrt(acc[r, 3] / acc[r, 4])
         if acc[r, 6] > 0:
@@ -136,20 +163,6 @@ def score_group(prep: Any, cfgs: Sequence[FilterConfig], inps: Sequence[FilterIn
                 lo, hi = prep._chi2_bounds(d)
                 nis_ratio[r] = float(np.mean(v) / np.mean(d))
                 frac[r] = float(np.mean((v < lo) | (v > hi)))
-    # outages (configured and the track's own gaps while filtering): max error inside
-    natural = [(a, b) for a, b in tr.outages() if b > t[i0] and a < t[-1]]
-    worst: list[float | None] = [None] * C
-    for a, b in meas.outages + natural:
-        lo_i, hi_i = int(np.searchsorted(t, a, "left")), int(np.searchsorted(t, b, "right"))
-        if hi_i <= lo_i:
-            continue
-        sl = slice(lo_i, hi_i)
-        e_w = np.hypot(nav[0, :, sl] - prep.ref[sl, 0], nav[1, :, sl] - prep.ref[sl, 1])
-        fin = np.isfinite(e_w)
-        has = fin.any(axis=1)
-        w_max = np.max(np.where(fin, e_w, -np.inf), axis=1)
-        for r in np.flatnonzero(has).tolist():
-            worst[r] = max(worst[r] or 0.0, float(w_max[r]))
     # innovation log-likelihood (the diagonal log det, as innovation_log_likelihood)
     ll: list[float | None] = [None] * C
     ok = np.isfinite(nis_t)
@@ -245,3 +258,60 @@ def _score_core(nav, P_ne, sc, ref, ref_psi, e_h_out, acc) -> None:
         acc[c, 6] = n_v
         acc[c, 7] = n_in
         acc[c, 8] = n_ok
+
+
+#: the order-preserving radix of the selection in ``_p95_columns`` (sign, exponent and the
+#: top 4 mantissa bits of a non-negative float64)
+_RADIX_SHIFT = 48
+
+
+@njit(cache=True)
+def _p95_columns(e_h, n_cols, out) -> None:
+    """``np.percentile(x, 95)`` (numpy's "linear" method, its interpolation to the bit) of the
+    finite values x of each of the first n_cols rows of ``e_h`` (>= n_cols, ns), NaN when
+    none: the two order statistics by a radix selection (the errors are >= 0, so their bits
+    sort as the values) instead of a partition of a copy."""
+    ns = e_h.shape[1]
+    hist = np.zeros(1 << (63 - _RADIX_SHIFT), dtype=np.int64)
+    buf = np.empty(ns)
+    for c in range(n_cols):
+        col = e_h[c]
+        bits = col.view(np.int64)
+        hist[:] = 0
+        n = 0
+        for a in range(ns):
+            if abs(col[a]) < math.inf:
+                hist[bits[a] >> _RADIX_SHIFT] += 1
+                n += 1
+        if n == 0:
+            out[c] = math.nan
+            continue
+        v = (n - 1) * 0.95  # numpy's virtual index of q = 95 / 100
+        lo = int(math.floor(v))
+        g = v - math.floor(v)
+        r_lo = n - 1 if v >= n - 1 else lo
+        r_hi = n - 1 if v >= n - 1 else lo + 1
+        below = 0  # values in bins before b_lo
+        b = 0
+        while below + hist[b] <= r_lo:
+            below += hist[b]
+            b += 1
+        b_lo = b
+        cum = below
+        while cum + hist[b] <= r_hi:
+            cum += hist[b]
+            b += 1
+        b_hi = b
+        m = 0
+        for a in range(ns):
+            x = col[a]
+            if abs(x) < math.inf:
+                key = bits[a] >> _RADIX_SHIFT
+                if key >= b_lo and key <= b_hi:
+                    buf[m] = x
+                    m += 1
+        sel = np.sort(buf[:m])
+        xa = sel[r_lo - below]
+        xb = sel[r_hi - below]
+        d = xb - xa
+        out[c] = xb - d * (1.0 - g) if g >= 0.5 else xa + d * g
