@@ -24,9 +24,21 @@ export function traceType(n: number): 'scatter' | 'scattergl' {
   return n >= GL_MIN_POINTS ? 'scattergl' : 'scatter';
 }
 
-/** A scatter trace: WebGL for big traces, SVG otherwise (see GL_MIN_POINTS). */
+/**
+ * An SVG marker is one DOM node per point: a marker trace with more points than this is drawn as
+ * a thin line instead (a 60-minute recording's GPS fixes, innovations and NIS at pixel width are
+ * 1000-3000 points each, 40-450 ms per plot as markers). Short traces keep their markers.
+ */
+export const MARKER_MAX_POINTS = 1000;
+
+export function modeFor(mode: NonNullable<TraceOpts['mode']>, n: number): NonNullable<TraceOpts['mode']> {
+  return mode !== 'lines' && n > MARKER_MAX_POINTS ? 'lines' : mode;
+}
+
+/** A scatter trace: WebGL for big traces, SVG otherwise (see GL_MIN_POINTS, MARKER_MAX_POINTS). */
 export function glTrace(name: string, x: number[], y: number[], o: TraceOpts): Data {
-  const mode = o.mode ?? 'lines';
+  const asked = o.mode ?? 'lines';
+  const mode = modeFor(asked, x.length);
   const t: Data = {
     type: traceType(x.length),
     name,
@@ -35,7 +47,7 @@ export function glTrace(name: string, x: number[], y: number[], o: TraceOpts): D
     mode,
     hovertemplate: `${name}: %{y:.3f}${o.unit ? ' ' + o.unit : ''}<extra></extra>`,
   };
-  if (mode !== 'markers') t.line = { color: o.color, width: o.width ?? 1.5, dash: o.dash ?? 'solid' };
+  if (mode !== 'markers') t.line = { color: o.color, width: o.width ?? (asked === 'lines' ? 1.5 : 1), dash: o.dash ?? 'solid' };
   if (mode !== 'lines') t.marker = { color: o.color, size: o.size ?? 4 };
   if (o.visible !== undefined) t.visible = o.visible;
   return t;

@@ -1,5 +1,5 @@
 /** A plot on the page: Plotly div plus "PNG" and "CSV" buttons. */
-import Plotly from 'plotly.js-gl2d-dist-min';
+import { loadPlotly } from '../lib/plotly';
 import type { PlotlyHTMLElement } from 'plotly.js';
 import { specToCsv } from '../plots/csv';
 import type { PlotSpec } from '../plots/types';
@@ -41,11 +41,13 @@ export class PlotPanel {
     this.spec = spec;
     this.gd.setAttribute('aria-label', titleOf(spec));
     const t0 = performance.now();
+    const Plotly = await loadPlotly();
     await Plotly.react(this.gd, spec.data, spec.layout, spec.timeAxis ? TIME_CONFIG : CONFIG);
     performance.measure(`plot:${spec.name}`, { start: t0 }); // scripts/bench_dashboard.py
   }
 
   async png(): Promise<void> {
+    const Plotly = await loadPlotly();
     await Plotly.downloadImage(this.plotly, { format: 'png', filename: this.spec.name, width: 1200, height: (this.spec.layout.height as number | undefined) ?? 500 });
   }
 
@@ -54,7 +56,7 @@ export class PlotPanel {
   }
 
   destroy(): void {
-    Plotly.purge(this.gd);
+    void loadPlotly().then((Plotly) => Plotly.purge(this.gd));
   }
 }
 

@@ -3,7 +3,6 @@
  * innovations with +-3 sigma, error vs reference. Time plots share one axis; hovering a time marks
  * the position on the trajectory; zooming re-fetches the window at full detail.
  */
-import Plotly from 'plotly.js-gl2d-dist-min';
 import { api, authState, credentialHeaders } from '../api/client';
 import type { Json, Metrics, Solution } from '../api/types';
 import { alignmentText, coverageText, solutionWarnings } from '../lib/checks';
@@ -15,7 +14,9 @@ import {
 } from '../plots/solution';
 import type { Columns, PlotSpec } from '../plots/types';
 import { fmt, fmtCount, plotWidth, pointsFor } from '../plots/util';
-import { clear, errorBox, fmtDate, h, nextTask } from '../ui/dom';
+import { clear, errorBox, fmtDate, h } from '../ui/dom';
+import { LazyRunner } from '../lib/lazy';
+import { afterPaint, loadPlotly, plotlyNow, yieldTask } from '../lib/plotly';
 import { PlotPanel } from '../ui/plot';
 import { TimeLink, type Range } from '../ui/linked';
 import { currentTheme, onThemeChange } from '../ui/theme';
@@ -264,37 +265,86 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   // the overviews of every plot asked for at once (the trajectory's and the time plots')
   const trajP = loader.data(sol, NEEDS.trajectory as Need, null, t0, plotWidth(trajHost));
   const overviewsP = Promise.all(defs.map(([name, , host]) => loader.data(sol, NEEDS[name] ?? {}, null, t0, plotWidth(host))));
+  // the page's own content is painted before plotly is evaluated (over a second on a slow machine)
+  await afterPaint();
+  if (signal.aborted) return;
+  void loadPlotly();
+  const lazy = new LazyRunner();
+  signal.addEventListener('abort', () => lazy.close());
+
   const trajData = await trajP;
   if (signal.aborted) return;
   const traj = new PlotPanel(trajectorySpec(trajData, theme()));
+  traj.gd.style.minHeight = `${(traj.spec.layout.height as number | undefined) ?? 450}px`;
   trajHost.append(traj.el);
-  await traj.render();
+  let trajDrawn: Promise<void> | null = null;
+  const drawTraj = () => (trajDrawn ??= lazy.run(() => traj.render(trajectorySpec(trajData, theme()))));
   const cursorIndex = () => traj.spec.data.length - 1;
 
   const onHover = (t: number | null) => {
+    const Plotly = plotlyNow();
+    if (!Plotly || !(traj.gd as unknown as { _fullLayout?: unknown })._fullLayout) return;
     const p = t === null ? null : positionAt(trajData, t);
     void Plotly.restyle(traj.gd, { x: [p ? [p.east_m] : []], y: [p ? [p.north_m] : []] }, [cursorIndex()]);
   };
-  let r: Range = null;
-  interface Panel { p: PlotPanel; build: (d: SolutionData) => PlotSpec | null; need: Need; data: SolutionData }
-  const panels: Panel[] = [];
+  /** A time plot: drawn when it comes near the viewport, its detail fetched for the range it shows. */
+  interface Item {
+    name: string; build: (d: SolutionData) => PlotSpec | null; need: Need; data: SolutionData; p: PlotPanel;
+    drawn: boolean; queued: Promise<void> | null; shows: string; busy: Promise<void>;
+  }
+  const rangeKey = (x: Range) => (x ? `${x[0]},${x[1]}` : '');
+  const items: Item[] = [];
   let seq = 0;
+  /** One item's work after its earlier work (no two renders of one plot at once). */
+  const serial = (it: Item, job: () => Promise<void>) => (it.busy = it.busy.then(job).catch(() => undefined));
+  const detail = (it: Item, d: SolutionData, want: Range) => serial(it, async () => {
+    if (want !== r || signal.aborted) return;
+    it.data = d;
+    it.shows = rangeKey(want);
+    const spec = it.build(d);
+    link.settled(it.p);
+    if (spec) await it.p.render(link.applyRange(spec));
+  });
+  const refresh = async (it: Item) => {
+    const want = r;
+    const d = await loader.data(sol, it.need, want, t0, plotWidth(it.p.gd));
+    await detail(it, d, want);
+  };
+  const draw = (it: Item) => (it.queued ??= lazy.run(async () => {
+    if (signal.aborted) return;
+    await serial(it, async () => {
+      const spec = it.build(it.data);
+      if (!spec) return;
+      await it.p.render(link.applyRange(spec));
+      it.drawn = true;
+      link.add(it.p);
+    });
+    if (it.drawn && it.shows !== rangeKey(r)) await refresh(it);
+  }));
+  let r: Range = null;
   const link = new TimeLink(async (range) => {
     r = range;
     const my = ++seq;
-    // every plot re-fetches only its own columns, at its width; the coarse view stays meanwhile
-    await Promise.all(panels.map(async (pn) => {
-      try {
-        const d = await loader.data(sol, pn.need, range, t0, plotWidth(pn.p.gd));
-        if (my !== seq || signal.aborted) return;
-        pn.data = d;
-        const spec = pn.build(d);
-        link.settled(pn.p);
-        if (spec) await pn.p.render(link.applyRange(spec));
-      } catch { /* keep what is drawn */ }
-    }));
+    // the plots drawn and on screen first (their fetches together), one render per task; the
+    // drawn plots off screen after them, one per task; plots not drawn yet get theirs when drawn
+    const drawn = items.filter((it) => it.drawn);
+    const vis = drawn.filter((it) => lazy.onScreen(it.p.el));
+    const off = drawn.filter((it) => !vis.includes(it));
+    const ds = vis.map((it) => loader.data(sol, it.need, range, t0, plotWidth(it.p.gd)).catch(() => null));
+    for (const [i, it] of vis.entries()) {
+      const d = await ds[i];
+      if (my !== seq || signal.aborted) return;
+      if (d) await detail(it, d, range);
+      await yieldTask();
+    }
+    for (const it of off) {
+      if (my !== seq || signal.aborted) return;
+      if (it.shows === rangeKey(range)) continue;
+      await refresh(it).catch(() => undefined);
+      await yieldTask();
+    }
   }, onHover);
-  // overview of every plot fetched together; every plot drawn once, on the common range
+  // overview of every plot fetched together; every plot drawn once (when near), on the common range
   const datas = await overviewsP;
   if (signal.aborted) return;
   const built = defs.map(([name, build, host], i) => {
@@ -305,22 +355,34 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   link.preset(built.flatMap((b) => (b.spec ? [b.spec] : [])), query);
   for (const { name, build, host, data, spec } of built) {
     if (!spec) continue;
-    const p = new PlotPanel(link.applyRange(spec));
+    const p = new PlotPanel(spec);
+    p.gd.style.minHeight = `${(spec.layout.height as number | undefined) ?? 450}px`; // a placeholder of the plot's size
     host.append(p.el);
-    await nextTask();
-    await p.render();
-    link.add(p);
-    panels.push({ p, build, need: NEEDS[name] ?? {}, data });
+    items.push({ name, build, need: NEEDS[name] ?? {}, data, p, drawn: false, queued: null, shows: '', busy: Promise.resolve() });
   }
+  // the first screenful now (the view is ready when it is drawn), the rest when scrolled near
+  const first: Promise<void>[] = [];
+  if (lazy.near(traj.el)) first.push(drawTraj());
+  lazy.watch(traj.el, () => void drawTraj());
+  for (const it of items) {
+    if (lazy.near(it.p.el)) first.push(draw(it));
+    lazy.watch(it.p.el, () => {
+      if (!it.drawn) void draw(it);
+      else if (it.shows !== rangeKey(r)) void lazy.run(() => refresh(it));
+    });
+  }
+  let whiteDrawn: Promise<void> | null = null;
+  if (whitePanel) lazy.watch(whitePanel.el, () => void (whiteDrawn ??= lazy.run(() => whitePanel.render())));
+  await Promise.all(first);
+  if (signal.aborted) return;
   await link.start(query);
-  if (whitePanel) await whitePanel.render(); // off the time plots' path
   const reset = h('button', { type: 'button', class: 'secondary', onclick: () => void link.setRange(null) }, 'Reset time zoom');
   timeHost.prepend(h('div', { class: 'row' }, reset, h('span', { class: 'muted' }, 'Zoom (drag, or the mouse wheel) or pan any time plot: the others follow and the window is re-fetched at full detail. Hover a time to see the position on the trajectory.')));
   onThemeChange(() => {
     if (signal.aborted) return;
-    void traj.render(trajectorySpec(trajData, theme()));
-    if (whitePanel && diag) { const ws = whitenessSpec(diag.whiteness, theme()); if (ws) void whitePanel.render(ws); }
-    for (const { p, build, data } of panels) { const s = build(data); if (s) void p.render(link.applyRange(s)); }
+    if (trajDrawn) void traj.render(trajectorySpec(trajData, theme()));
+    if (whiteDrawn && whitePanel && diag) { const ws = whitenessSpec(diag.whiteness, theme()); if (ws) void whitePanel.render(ws); }
+    for (const it of items) if (it.drawn) void serial(it, async () => { const s = it.build(it.data); if (s) await it.p.render(link.applyRange(s)); });
   });
 }
 
