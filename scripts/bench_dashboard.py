@@ -132,6 +132,8 @@ def one_run(browser: Any, base: str, sid: str) -> dict[str, float]:
                               ".startTime")
         load = page.evaluate(SERIES_JS, 0)
         page.wait_for_timeout(500)  # settled
+        # the page draws a plot when it comes near the viewport: scroll north(t) there first
+        page.locator('[data-plot="north"]').scroll_into_view_if_needed()
         drag = page.locator('[data-plot="north"] .nsewdrag').first
         drag.scroll_into_view_if_needed()
         page.wait_for_timeout(300)

@@ -171,3 +171,18 @@ def screenshot_dir() -> Path | None:
     d = REPO / "docs" / "screenshots"
     d.mkdir(parents=True, exist_ok=True)
     return d
+
+
+def draw_plots(page, *names: str) -> None:  # type: ignore[no-untyped-def]
+    """Scroll plots into view and wait until they are drawn: the solution page draws a plot
+    only when it comes near the viewport. No names: every plot on the page, top to bottom."""
+    if names:
+        sels = [f'[data-plot="{n}"]' for n in names]
+    else:
+        n = page.locator(".view [data-plot]").count()
+        sels = [f":nth-match(.view [data-plot], {i + 1})" for i in range(n)]
+    for i, sel in enumerate(sels):
+        page.locator(sel).first.scroll_into_view_if_needed()
+        js = ("(s) => document.querySelector(s)?._fullLayout" if names else
+              "(i) => document.querySelectorAll('.view [data-plot]')[i]?._fullLayout")
+        page.wait_for_function(js, arg=sels[i] if names else i, timeout=60_000)

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.e2e.conftest import draw_plots
+
 pytestmark = pytest.mark.browser
 
 RUN_FILES = ["run.json", "daq.txt", "calibration.json", "rover1_cp.pos", "rover2_cp.pos",
@@ -28,6 +30,7 @@ POINTS_JS = """(sel) => {
 
 def _points(page, plot: str) -> dict[str, int]:  # type: ignore[no-untyped-def]
     sel = f'[data-plot="{plot}"]'
+    page.locator(sel).scroll_into_view_if_needed()  # drawn when it comes near the viewport
     page.wait_for_function(f"() => document.querySelector('{sel}')?.data?.length > 0",
                            timeout=60_000)
     return page.evaluate(POINTS_JS, sel)  # type: ignore[no-any-return]
@@ -580,6 +583,7 @@ def test_narrow_screen_360px(browser, server: str, recording_url: str,  # type: 
                     f"/#/compare?ids={solved['cp']},{solved['aug']}&baseline={solved['cp']}"):
             pg.goto(url)
             pg.wait_for_selector(".view[data-ready='1']", timeout=120_000)
+            draw_plots(pg)
             pg.wait_for_function("() => [...document.querySelectorAll('[data-plot]')]"
                                  ".every((g) => g._fullLayout)", timeout=60_000)
             width = pg.evaluate("() => document.documentElement.scrollWidth")
@@ -637,6 +641,7 @@ def test_time_plots_plotjuggler_habits(page, solved: dict[str, str]) -> None:  #
     sid = solved["cp"]
     page.goto(f"/#/solutions/{sid}")
     page.wait_for_selector(".view[data-ready='1']", timeout=120_000)
+    draw_plots(page)
     ranges_js = """() => [...document.querySelectorAll(
           '.time-plots [data-plot], .diag-plots [data-plot]')]
         .map((g) => g._fullLayout.xaxis.range.map((v) => Math.round(v * 1000) / 1000))"""
@@ -655,6 +660,7 @@ def test_time_plots_plotjuggler_habits(page, solved: dict[str, str]) -> None:  #
     page.wait_for_function("() => location.hash.includes('t=120,180')", timeout=10_000)
     page.reload()
     page.wait_for_selector(".view[data-ready='1']", timeout=120_000)
+    draw_plots(page)
     page.wait_for_function("""() => {
       const r = document.querySelector('[data-plot="sigma_heading"]')?._fullLayout?.xaxis.range;
       return r && Math.abs(r[0] - 120) < 1e-6 && Math.abs(r[1] - 180) < 1e-6;

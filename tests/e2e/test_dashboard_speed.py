@@ -11,6 +11,8 @@ import time
 import httpx
 import pytest
 
+from tests.e2e.conftest import draw_plots
+
 pytestmark = pytest.mark.browser
 
 LONG_TASKS_JS = """
@@ -64,6 +66,7 @@ def test_solution_page_transfer_and_timing(browser, server: str,  # type: ignore
         page.wait_for_selector(".view[data-ready='1']", timeout=300_000)
         ready_ms = page.evaluate("() => performance.now()")
         load = page.evaluate(SERIES_JS, 0)
+        draw_plots(page, "sigma_position", "north")  # drawn when they come near the viewport
         # a zoom: the coarse view at once, then each plot's window at full detail
         t_zoom = page.evaluate("""() => { const t = performance.now();
           document.querySelector('[data-plot="north"]').emit('plotly_relayout',
@@ -123,7 +126,7 @@ def test_binary_series_and_coarse_view_before_detail(browser, server: str,  # ty
         held: list = []
         page.route(SERIES_URL, lambda route: held.append(route)
                    if "t0=" in route.request.url else route.continue_())
-        page.locator('[data-plot="north"]').scroll_into_view_if_needed()
+        draw_plots(page, "sigma_position", "north")  # drawn when they come near the viewport
         page.evaluate("""() => document.querySelector('[data-plot="north"]').emit(
           'plotly_relayout', {'xaxis.range[0]': 1200, 'xaxis.range[1]': 1500})""")
         page.wait_for_function(f"() => ({TIME_PLOTS_ON_RANGE_JS})([1200, 1500]).length > 0",
