@@ -360,12 +360,13 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     host.append(p.el);
     items.push({ name, build, need: NEEDS[name] ?? {}, data, p, drawn: false, queued: null, shows: '', busy: Promise.resolve() });
   }
-  // the first screenful now (the view is ready when it is drawn), the rest when scrolled near
+  // the plots on screen now (the view is ready when they are drawn), the rest when scrolled near
+  // (those within the observer's margin right after, one per task)
   const first: Promise<void>[] = [];
-  if (lazy.near(traj.el)) first.push(drawTraj());
+  if (lazy.onScreen(traj.el)) first.push(drawTraj());
   lazy.watch(traj.el, () => void drawTraj());
   for (const it of items) {
-    if (lazy.near(it.p.el)) first.push(draw(it));
+    if (lazy.onScreen(it.p.el)) first.push(draw(it));
     lazy.watch(it.p.el, () => {
       if (!it.drawn) void draw(it);
       else if (it.shows !== rangeKey(r)) void lazy.run(() => refresh(it));
