@@ -11,7 +11,7 @@
  * redraw (one per task, no long task) only when their detail has not come after `laterMs`. A view that knows its plots' data before drawing them
  * can `preset` the range, so the first draw is already on it (no relayout of every plot).
  */
-import { loadPlotly } from '../lib/plotly';
+import { loadPlotly, plotlyNow } from '../lib/plotly';
 import { HELPER_PREFIX, type PlotSpec } from '../plots/types';
 import { h } from './dom';
 import type { PlotPanel } from './plot';
@@ -118,7 +118,7 @@ export class TimeLink {
 
   private async relayout(ps: PlotPanel[], update: Record<string, unknown>): Promise<void> {
     if (!ps.length) return;
-    const Plotly = await loadPlotly();
+    const Plotly = plotlyNow() ?? (await loadPlotly());
     this.syncing = true;
     try {
       await Promise.all(ps.map((q) => Plotly.relayout(q.gd, update)));
