@@ -313,6 +313,10 @@ def test_imu_log_form_builds_imulog_json(page, server: str, real_drive_dir: Path
     page.wait_for_selector(".view[data-ready='1']", timeout=60_000)
     assert failed == [], failed
     assert page.locator(".error-box").count() == 0
+    # plotly.js is loaded on demand: a plot appended by the page's re-render after processing
+    # gets its data a task later, so wait until every plot on the page is drawn
+    page.wait_for_function("() => [...document.querySelectorAll('[data-plot]')]"
+                           ".every((g) => g._fullLayout)", timeout=60_000)
     empty = page.evaluate("""() => [...document.querySelectorAll('[data-plot]')]
         .filter((g) => !(g.data || []).some((t) => Array.from(t.y || [])
           .some((v) => typeof v === 'number' && isFinite(v))))
