@@ -146,7 +146,7 @@ def test_celery_workers_share_the_chunks(settings: Settings, db: Database, db_ur
                                          sim_dir: Path, tmp_path: Path) -> None:
     """Celery mode: the sweep's job goes to one worker, its chunks to the queue as one group;
     both workers run chunks."""
-    from test_workers import _end, _redis_url_or_skip, _start_celery_worker
+    from test_workers import _end, _redis_url_or_skip, _start_celery_worker, _wait_celery_ready
 
     from backend.main import create_app
 
@@ -158,12 +158,17 @@ def test_celery_workers_share_the_chunks(settings: Settings, db: Database, db_ur
            "JOB_BACKEND": "celery", "REDIS_URL": redis_url, "CELERY_QUEUE": queue,
            "SWEEP_CHUNK_RUNS": "1", "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(REPO),
            **storage_env(settings)}
-    procs = [_start_celery_worker(env, queue, tmp_path / f"celery{i}.log") for i in (1, 2)]
+    log_paths = [tmp_path / f"celery{i}.log" for i in (1, 2)]
+    procs = [_start_celery_worker(env, queue, path, name=f"w{i}")
+             for i, path in enumerate(log_paths, 1)]
     os.environ["CELERY_QUEUE"] = queue
     try:
         with TestClient(create_app(cset, db)) as c:
             rec = c.post(f"{API}/recordings", files=folder_files(sim_dir)).json()
             _final(c, f"{API}/recordings/{rec['id']}", 180)
+            # the sweep starts when both consume the queue: a worker still loading its kernels
+            # would leave every chunk to the other (a slow start is not what this test is about)
+            _wait_celery_ready(procs, log_paths)
             sw = c.post(f"{API}/recordings/{rec['id']}/sweeps",
                         json={"sweep": {"grid": GRID}}).json()
             got = _final(c, f"{API}/sweeps/{sw['id']}", 300)

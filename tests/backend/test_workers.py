@@ -196,13 +196,30 @@ def _redis_url_or_skip() -> str:
     return redis_url
 
 
-def _start_celery_worker(env: dict[str, str], queue: str, log_path: Path) -> subprocess.Popen:
+def _start_celery_worker(env: dict[str, str], queue: str, log_path: Path,
+                         name: str = "worker") -> subprocess.Popen:
     log = open(log_path, "a")  # noqa: SIM115
     return subprocess.Popen(
         [sys.executable, "-m", "celery", "-A", "backend.jobs.celery_app", "worker",
-         "--pool=solo", "--concurrency=1", "-Q", queue, "--without-gossip", "--without-mingle",
-         "--without-heartbeat", "--loglevel=INFO"],
+         "--pool=solo", "--concurrency=1", "-Q", queue, "-n", f"{name}@%h", "--without-gossip",
+         "--without-mingle", "--without-heartbeat", "--loglevel=INFO"],
         cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT)
+
+
+def _wait_celery_ready(procs: list[subprocess.Popen], log_paths: list[Path],
+                       timeout_s: float = 180) -> None:
+    """Until every worker has logged Celery's "ready." line (its kernels loaded, its consumer
+    on the queue): a test that needs several workers must not start before the slowest one."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        logs = [p.read_text() if p.exists() else "" for p in log_paths]
+        if all(" ready." in log for log in logs):
+            return
+        for proc, log in zip(procs, logs, strict=True):
+            assert proc.poll() is None, f"a Celery worker exited: {log[-3000:]}"
+        assert time.monotonic() < deadline, f"workers not ready after {timeout_s} s: " + \
+            " | ".join(log[-1000:] for log in logs)
+        time.sleep(0.2)
 
 
 def _end(proc: subprocess.Popen) -> None:
