@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         return _init_storage(settings)
     if args.cmd == "gc":
         from backend.db import Database
-        from backend.storage.gc import collect
+        from backend.storage_gc import collect
 
         rep = collect(Database(settings.DATABASE_URL), settings, args.grace_s)
         print(f"removed {len(rep.removed)} unreferenced objects, kept {rep.kept_young} "

@@ -49,7 +49,7 @@ class Settings(BaseSettings):
     S3_ATTEMPTS: int = Field(default=3, ge=1)  # attempts per request (boto3 standard retries)
     # this host's read cache of stored objects (DATA_DIR/cache), least recently used pruned
     S3_CACHE_MB: float = Field(default=4096.0, ge=0)
-    # the garbage collector of stored objects no database row references (backend.storage.gc)
+    # the garbage collector of stored objects no database row references (backend.storage_gc)
     STORAGE_GC_GRACE_S: float = Field(default=6 * 3600.0, ge=0)
     STORAGE_GC_EVERY_S: float = Field(default=3600.0, gt=0)
     # sweeps of more configurations than this are split into chunks of this many, run as

@@ -86,7 +86,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     """At start: the upload staging folders of dead processes removed. While the app serves:
     the job reaper (jobs of lost workers failed and retried within
     twice HEARTBEAT_STALE_S, local workers and Celery alike) and the garbage collector of
-    stored objects (backend.storage.gc)."""
+    stored objects (backend.storage_gc)."""
     settings: Settings = app.state.settings
     try:  # uploads a crashed server was receiving: removed (never those of a live server)
         n, freed = ingest.remove_dead_staging(settings)
@@ -100,7 +100,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
         reaper = JobReaper(app.state.db, settings)
         reaper.start()
     app.state.reaper = reaper
-    from backend.storage.gc import StorageCollector
+    from backend.storage_gc import StorageCollector
 
     collector = StorageCollector(app.state.db, settings)  # unreferenced stored objects
     collector.start()

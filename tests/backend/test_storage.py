@@ -24,8 +24,8 @@ from backend.db import Database
 from backend.main import create_app
 from backend.models import Recording, RecordingFile
 from backend.storage import ObjectStore, StorageUnavailableError, get_store, keys
-from backend.storage.gc import collect
 from backend.storage.s3 import S3Store
+from backend.storage_gc import collect
 
 
 @pytest.fixture(params=["local", "s3"])

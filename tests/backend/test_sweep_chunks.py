@@ -86,7 +86,7 @@ def test_lost_chunk_is_failed_and_run_again(client: TestClient, db: Database,
     assert parent is not None
     targets = chunks.start(db, cfg, parent, chunks.plan(6, 2))
     assert len(targets) == 3 and len(_chunk_objects(cfg)) == 3  # the specs
-    from backend.storage.gc import collect
+    from backend.storage_gc import collect
 
     assert collect(db, cfg, grace_s=0).removed == []  # kept while their sweep is active
     # chunk 1 is claimed by a worker that then dies (its heartbeat stops)
@@ -135,7 +135,7 @@ def test_deleting_a_sweep_removes_its_chunk_jobs(client: TestClient, db: Databas
     with db.session() as s:
         assert s.scalar(select(Job.id).where(Job.target_id.in_(targets))) is None
     # a chunk job still delivered to a worker finds no spec owner and is lost, not run
-    from backend.storage.gc import collect
+    from backend.storage_gc import collect
 
     rep = collect(db, settings, grace_s=0)  # the specs: no job references them any more
     assert sorted(rep.removed) == sorted(keys.chunk(t, "spec.json") for t in targets)

@@ -7,7 +7,8 @@ invisible through the API (every read goes through a row) and this collector rem
 they are older than the grace period ``STORAGE_GC_GRACE_S``, which must exceed the longest
 upload or job (an object younger than that may belong to one still in progress). It runs in the
 API process every ``STORAGE_GC_EVERY_S`` (local folder and bucket alike) and via
-``python -m backend gc``.
+``python -m backend gc``. It sits above the store and the jobs: what keeps an object alive
+is a database row (recordings, solutions) or a job that is not finished (a sweep's chunks).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any
 from sqlalchemy import select
 
 from backend.db import Database
+from backend.jobs.chunks import all_chunk_targets
 from backend.models import FINISHED, Job, JobKind, Recording, RecordingFile, Solution
 from backend.storage import keys
 from backend.storage.factory import get_store
@@ -43,8 +45,6 @@ def _referenced(db: Database) -> dict[str, set[str]]:
         # a chunk's objects live while one of its jobs or a job of its sweep is not finished
         active = list(s.execute(select(Job.target_id, Job.kind)
                                 .where(Job.status.not_in(list(FINISHED)))))
-    from backend.jobs.chunks import all_chunk_targets
-
     chunks = {target for target, _ in active}
     for target, kind in active:
         if kind == JobKind.sweep:
