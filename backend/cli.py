@@ -130,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "worker":
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
         from backend.jobs.local import worker_id_for, worker_loop
+        from backend.jobs.pgnotify import JobListener, is_postgresql
         from fusion.warmup import warmup
 
         settings.ensure_dirs()
@@ -137,7 +138,10 @@ def main(argv: list[str] | None = None) -> int:
             return code
         warmup()  # the numba kernels loaded (or compiled) before the first job
         logging.info("worker %s ready", worker_id_for(os.getpid()))
-        worker_loop(settings, max_jobs=args.max_jobs)
+        # PostgreSQL: woken by the jobs channel when a job is queued anywhere; SQLite: the poll
+        listener = (JobListener(settings.DATABASE_URL) if is_postgresql(settings.DATABASE_URL)
+                    else None)
+        worker_loop(settings, max_jobs=args.max_jobs, listener=listener)
         return 0
     return 1
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import enum
+import os
+import socket
 import uuid
 from datetime import UTC, datetime
 from typing import Any
@@ -20,6 +22,8 @@ from sqlalchemy import (
     Text,
     TypeDecorator,
     UniqueConstraint,
+    event,
+    text,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -212,6 +216,23 @@ class Job(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime, nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime, nullable=True)
+
+
+# PostgreSQL: each queued job announces itself on this channel when its row commits
+# (backend.jobs.pgnotify listens); the payload is "<sender>|<job id>"
+JOBS_CHANNEL = "fieldrun_jobs"
+
+
+def sender_id() -> str:
+    """This process as a notification's sender: host and pid."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+@event.listens_for(Job, "after_insert")
+def _announce_queued_job(_mapper: Any, connection: Any, target: Job) -> None:
+    if target.status == JobStatus.queued and connection.dialect.name == "postgresql":
+        connection.execute(text("SELECT pg_notify(:channel, :payload)"),
+                           {"channel": JOBS_CHANNEL, "payload": f"{sender_id()}|{target.id}"})
 
 
 class Comparison(Base):

@@ -5,9 +5,10 @@ Workers are woken by the pool's own channel, not by polling: a counting semaphor
 server process and its workers is released once per job queued (``backend.jobs.wakeup.wake``,
 called by ``backend.jobs.dispatch.notify`` after the job rows are committed). The database
 stays the source of truth: a woken worker still claims with the conditional UPDATE (a spurious
-wake-up claims nothing), and a slow fallback poll (``FALLBACK_POLL_S``) covers jobs queued by
-other processes (another server on the same database, the CLI) and any notification that was
-lost.
+wake-up claims nothing). On PostgreSQL jobs queued by other processes (another server on the
+same database, a worker of another host) arrive through LISTEN/NOTIFY (``backend.jobs.pgnotify``):
+a thread of the server relays them to the semaphore, a worker of no pool listens itself. A slow
+fallback poll (``FALLBACK_POLL_S``) covers SQLite's other processes and any lost notification.
 
 A supervisor thread in the server process restarts dead workers, fails the job of a worker that
 died or exceeded its time limit (killing that worker) and queues a new attempt.
@@ -30,6 +31,7 @@ from sqlalchemy import select
 from backend.config import Settings
 from backend.db import Database
 from backend.jobs import state
+from backend.jobs.pgnotify import JobListener, is_postgresql, own_senders
 from backend.jobs.wakeup import set_waker, wake, waker
 from backend.models import Job, JobStatus, utcnow
 
@@ -75,12 +77,13 @@ def sweep_stale_temp(settings: Settings, older_than_s: float) -> int:
 
 def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = None,
                 parent_pid: int | None = None, wakeup: Any = None,
-                poll_s: float = FALLBACK_POLL_S) -> int:
+                poll_s: float = FALLBACK_POLL_S, listener: JobListener | None = None) -> int:
     """Claim and run jobs until ``stop`` is set (or ``max_jobs`` done). Returns jobs run.
 
     ``wakeup``: the pool's semaphore, released once per queued job; the worker waits on it
-    for at most ``poll_s`` before it looks at the database again (without one, it sleeps
-    ``poll_s``).
+    for at most ``poll_s`` before it looks at the database again. ``listener``: a worker of
+    no pool on PostgreSQL waits on the jobs channel instead (LISTEN/NOTIFY). With neither, it
+    sleeps ``poll_s``.
 
     ``parent_pid``: the server that spawned this worker; when it is gone (killed with SIGKILL,
     so it could not set ``stop``) the worker exits after its current job instead of living on
@@ -104,6 +107,8 @@ def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = Non
             if job_id is None:
                 if wakeup is not None:
                     wakeup.acquire(timeout=poll_s)
+                elif listener is not None:
+                    listener.wait(poll_s)
                 elif stop is not None:
                     stop.wait(poll_s)
                 else:
@@ -115,6 +120,8 @@ def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = Non
                 break
     finally:
         db.dispose()
+        if listener is not None:
+            listener.close()
     return done
 
 
@@ -151,6 +158,8 @@ class LocalWorkerPool:
         self.db = Database(settings.DATABASE_URL)
         self._sup_stop = threading.Event()
         self._sup: threading.Thread | None = None
+        self._listener: JobListener | None = None  # PostgreSQL: jobs queued elsewhere
+        self._listen: threading.Thread | None = None
         self._last_sweep = time.monotonic()
 
     def _spawn(self) -> BaseProcess:
@@ -174,6 +183,21 @@ class LocalWorkerPool:
         set_waker(self.wakeup)
         self._sup = threading.Thread(target=self._supervise, daemon=True, name="job-supervisor")
         self._sup.start()
+        if is_postgresql(self.settings.DATABASE_URL):
+            self._listener = JobListener(self.settings.DATABASE_URL, ignore=own_senders(self.pids))
+            self._listen = threading.Thread(target=self._relay, daemon=True, name="job-listener")
+            self._listen.start()
+
+    def _relay(self) -> None:
+        """Jobs queued by other processes (another API server, a CLI, a worker of another
+        host) wake this pool's workers: one semaphore release per announced job."""
+        listener = self._listener
+        if listener is None:
+            return
+        while not self._sup_stop.is_set():
+            for _ in listener.wait(self.poll_s):
+                self.wakeup.release()
+        listener.close()
 
     def pids(self) -> list[int]:
         return [p.pid for p in self.procs if p.pid is not None]
@@ -255,6 +279,7 @@ class LocalWorkerPool:
         self._sup_stop.set()
         if self._sup is not None:
             self._sup.join(timeout_s)
+        self._listener = None  # the relay thread ends after its current wait (<= poll_s)
         self.stop_event.set()
         if waker() is self.wakeup:
             set_waker(None)
