@@ -53,7 +53,13 @@ def _serve(settings: Settings) -> int:
                     logging.info("demo recording %s created", rec)
             except Exception:
                 logging.exception("could not create the demo recording")
-        uvicorn.run(create_app(settings, db), host=settings.HOST, port=settings.PORT)
+        from backend import ingest
+        from backend.readiness import Readiness
+
+        app = create_app(settings, db)
+        # GET /ready answers 200 once the workers and the upload-check processes are warm
+        app.state.readiness = Readiness(pool, ingest.warm_check_pool(max(1, settings.WORKERS)))
+        uvicorn.run(app, host=settings.HOST, port=settings.PORT)
     finally:
         if pool is not None:
             pool.stop()

@@ -546,6 +546,23 @@ def _check_pool(workers: int = 1) -> Any:
         return _pool
 
 
+def _warm_check() -> bool:
+    """In a check process: the readers and preprocessing imported and their kernels loaded, so
+    the first upload's check pays for neither."""
+    import fusion.formats  # noqa: F401 - the readers and preprocess of every format
+    from backend.jobs import tasks  # noqa: F401 - writing the preprocessed cache
+    from fusion.warmup import warmup
+
+    warmup()
+    return True
+
+
+def warm_check_pool(workers: int = 1) -> list[Any]:
+    """Start the check processes now and warm each (futures that finish when they are)."""
+    pool = _check_pool(workers)
+    return [pool.submit(_warm_check) for _ in range(max(1, workers))]
+
+
 def check_recording(run_dir: Path, names: list[str], with_preprocess: bool,
                     out: str | None = None, workers: int = 1) -> None:
     """Raise InputFormatError / ProcessingError when the staged recording is not usable; with

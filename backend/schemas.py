@@ -42,6 +42,16 @@ class Health(BaseModel):
     database: str
 
 
+class Ready(BaseModel):
+    """The server's workers and upload-check processes are warm (``backend.readiness``)."""
+
+    status: Literal["ready", "starting"]
+    workers_warm: int
+    workers: int
+    checks_warm: int
+    checks: int
+
+
 class Info(BaseModel):
     name: str
     version: str

@@ -76,8 +76,12 @@ def upload_to_results(client: httpx.Client, folder: Path, label: str) -> str:
     return str(sol["id"])
 
 
+STARTS: list[tuple[float, float]] = []  # (start -> /health 200, start -> /ready 200) per start
+
+
 def start_server(data: Path, workers: int = 2) -> tuple[subprocess.Popen[bytes], str]:
-    """`python -m backend serve` on a free loopback port with a fresh database in ``data``."""
+    """`python -m backend serve` on a free loopback port with a fresh database in ``data``;
+    returns once it is ready (GET /ready: its workers and check processes warm)."""
     env = {**os.environ, "DATA_DIR": str(data), "DATABASE_URL": f"sqlite:///{data}/app.db",
            "DEMO": "0", "JOB_BACKEND": "local", "WORKERS": str(workers), "MAX_UPLOAD_MB": "500",
            "OPENBLAS_NUM_THREADS": "1"}
@@ -89,13 +93,20 @@ def start_server(data: Path, workers: int = 2) -> tuple[subprocess.Popen[bytes],
                              "--port", str(port)], env=env, cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     base = f"http://127.0.0.1:{port}"
-    for _ in range(600):
+    t0 = time.perf_counter()
+    t_health = None
+    for _ in range(3000):
         try:
-            if httpx.get(f"{base}/api/v1/health", timeout=2).status_code == 200:
+            if t_health is None and httpx.get(f"{base}/api/v1/health",
+                                              timeout=2).status_code == 200:
+                t_health = time.perf_counter() - t0
+            if t_health is not None and httpx.get(f"{base}/api/v1/ready",
+                                                  timeout=2).status_code == 200:
+                STARTS.append((t_health, time.perf_counter() - t0))
                 break
         except httpx.HTTPError:
             pass
-        time.sleep(0.1)
+        time.sleep(0.05)
     return proc, base
 
 
@@ -211,6 +222,9 @@ def service_rows(tmp: Path, n_runs: int = 3, n_clients: int = 30) -> None:
         r = med(v) / med(chain)
         print(f"  {label:<44s} {med(v):6.2f} s  {r:4.2f}x the chain (target <= 1.3x: "
               f"{'ok' if r <= 1.3 else f'missed by {r - 1.3:.2f}x'})")
+    print(f"  {'server start -> /health 200 / -> /ready 200':<44s} "
+          f"{med([h for h, _ in STARTS]):6.2f} s / {med([r for _, r in STARTS]):.2f} s "
+          "(the fresh-server row uploads at ready: workers and check processes warm)")
     print(f"  {'one solve job: work / wait (queued->claimed)':<44s} {med(works):6.2f} s / "
           f"{1000 * med(waits):.0f} ms (max wait {1000 * max(waits):.0f} ms)")
     proc, base = start_server(tmp / "rows-burst")

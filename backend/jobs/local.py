@@ -126,7 +126,7 @@ def worker_loop(settings: Settings, stop: Any = None, max_jobs: int | None = Non
 
 
 def _worker_main(settings_doc: dict[str, Any], stop: Any, parent_pid: int | None = None,
-                 wakeup: Any = None, poll_s: float = FALLBACK_POLL_S) -> None:
+                 wakeup: Any = None, poll_s: float = FALLBACK_POLL_S, warm: Any = None) -> None:
     if parent_pid is not None:
         from backend.procwatch import exit_with_parent
 
@@ -137,6 +137,11 @@ def _worker_main(settings_doc: dict[str, Any], stop: Any, parent_pid: int | None
     from fusion.warmup import warmup
 
     warmup()  # the numba kernels loaded (or compiled) before the first job, not during it
+    from backend.jobs import tasks  # noqa: F401 - the job code imported before the first job
+
+    if warm is not None:  # the server's readiness counts warm workers
+        with warm.get_lock():
+            warm.value += 1
     set_waker(wakeup)  # jobs a worker queues (a new attempt, a sweep's parts) wake the others
     worker_loop(Settings(**settings_doc), stop, parent_pid=parent_pid, wakeup=wakeup,
                 poll_s=poll_s)
@@ -154,6 +159,7 @@ class LocalWorkerPool:
         self.ctx = mp.get_context("spawn")
         self.stop_event = self.ctx.Event()
         self.wakeup = self.ctx.Semaphore(0)
+        self.warm = self.ctx.Value("i", 0)  # workers that have loaded their kernels (restarts too)
         self.procs: list[BaseProcess] = []
         self.db = Database(settings.DATABASE_URL)
         self._sup_stop = threading.Event()
@@ -165,7 +171,7 @@ class LocalWorkerPool:
     def _spawn(self) -> BaseProcess:
         p = self.ctx.Process(target=_worker_main, name="fieldrun-worker",
                              args=(self.settings.model_dump(), self.stop_event, os.getpid(),
-                                   self.wakeup, self.poll_s),
+                                   self.wakeup, self.poll_s, self.warm),
                              daemon=True)
         p.start()
         log.info("started worker pid %s", p.pid)
@@ -198,6 +204,10 @@ class LocalWorkerPool:
             for _ in listener.wait(self.poll_s):
                 self.wakeup.release()
         listener.close()
+
+    def warm_workers(self) -> int:
+        """Workers started so far that have loaded the job code and the numba kernels."""
+        return int(self.warm.value)
 
     def pids(self) -> list[int]:
         return [p.pid for p in self.procs if p.pid is not None]

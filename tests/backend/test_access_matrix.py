@@ -37,6 +37,7 @@ PW = "correct horse battery"
 #   refs    : the body names A's objects: B gets 404
 RULES: dict[tuple[str, str], str] = {
     ("GET", "/health"): "public",
+    ("GET", "/ready"): "public",
     ("GET", "/info"): "public",
     ("GET", "/config/defaults"): "public",
     ("GET", "/formats"): "public",

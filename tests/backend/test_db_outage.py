@@ -38,7 +38,7 @@ REPO = Path(__file__).resolve().parents[2]
 API = "/api/v1"
 # operations that never touch the database
 NO_DATABASE = {("get", f"{API}/info"), ("get", f"{API}/config/defaults"),
-               ("get", f"{API}/formats")}
+               ("get", f"{API}/formats"), ("get", f"{API}/ready")}
 
 
 def _pg_bin() -> Path | None:

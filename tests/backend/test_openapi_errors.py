@@ -43,8 +43,12 @@ def test_every_operation_documents_503_with_retry_after(client: TestClient) -> N
     assert missing == []
     for m, p, op in ops:
         r503 = op["responses"]["503"]
-        assert r503["content"]["application/json"]["schema"] == ENVELOPE, (m, p)
         assert r503["headers"]["Retry-After"]["schema"]["type"] == "integer", (m, p)
+        if (m, p) == ("GET", "/api/v1/ready"):  # its own answer: "starting", never the database
+            assert r503["content"]["application/json"]["schema"] == {
+                "$ref": "#/components/schemas/Ready"}
+            continue
+        assert r503["content"]["application/json"]["schema"] == ENVELOPE, (m, p)
         assert str(DB_RETRY_AFTER_S) in r503["headers"]["Retry-After"]["description"]
 
 

@@ -80,18 +80,18 @@ def _backend(data: Path, frontend_dist: Path,
     )
     base = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while True:
             if proc.poll() is not None:
                 raise RuntimeError(
                     f"backend exited with {proc.returncode}; see {data / 'server.log'}")
-            try:
-                if httpx.get(f"{base}/api/v1/health", timeout=2).status_code == 200:
+            try:  # ready: its workers and upload-check processes are warm
+                if httpx.get(f"{base}/api/v1/ready", timeout=2).status_code == 200:
                     break
             except httpx.HTTPError:
                 pass
             if time.monotonic() > deadline:
-                raise RuntimeError(f"backend did not start within 60 s; see {data / 'server.log'}")
+                raise RuntimeError(f"backend not ready within 120 s; see {data / 'server.log'}")
             time.sleep(0.3)
         yield base
     finally:

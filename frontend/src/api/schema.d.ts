@@ -571,6 +571,27 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/ready": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * Ready
+         * @description 200 once the job workers and upload-check processes have loaded their code and numba
+         *     kernels (the first solution then pays for neither), 503 with Retry-After before.
+         */
+        get: operations["ready_api_v1_ready_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/recordings": {
         parameters: {
             query?: never;
@@ -1830,6 +1851,25 @@ export interface components {
              * @default 0
              */
             tokens_revoked: number;
+        };
+        /**
+         * Ready
+         * @description The server's workers and upload-check processes are warm (``backend.readiness``).
+         */
+        Ready: {
+            /** Checks */
+            checks: number;
+            /** Checks Warm */
+            checks_warm: number;
+            /**
+             * Status
+             * @enum {string}
+             */
+            status: "ready" | "starting";
+            /** Workers */
+            workers: number;
+            /** Workers Warm */
+            workers_warm: number;
         };
         /** RecordingFilePublic */
         RecordingFilePublic: {
@@ -4351,6 +4391,37 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+        };
+    };
+    ready_api_v1_ready_get: {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Ready"];
+                };
+            };
+            /** @description still starting: workers or check processes warming up */
+            503: {
+                headers: {
+                    /** @description 1: ask again in a second */
+                    "Retry-After"?: number;
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["Ready"];
                 };
             };
         };
