@@ -7,6 +7,7 @@ from __future__ import annotations
 import time
 from concurrent.futures import Future
 
+import pytest
 from fastapi.testclient import TestClient
 
 from backend import ingest
@@ -17,6 +18,8 @@ from backend.main import create_app
 from backend.readiness import Readiness
 
 API = "/api/v1"
+# readiness never touches the database: one database kind is enough
+pytestmark = pytest.mark.parametrize("db_url", ["sqlite"], indirect=True)
 
 
 def test_ready_waits_for_the_check_processes(client: TestClient) -> None:
