@@ -53,7 +53,13 @@ def _serve(settings: Settings) -> int:
                     logging.info("demo recording %s created", rec)
             except Exception:
                 logging.exception("could not create the demo recording")
-        uvicorn.run(create_app(settings, db), host=settings.HOST, port=settings.PORT)
+        from backend import ingest
+        from backend.readiness import Readiness
+
+        app = create_app(settings, db)
+        # GET /ready answers 200 once the workers and the upload-check processes are warm
+        app.state.readiness = Readiness(pool, ingest.warm_check_pool(max(1, settings.WORKERS)))
+        uvicorn.run(app, host=settings.HOST, port=settings.PORT)
     finally:
         if pool is not None:
             pool.stop()
@@ -121,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         return _init_storage(settings)
     if args.cmd == "gc":
         from backend.db import Database
-        from backend.storage.gc import collect
+        from backend.storage_gc import collect
 
         rep = collect(Database(settings.DATABASE_URL), settings, args.grace_s)
         print(f"removed {len(rep.removed)} unreferenced objects, kept {rep.kept_young} "
@@ -130,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "worker":
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
         from backend.jobs.local import worker_id_for, worker_loop
+        from backend.jobs.pgnotify import JobListener, is_postgresql
         from fusion.warmup import warmup
 
         settings.ensure_dirs()
@@ -137,7 +144,10 @@ def main(argv: list[str] | None = None) -> int:
             return code
         warmup()  # the numba kernels loaded (or compiled) before the first job
         logging.info("worker %s ready", worker_id_for(os.getpid()))
-        worker_loop(settings, max_jobs=args.max_jobs)
+        # PostgreSQL: woken by the jobs channel when a job is queued anywhere; SQLite: the poll
+        listener = (JobListener(settings.DATABASE_URL) if is_postgresql(settings.DATABASE_URL)
+                    else None)
+        worker_loop(settings, max_jobs=args.max_jobs, listener=listener)
         return 0
     return 1
 
