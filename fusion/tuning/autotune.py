@@ -51,7 +51,8 @@ from fusion.tuning.space import (
 
 __all__ = [
     "DEFAULT_TUNE_PARAMS", "MAX_RUNS", "METRICS", "PreparedRecording", "SweepResult", "SweepRow",
-    "SweepSpace", "TuneResult", "autotune", "innovation_log_likelihood", "parse_sweep", "sweep",
+    "EvaluateBatch", "SweepSpace", "TuneResult", "autotune", "innovation_log_likelihood",
+    "log_likelihoods", "parse_sweep", "sweep",
 ]
 
 Progress = Callable[[str, float], None]
@@ -343,6 +344,7 @@ class TuneResult:
     message: str
     at_bound: tuple[str, ...] = ()  # parameters that ended at (within 1 % of) a bound
     notes: tuple[str, ...] = ()
+    n_batches: int = 0  # the batches the evaluations ran in (see ``autotune``)
 
     def to_dict(self) -> dict[str, Any]:
         return _json_safe({
@@ -355,6 +357,7 @@ class TuneResult:
             "metrics_after": self.metrics_after, "n_evaluations": self.n_evaluations,
             "elapsed_s": self.elapsed_s, "method": self.method, "message": self.message,
             "at_bound": list(self.at_bound), "notes": list(self.notes),
+            "n_batches": self.n_batches,
         })
 
 
@@ -417,6 +420,28 @@ def check_autotune(
     return full, x0, bnd
 
 
+#: evaluates the log-likelihood of a batch of points (tuned values, dotted keys), in order;
+#: NaN where the filter failed. The service splits a batch over its workers.
+EvaluateBatch = Callable[[Sequence[dict[str, float]]], list[float]]
+
+
+def log_likelihoods(pre: PreparedRecording, base: FilterConfig,
+                    points: Sequence[dict[str, float]], *, full: bool) -> list[float]:
+    """The innovation log-likelihood of ``base`` with each point's values applied (NaN where
+    the filter fails): what autotune maximises, evaluated one point after the other. Any
+    subset of a batch gives each point the value the whole batch gives it."""
+    prep = pre.windowed(base.window_gps_sow)
+    base_doc = base.to_dict()
+    out: list[float] = []
+    for vals in points:
+        try:
+            ll, _ = prep.log_likelihood(_with_values(base_doc, vals), full=full)
+        except (FusionError, ValueError, np.linalg.LinAlgError):
+            ll = float("nan")
+        out.append(float(ll) if math.isfinite(ll) else float("nan"))
+    return out
+
+
 def autotune(
     pre: Preprocessed | PreparedRecording,
     base: FilterConfig,
@@ -428,14 +453,23 @@ def autotune(
     max_evaluations: int = 120,
     likelihood: str = "auto",
     progress: Progress | None = None,
+    evaluate_batch: EvaluateBatch | None = None,
 ) -> TuneResult:
     """Choose the noise values ``params`` by maximising the innovation log-likelihood.
 
     Optimises log10 of each value with scipy (``Nelder-Mead`` with bounds, or ``L-BFGS-B`` with
-    numeric gradients); one filter run per evaluation. Default bounds: 1e-5 .. 1e3 times the
-    base value (within the configuration's (0, 1e4]). ``likelihood``: "full" (exact log det S,
-    paper_lkf only), "diagonal", or "auto" (full for paper_lkf). ``truth`` only scores the
-    metrics before/after; the criterion never sees it.
+    forward-difference gradients); one filter run per evaluation. Default bounds: 1e-5 .. 1e3
+    times the base value (within the configuration's (0, 1e4]). ``likelihood``: "full" (exact
+    log det S, paper_lkf only), "diagonal", or "auto" (full for paper_lkf). ``truth`` only
+    scores the metrics before/after; the criterion never sees it.
+
+    Points are evaluated in batches where the method allows it: L-BFGS-B's every call (the
+    point and one step per parameter, its forward-difference gradient: n + 1 points) and
+    Nelder-Mead's initial simplex (n + 1 points); Nelder-Mead's later steps depend on each
+    other's values and stay one point at a time (batches of one). ``evaluate_batch`` evaluates
+    a batch (default: ``log_likelihoods`` here, in order); whoever evaluates it, the result
+    (values, trace order, n_evaluations) is the same as long as it returns those values.
+    ``max_evaluations`` bounds the evaluations (L-BFGS-B: calls of n + 1 points each).
     """
     from scipy.optimize import minimize
 
@@ -446,46 +480,90 @@ def autotune(
     base_doc = base.to_dict()
     prep = pre if isinstance(pre, PreparedRecording) else PreparedRecording(pre, truth)
     prep = prep.windowed(base.window_gps_sow)
+    evaluate: EvaluateBatch = evaluate_batch or (
+        lambda points: log_likelihoods(prep, base, points, full=full))
     keys = tuple(params)
     lb = np.log10([bnd[k][0] for k in keys])
     ub = np.log10([bnd[k][1] for k in keys])
     trace: list[dict[str, Any]] = []
+    seen: dict[tuple[float, ...], float] = {}  # every point evaluated (by its values)
+    n_batches = [0]
 
-    def loglik(theta: np.ndarray) -> float:
-        vals = {k: float(10.0 ** np.clip(x, a, b)) for k, x, a, b in zip(keys, theta, lb, ub,
-                                                                         strict=True)}
-        try:
-            ll, _ = prep.log_likelihood(_with_values(base_doc, vals), full=full)
-        except (FusionError, ValueError, np.linalg.LinAlgError):
-            ll = float("nan")
-        trace.append({"values": vals, "log_likelihood": ll if math.isfinite(ll) else None})
-        progress("autotune", min(1.0, len(trace) / max_evaluations))
-        return ll
+    def values_of(theta: np.ndarray) -> dict[str, float]:
+        return {k: float(10.0 ** np.clip(x, a, b)) for k, x, a, b in zip(keys, theta, lb, ub,
+                                                                          strict=True)}
 
-    def objective(theta: np.ndarray) -> float:
-        ll = loglik(theta)
+    def logliks(thetas: Sequence[np.ndarray]) -> list[float]:
+        """The log-likelihoods of ``thetas``: the points not evaluated yet as one batch."""
+        pts = [values_of(th) for th in thetas]
+        new: list[dict[str, float]] = []
+        for vals in pts:
+            ident = tuple(vals.values())
+            if ident not in seen and vals not in new:
+                new.append(vals)
+        if new:
+            got = evaluate(new)
+            if len(got) != len(new):
+                raise FusionError(f"the batch evaluator returned {len(got)} values for "
+                                  f"{len(new)} points")
+            n_batches[0] += 1
+            for vals, ll in zip(new, got, strict=True):
+                ll = float(ll)
+                seen[tuple(vals.values())] = ll
+                trace.append({"values": vals, "log_likelihood": ll if math.isfinite(ll)
+                              else None})
+            progress("autotune", min(1.0, len(trace) / max_evaluations))
+        return [seen[tuple(v.values())] for v in pts]
+
+    def cost(ll: float) -> float:
         return -ll if math.isfinite(ll) else 1e300
 
+    def objective(theta: np.ndarray) -> float:
+        return cost(logliks([theta])[0])
+
+    eps = 1e-4  # the forward-difference step in log10 of each value
+
+    def gradient_points(theta: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+        """The point and one forward step per parameter (backward where the step would leave
+        the bounds): one batch."""
+        steps = np.where(theta + eps <= ub, eps, -eps)
+        pts = [theta]
+        for i in range(len(keys)):
+            p = theta.copy()
+            p[i] += steps[i]
+            pts.append(p)
+        return pts, steps
+
+    def objective_and_gradient(theta: np.ndarray) -> tuple[float, np.ndarray]:
+        pts, steps = gradient_points(theta)
+        f = [cost(ll) for ll in logliks(pts)]
+        grad = np.array([(f[i + 1] - f[0]) / steps[i] for i in range(len(keys))])
+        return f[0], grad
+
     theta0 = np.clip(np.log10([x0[k] for k in keys]), lb, ub)
-    ll0 = loglik(theta0)
-    if not math.isfinite(ll0):
-        raise FusionError("the base configuration gives no innovation likelihood (no GPS "
-                          "update applied, or the filter failed)")
     if method == "Nelder-Mead":
-        # a simplex of one decade per parameter (toward the inside of the bounds)
+        # a simplex of one decade per parameter (toward the inside of the bounds), evaluated
+        # as one batch; scipy's own evaluations of it are then looked up
         simplex = [theta0]
         for i in range(len(keys)):
             p = theta0.copy()
             p[i] = p[i] - 1.0 if p[i] - 1.0 >= lb[i] else p[i] + 1.0
             simplex.append(np.clip(p, lb, ub))
+        ll0 = logliks(simplex)[0]
+    else:  # L-BFGS-B's first call, looked up when scipy makes it
+        ll0 = logliks(gradient_points(theta0)[0])[0]
+    if not math.isfinite(ll0):
+        raise FusionError("the base configuration gives no innovation likelihood (no GPS "
+                          "update applied, or the filter failed)")
+    if method == "Nelder-Mead":
         opt = minimize(objective, theta0, method="Nelder-Mead", bounds=list(zip(lb, ub,
                                                                                strict=True)),
                        options={"maxfev": max_evaluations, "initial_simplex": np.array(simplex),
                                 "xatol": 1e-3, "fatol": 1e-3})
     else:
-        opt = minimize(objective, theta0, method="L-BFGS-B",
+        opt = minimize(objective_and_gradient, theta0, method="L-BFGS-B", jac=True,
                        bounds=list(zip(lb, ub, strict=True)),
-                       options={"maxfun": max_evaluations, "eps": 1e-4})
+                       options={"maxfun": max(1, max_evaluations // (len(keys) + 1))})
     # the best evaluation seen (the optimiser's x may be a later, equal-or-worse point)
     finite = [tr for tr in trace if tr["log_likelihood"] is not None]
     best_tr = max(finite, key=lambda tr: tr["log_likelihood"])
@@ -509,4 +587,4 @@ def autotune(
         likelihood="full" if full else "diagonal", trace=tuple(trace),
         metrics_before=prep.score(base), metrics_after=prep.score(cfg_after),
         n_evaluations=len(trace), elapsed_s=time.perf_counter() - t_start, method=method,
-        message=str(opt.message), at_bound=at_bound, notes=tuple(notes))
+        message=str(opt.message), at_bound=at_bound, notes=tuple(notes), n_batches=n_batches[0])

@@ -19,6 +19,7 @@ from fusion.tuning import (
     parse_sweep,
     sweep,
 )
+from fusion.tuning.autotune import log_likelihoods
 
 
 @pytest.fixture(scope="module")
@@ -288,6 +289,39 @@ def test_autotune_lbfgsb_and_diagonal(sample):
                    likelihood="diagonal", max_evaluations=40)
     assert res.likelihood == "diagonal"
     assert res.log_likelihood_after > res.log_likelihood_before + 1000.0
+
+
+@pytest.mark.parametrize("method", ["L-BFGS-B", "Nelder-Mead"])
+def test_autotune_batches_split_anyhow_give_the_same_result(sample, method):
+    """An evaluator that splits every batch into single points, each on a prepared recording
+    of its own, evaluated last point first (as chunks on other workers may be): the result
+    equals the in-process run's exactly."""
+    pre, truth, prep = sample
+    base = parse_config({})
+    params = ("noise.q_position_m", "noise.r_position_m")
+    kw = {"params": params, "method": method, "max_evaluations": 15}
+    local = autotune(prep, base, **kw)
+    batches: list[int] = []
+
+    def elsewhere(points):
+        batches.append(len(points))
+        return [log_likelihoods(PreparedRecording(pre, truth), base, [p], full=True)[0]
+                for p in reversed(points)][::-1]
+
+    split = autotune(prep, base, **kw, evaluate_batch=elsewhere)
+    assert split.trace == local.trace and split.values == local.values
+    assert split.log_likelihood_after == local.log_likelihood_after
+    assert split.n_evaluations == local.n_evaluations == sum(batches) == len(split.trace)
+    assert split.n_batches == local.n_batches == len(batches)
+    assert split.metrics_after == local.metrics_after
+    assert split.log_likelihood_after > split.log_likelihood_before
+    if method == "L-BFGS-B":  # every call: the point and one step per parameter
+        assert batches[0] == 3 and all(b <= 3 for b in batches) and batches.count(3) >= 3
+    else:  # the initial simplex, then one point at a time
+        assert batches[0] == 3 and set(batches[1:]) == {1}
+    # no point is evaluated twice (scipy's own calls at evaluated points are looked up)
+    seen = [tuple(t["values"].values()) for t in split.trace]
+    assert len(set(seen)) == len(seen)
 
 
 @pytest.mark.parametrize("kw, key", [
