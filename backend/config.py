@@ -55,6 +55,11 @@ class Settings(BaseSettings):
     # sweeps of more configurations than this are split into chunks of this many, run as
     # separate jobs on every worker (0 = never split)
     SWEEP_CHUNK_RUNS: int = Field(default=8, ge=0)
+    # autotune's batches of evaluations (backend.jobs.tune): chunks of this many points
+    # (0 = never split), only for batches whose measured in-process time would be at least
+    # AUTOTUNE_SPLIT_MIN_S seconds
+    AUTOTUNE_CHUNK_POINTS: int = Field(default=1, ge=0)
+    AUTOTUNE_SPLIT_MIN_S: float = Field(default=1.0, ge=0)
     DEMO: bool = False
     HOST: str = "127.0.0.1"
     PORT: int = 8000

@@ -1,4 +1,5 @@
-"""Sweeps split into chunks that run as separate jobs on every worker.
+"""Sweeps (and autotune's batches of evaluations) split into chunks that run as separate jobs
+on every worker.
 
 A sweep job of more than ``SWEEP_CHUNK_RUNS`` configurations becomes the coordinator: it
 writes one chunk spec per range of configurations to the store (``chunks/<id>/spec.json``),
@@ -12,6 +13,11 @@ A chunk is an ordinary job: heartbeats, the reaper (a chunk whose worker is lost
 queued again, up to ``MAX_AUTO_ATTEMPTS``), cancel. Chunk ids are derived from the sweep id,
 so a coordinator that is itself retried reuses the chunks already done, and deleting a sweep
 finds its chunk jobs. Chunk jobs and objects are removed once the sweep's result is stored.
+
+An autotune job splits each batch of likelihood evaluations the same way
+(``backend.jobs.tune``): its chunk specs carry the batch's points (``payload``), the chunk
+targets are reused batch after batch (``forget`` of the batch's targets in between), and the
+progress label names the evaluations done.
 """
 
 from __future__ import annotations
@@ -96,14 +102,16 @@ def _latest(db: Database, targets: list[str]) -> dict[str, Job]:
     return out
 
 
-def start(db: Database, settings: Settings, parent: Job,
-          ranges: list[tuple[int, int]]) -> list[str]:
-    """Write the chunk specs, queue the chunks not done or running yet; returns the targets."""
+def start(db: Database, settings: Settings, parent: Job, ranges: list[tuple[int, int]],
+          payload: dict[str, Any] | None = None) -> list[str]:
+    """Write the chunk specs (``payload``: what else the chunks read, e.g. an autotune batch's
+    points), queue the chunks not done or running yet; returns the targets."""
     store = get_store(settings)
     targets = [chunk_target(parent.target_id, k) for k in range(len(ranges))]
     for k, (t, (lo, hi)) in enumerate(zip(targets, ranges, strict=True)):
         store.put_bytes(keys.chunk(t, "spec.json"), json.dumps(
-            {"sweep_id": parent.target_id, "k": k, "lo": lo, "hi": hi}).encode())
+            {**(payload or {}), "sweep_id": parent.target_id, "k": k, "lo": lo,
+             "hi": hi}).encode())
     latest = _latest(db, targets)
     new_ids: list[str] = []
     with db.session() as s:
@@ -146,16 +154,18 @@ def dispatch(settings: Settings, job_ids: list[str]) -> None:
 
 def run_all(db: Database, settings: Settings, parent: Job, targets: list[str],
             worker_id: str, progress: Callable[[str, float], None],
-            run_claimed: Callable[[Database, Settings, str, str], str]) -> list[dict[str, Any]]:
+            run_claimed: Callable[[Database, Settings, str, str], str],
+            label: str = "sweep") -> list[dict[str, Any]]:
     """Run queued chunks here and wait for the others; the chunks' stored rows documents, in
-    chunk order. Raises ChunkFailedError when a chunk failed for good."""
+    chunk order. Progress: phase ``<label>: k/n chunks``, fraction k/n. Raises
+    ChunkFailedError when a chunk failed for good."""
     n = len(targets)
     try:
         while True:
             latest = _latest(db, targets)
             done = [t for t in targets if (j := latest.get(t)) is not None
                     and j.status == JobStatus.succeeded]
-            progress(f"sweep: {len(done)}/{n} chunks", len(done) / n)
+            progress(f"{label}: {len(done)}/{n} chunks", len(done) / n)
             if len(done) == n:
                 break
             for t in targets:
@@ -194,9 +204,11 @@ def cancel(db: Database, targets: list[str]) -> None:
                 log.debug("chunk %s not cancelled", t, exc_info=True)
 
 
-def forget(db: Database, settings: Settings, sweep_id: str) -> None:
-    """Remove a sweep's chunk jobs and objects (after its result is stored)."""
-    targets = all_chunk_targets(sweep_id)
+def forget(db: Database, settings: Settings, sweep_id: str,
+           targets: list[str] | None = None) -> None:
+    """Remove a sweep's chunk jobs and objects (after its result is stored); ``targets``: only
+    these chunks (an autotune batch's, before the next batch reuses the targets)."""
+    targets = all_chunk_targets(sweep_id) if targets is None else targets
     with db.session() as s:
         s.execute(delete(Job).where(Job.target_id.in_(targets)))
     store = get_store(settings)

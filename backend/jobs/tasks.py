@@ -26,7 +26,7 @@ from backend import blobs
 from backend.config import Settings
 from backend.db import Database
 from backend.errors import fusion_error_body
-from backend.jobs import chunks, state
+from backend.jobs import chunks, state, tune
 from backend.models import Job, JobKind, JobStatus, Recording, RecordingFile, Solution, Sweep
 from backend.results import json_safe, store_tables
 from backend.storage import get_store, keys
@@ -295,6 +295,7 @@ def _tune_summary(res: Any) -> dict[str, Any]:
         "params": list(res.params), "values_before": res.values_before, "values": res.values,
         "log_likelihood_before": res.log_likelihood_before,
         "log_likelihood_after": res.log_likelihood_after, "n_evaluations": res.n_evaluations,
+        "n_batches": res.n_batches,
         "at_bound": list(res.at_bound), "elapsed_s": res.elapsed_s,
         "horizontal_rms_m_before": res.metrics_before.get("horizontal_rms_m"),
         "horizontal_rms_m_after": res.metrics_after.get("horizontal_rms_m")})
@@ -303,8 +304,7 @@ def _tune_summary(res: Any) -> dict[str, Any]:
 def _sweep(db: Database, settings: Settings, job: Job, progress: Progress) -> None:
     """A sweep (fusion.tuning.sweep) or an autotune run (fusion.tuning.autotune) of the Sweep
     row ``job.target_id``; the result JSON and a summary are written with the job's finish."""
-    from fusion.pipeline import parse_config
-    from fusion.tuning import autotune, parse_sweep, sweep
+    from fusion.tuning import parse_sweep, sweep
 
     spec: dict[str, Any] | None
     with db.session() as s:
@@ -314,27 +314,61 @@ def _sweep(db: Database, settings: Settings, job: Job, progress: Progress) -> No
         chunk = chunks.read_spec(settings, job.target_id)
         if chunk is None:
             raise state.JobLostError(job.id)
-        _sweep_chunk(db, settings, job, progress, chunk)
+        if chunk.get("kind") == tune.CHUNK_KIND:
+            _autotune_chunk(db, settings, job, progress, chunk)
+        else:
+            _sweep_chunk(db, settings, job, progress, chunk)
         return
     if job.kind == JobKind.sweep:
         space = parse_sweep(spec)
         if chunks.should_split(settings, len(space)):
             _sweep_split(db, settings, job, progress, space)
             return
-    pre, truth = _preprocessed_inputs(db, settings, job, progress)
-    work = progress.scaled(0.2, 0.98)
-    if job.kind == JobKind.sweep:
-        res: Any = sweep(pre, None, parse_sweep(spec), truth=truth, progress=work)
-        summary = _sweep_summary(res)
     else:
-        bounds = spec.get("bounds")
-        res = autotune(pre, parse_config(spec.get("base") or {}), params=spec.get("params"),
-                       truth=truth,
-                       bounds={k: (float(v[0]), float(v[1])) for k, v in bounds.items()}
-                       if bounds else None,
-                       method=spec.get("method", "Nelder-Mead"),
-                       max_evaluations=int(spec.get("max_evaluations", 120)), progress=work)
-        summary = _tune_summary(res)
+        _autotune(db, settings, job, progress, spec)
+        return
+    pre, truth = _preprocessed_inputs(db, settings, job, progress)
+    res: Any = sweep(pre, None, parse_sweep(spec), truth=truth,
+                     progress=progress.scaled(0.2, 0.98))
+    _store_sweep(db, job, progress, res.to_dict(), _sweep_summary(res))
+
+
+def _autotune(db: Database, settings: Settings, job: Job, progress: Progress,
+              spec: dict[str, Any]) -> None:
+    """An autotune run (fusion.tuning.autotune); its batches of evaluations split into chunk
+    jobs where that pays (backend.jobs.tune). The chunk jobs are removed when it ends, unless
+    it was lost (a new attempt may be using them)."""
+    from fusion.pipeline import parse_config
+    from fusion.tuning import autotune, check_autotune
+
+    base = parse_config(spec.get("base") or {})
+    bounds = spec.get("bounds")
+    kw: dict[str, Any] = {
+        "params": spec.get("params"), "method": spec.get("method", "Nelder-Mead"),
+        "bounds": {k: (float(v[0]), float(v[1])) for k, v in bounds.items()} if bounds
+        else None}
+    max_evaluations = int(spec.get("max_evaluations", 120))
+    full, _, _ = check_autotune(base, kw["params"], kw["bounds"], method=kw["method"])
+    prep = _prepared_recording(db, settings, job, progress)
+    work = progress.scaled(0.2, 0.98)
+    evaluator = None
+    if settings.AUTOTUNE_CHUNK_POINTS > 0:
+        chunks.forget(db, settings, job.target_id)  # what an earlier attempt left
+        evaluator = tune.ChunkedEvaluator(db, settings, job, progress.worker_id, work, prep,
+                                          base, full, max_evaluations, run_claimed)
+    try:
+        res = autotune(prep, base, **kw, max_evaluations=max_evaluations, progress=work,
+                       evaluate_batch=evaluator)
+    except state.JobLostError:
+        raise
+    except BaseException:
+        if evaluator is not None:
+            chunks.cancel(db, chunks.all_chunk_targets(job.target_id))
+            chunks.forget(db, settings, job.target_id)
+        raise
+    summary = _tune_summary(res)
+    if evaluator is not None and (split := evaluator.summary()) is not None:
+        summary["chunks"] = split
     _store_sweep(db, job, progress, res.to_dict(), summary)
 
 
@@ -386,6 +420,21 @@ def _prepared_recording(db: Database, settings: Settings, job: Job, progress: Pr
     _PREPARED.clear()
     _PREPARED[job.recording_id] = (ident, prep)
     return prep
+
+
+def _autotune_chunk(db: Database, settings: Settings, job: Job, progress: Progress,
+                    chunk: dict[str, Any]) -> None:
+    """One chunk of an autotune batch (backend.jobs.tune.run_chunk) on the prepared recording
+    this process keeps."""
+    with db.session() as s:
+        if s.get(Sweep, chunk["sweep_id"]) is None:
+            raise state.JobLostError(job.id)
+    prep = _prepared_recording(db, settings, job, progress)
+    tune.run_chunk(settings, job.target_id, chunk, prep, progress.worker_id,
+                   progress.scaled(0.1, 0.98))
+    with db.session() as s:
+        if not state.finish(s, job.id, JobStatus.succeeded, worker_id=progress.worker_id):
+            raise state.JobLostError(job.id)
 
 
 def _sweep_chunk(db: Database, settings: Settings, job: Job, progress: Progress,
