@@ -5,11 +5,12 @@
 - autotune: the same L-BFGS-B request (the paper LKF's four default parameters: batches of 5
   points, the point and its gradient steps) on the 60-minute recording and on a 5-minute one,
   1 worker evaluating in its own process (AUTOTUNE_CHUNK_POINTS=0) against 2 workers with every
-  batch split into chunks of one point (AUTOTUNE_SPLIT_MIN_S=0). The seconds per batch of both
+  batch split (AUTOTUNE_SPLIT_MIN_S=0) into chunks of ``--autotune-chunk`` points (3: a batch
+  of 5 in two chunks, one per worker). The seconds per batch of both
   sides give the break-even of the split rule (``backend.jobs.tune``).
 
 Usage: .venv/bin/python scripts/bench_sweep_workers.py [--n 64] [--rounds 3] [--chunk 8]
-       [--evaluations 30] [--only sweep|autotune]
+       [--evaluations 30] [--autotune-chunk 3] [--only sweep|autotune]
 
 One API process (no embedded workers) and ``python -m backend worker`` processes on one
 database and data folder (autotune: a second ``serve`` with its embedded pool of 1 or 2
@@ -187,7 +188,8 @@ def bench_autotune(env: dict[str, str], rec_id: str, minutes: float,
     """The embedded pool (``serve`` with WORKERS=k, queued chunks wake its workers at once):
     1 worker evaluating in its own process against 2 with every batch split (same request)."""
     sides = {1: {"WORKERS": "1", "AUTOTUNE_CHUNK_POINTS": "0"},
-             2: {"WORKERS": "2", "AUTOTUNE_CHUNK_POINTS": "1", "AUTOTUNE_SPLIT_MIN_S": "0"}}
+             2: {"WORKERS": "2", "AUTOTUNE_CHUNK_POINTS": str(args.autotune_chunk),
+                 "AUTOTUNE_SPLIT_MIN_S": "0"}}
     times: dict[int, list[float]] = {1: [], 2: []}
     per_batch: dict[int, list[float]] = {1: [], 2: []}
     n_evals = n_batches = 0
@@ -223,6 +225,7 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--short-minutes", type=float, default=5.0)
     ap.add_argument("--evaluations", type=int, default=30)
+    ap.add_argument("--autotune-chunk", type=int, default=3)  # points per chunk
     ap.add_argument("--only", choices=("sweep", "autotune"), default=None)
     args = ap.parse_args()
 

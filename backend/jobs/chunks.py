@@ -155,10 +155,10 @@ def dispatch(settings: Settings, job_ids: list[str]) -> None:
 def run_all(db: Database, settings: Settings, parent: Job, targets: list[str],
             worker_id: str, progress: Callable[[str, float], None],
             run_claimed: Callable[[Database, Settings, str, str], str],
-            label: str = "sweep") -> list[dict[str, Any]]:
-    """Run queued chunks here and wait for the others; the chunks' stored rows documents, in
-    chunk order. Progress: phase ``<label>: k/n chunks``, fraction k/n. Raises
-    ChunkFailedError when a chunk failed for good."""
+            label: str = "sweep", poll_s: float = WAIT_POLL_S) -> list[dict[str, Any]]:
+    """Run queued chunks here and wait for the others (looking every ``poll_s``); the chunks'
+    stored rows documents, in chunk order. Progress: phase ``<label>: k/n chunks``, fraction
+    k/n. Raises ChunkFailedError when a chunk failed for good."""
     n = len(targets)
     try:
         while True:
@@ -182,7 +182,7 @@ def run_all(db: Database, settings: Settings, parent: Job, targets: list[str],
                     ran = True
                     break
             if not ran:
-                time.sleep(WAIT_POLL_S)
+                time.sleep(poll_s)
     except BaseException:
         cancel(db, targets)
         raise

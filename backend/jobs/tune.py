@@ -36,6 +36,9 @@ from backend.storage import get_store, keys
 log = logging.getLogger(__name__)
 
 CHUNK_KIND = "autotune"
+# how often the coordinator looks whether the other workers' chunks are done: a batch lasts
+# about a second, a sweep's chunks.WAIT_POLL_S (0.2 s) would be a good part of it
+WAIT_POLL_S = 0.02
 
 
 class ChunkedEvaluator:
@@ -101,7 +104,7 @@ class ChunkedEvaluator:
         docs = chunks.run_all(db, settings, job, targets, self.worker_id,
                               report, self.run_claimed,
                               label=f"autotune: {done0}/{self.max_evaluations} evaluations, "
-                                    f"batch {self.n_batches}")
+                                    f"batch {self.n_batches}", poll_s=WAIT_POLL_S)
         out: list[float] = []
         for (lo, hi), doc in zip(ranges, docs, strict=True):
             if doc.get("points") != pts[lo:hi] or len(doc.get("log_likelihoods", ())) != hi - lo:
