@@ -56,10 +56,11 @@ class Settings(BaseSettings):
     # separate jobs on every worker (0 = never split)
     SWEEP_CHUNK_RUNS: int = Field(default=8, ge=0)
     # autotune's batches of evaluations (backend.jobs.tune): chunks of this many points
-    # (0 = never split), only for batches whose measured in-process time would be at least
-    # AUTOTUNE_SPLIT_MIN_S seconds
-    AUTOTUNE_CHUNK_POINTS: int = Field(default=1, ge=0)
-    AUTOTUNE_SPLIT_MIN_S: float = Field(default=1.0, ge=0)
+    # (0 = never split; 3: a batch of 5, the default four parameters' gradient, in two chunks),
+    # only for batches whose measured in-process time would be at least AUTOTUNE_SPLIT_MIN_S
+    # seconds (make bench-service on a shared 2-core host: no gain for batches up to 3 s)
+    AUTOTUNE_CHUNK_POINTS: int = Field(default=3, ge=0)
+    AUTOTUNE_SPLIT_MIN_S: float = Field(default=5.0, ge=0)
     DEMO: bool = False
     HOST: str = "127.0.0.1"
     PORT: int = 8000

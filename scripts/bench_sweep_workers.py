@@ -2,8 +2,9 @@
 
 - sweep: 64 configurations over the 60-minute simulated recording (chunks of SWEEP_CHUNK_RUNS
   configurations; target ratio <= 0.6);
-- autotune: the same L-BFGS-B request (the paper LKF's four default parameters: batches of 5
-  points, the point and its gradient steps) on the 60-minute recording and on a 5-minute one,
+- autotune: the same L-BFGS-B request (the model's four default parameters: batches of 5
+  points, the point and its gradient steps) on the 60-minute recording (paper LKF and
+  augmented model) and on a 5-minute one (paper LKF),
   1 worker evaluating in its own process (AUTOTUNE_CHUNK_POINTS=0) against 2 workers with every
   batch split (AUTOTUNE_SPLIT_MIN_S=0) into chunks of ``--autotune-chunk`` points (3: a batch
   of 5 in two chunks, one per worker). The seconds per batch of both
@@ -11,6 +12,7 @@
 
 Usage: .venv/bin/python scripts/bench_sweep_workers.py [--n 64] [--rounds 3] [--chunk 8]
        [--evaluations 30] [--autotune-chunk 3] [--only sweep|autotune]
+       [--models paper_lkf,augmented] [--no-short]
 
 One API process (no embedded workers) and ``python -m backend worker`` processes on one
 database and data folder (autotune: a second ``serve`` with its embedded pool of 1 or 2
@@ -68,7 +70,7 @@ def wait_final(client: httpx.Client, path: str, timeout_s: float = 3600) -> dict
     raise TimeoutError(path)
 
 
-AUTOTUNE = {"method": "L-BFGS-B"}  # the paper LKF's DEFAULT_TUNE_PARAMS
+AUTOTUNE = {"method": "L-BFGS-B"}  # the model's DEFAULT_TUNE_PARAMS (4: batches of 5)
 
 
 def start_workers(n: int, env: dict[str, str], logs: Path) -> list[subprocess.Popen[bytes]]:
@@ -106,11 +108,12 @@ def sweep_once(client: httpx.Client, rec_id: str, n: int) -> tuple[float, dict[s
     return dt, done
 
 
-def autotune_once(client: httpx.Client, rec_id: str, evaluations: int
+def autotune_once(client: httpx.Client, rec_id: str, evaluations: int, model: str
                   ) -> tuple[float, dict[str, Any]]:
     t0 = time.perf_counter()
     at = client.post(f"/recordings/{rec_id}/autotune", json={
-        **AUTOTUNE, "max_evaluations": evaluations}).raise_for_status().json()
+        **AUTOTUNE, "base": {"model": model},
+        "max_evaluations": evaluations}).raise_for_status().json()
     done = wait_final(client, f"/sweeps/{at['id']}")
     dt = time.perf_counter() - t0
     if done["status"] != "succeeded":
@@ -183,7 +186,7 @@ def stop_service(api: subprocess.Popen[bytes], client: httpx.Client) -> None:
     api.wait(60)
 
 
-def bench_autotune(env: dict[str, str], rec_id: str, minutes: float,
+def bench_autotune(env: dict[str, str], rec_id: str, minutes: float, model: str,
                    args: argparse.Namespace) -> None:
     """The embedded pool (``serve`` with WORKERS=k, queued chunks wake its workers at once):
     1 worker evaluating in its own process against 2 with every batch split (same request)."""
@@ -197,8 +200,8 @@ def bench_autotune(env: dict[str, str], rec_id: str, minutes: float,
         for k in (1, 2) if r % 2 == 0 else (2, 1):
             api, client = start_service({**env, **sides[k]})
             try:
-                autotune_once(client, rec_id, args.evaluations)  # warm: every worker prepared
-                dt, done = autotune_once(client, rec_id, args.evaluations)
+                autotune_once(client, rec_id, args.evaluations, model)  # warm: all prepared
+                dt, done = autotune_once(client, rec_id, args.evaluations, model)
             finally:
                 stop_service(api, client)
             res, ch = done["result"], done["summary"].get("chunks")
@@ -211,7 +214,7 @@ def bench_autotune(env: dict[str, str], rec_id: str, minutes: float,
                   f"{where})", flush=True)
     m1, m2 = statistics.median(times[1]), statistics.median(times[2])
     b1, b2 = statistics.median(per_batch[1]), statistics.median(per_batch[2])
-    print(f"{'autotune L-BFGS-B, ' + f'{minutes:g} min':<34s} "
+    print(f"{f'autotune L-BFGS-B, {model}, {minutes:g} min':<34s} "
           f"1 worker {m1:7.2f} s   2 workers {m2:7.2f} s   ratio {m2 / m1:.2f}x "
           f"(medians of {args.rounds}; {n_evals} evaluations in {n_batches} batches: "
           f"{b1:.2f} s per batch in process, {b2:.2f} s split)", flush=True)
@@ -227,6 +230,8 @@ def main() -> None:
     ap.add_argument("--evaluations", type=int, default=30)
     ap.add_argument("--autotune-chunk", type=int, default=3)  # points per chunk
     ap.add_argument("--only", choices=("sweep", "autotune"), default=None)
+    ap.add_argument("--models", default="paper_lkf,augmented")  # autotune rows, 60 min
+    ap.add_argument("--short", action=argparse.BooleanOptionalAction, default=True)
     args = ap.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp_name:
@@ -255,9 +260,11 @@ def main() -> None:
             if args.only in (None, "sweep"):
                 bench_sweep(client, env, tmp, long_id, args)
             if args.only in (None, "autotune"):
-                short_id = upload(client, env, tmp, args.short_minutes, seed=5)
-                bench_autotune(env, long_id, args.minutes, args)
-                bench_autotune(env, short_id, args.short_minutes, args)
+                for model in args.models.split(","):
+                    bench_autotune(env, long_id, args.minutes, model, args)
+                if args.short:
+                    short_id = upload(client, env, tmp, args.short_minutes, seed=5)
+                    bench_autotune(env, short_id, args.short_minutes, "paper_lkf", args)
         finally:
             client.close()
             os.killpg(api.pid, signal.SIGTERM)

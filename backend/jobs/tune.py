@@ -14,8 +14,8 @@ evaluated here and timed, later estimates are the mean of every evaluation seen 
 chunk). Below the threshold a batch runs here: the chunks' fixed cost (spec objects, job rows,
 the poll) is then more than the second worker saves (``make bench-service`` prints both).
 
-Whichever way a point is evaluated, it is ``fusion.tuning.autotune.log_likelihoods`` on the
-same prepared recording, so the tuning result is the same.
+Wherever a point is evaluated, it is ``fusion.tuning.autotune.log_likelihoods`` on the
+same cached preprocessed recording, so the tuning result is the same.
 """
 
 from __future__ import annotations
