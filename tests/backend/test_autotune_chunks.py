@@ -210,6 +210,7 @@ def test_deleting_the_autotune_removes_its_chunk_jobs(
     assert _chunk_jobs(db, at["id"]) == []
 
 
+@pytest.mark.parametrize("db_url", ["sqlite"], indirect=True)  # the embedded mode's database
 def test_local_pool_workers_run_the_chunks(client: TestClient, settings: Settings,
                                            db: Database, sim_dir: Path) -> None:
     """The embedded mode with two worker processes: the autotune's job coordinates, the
@@ -238,6 +239,8 @@ def test_local_pool_workers_run_the_chunks(client: TestClient, settings: Setting
 
 
 @pytest.mark.redis
+@pytest.mark.parametrize("db_url", [pytest.param("postgresql", marks=pytest.mark.postgres)],
+                         indirect=True)  # the Celery deployment's database
 def test_celery_workers_share_the_chunks(client: TestClient, settings: Settings, db: Database,
                                          db_url: str, sim_dir: Path, tmp_path: Path) -> None:
     """Celery mode: the autotune's job goes to one worker, each batch's chunks to the queue as
