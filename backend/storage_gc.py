@@ -42,12 +42,13 @@ def _referenced(db: Database) -> dict[str, set[str]]:
         shas = set(s.scalars(select(RecordingFile.sha256).distinct()))
         recs = set(s.scalars(select(Recording.id)))
         sols = set(s.scalars(select(Solution.id)))
-        # a chunk's objects live while one of its jobs or a job of its sweep is not finished
+        # a chunk's objects live while one of its jobs or a job of its sweep (or autotune, whose
+        # batches reuse the same chunk ids) is not finished
         active = list(s.execute(select(Job.target_id, Job.kind)
                                 .where(Job.status.not_in(list(FINISHED)))))
     chunks = {target for target, _ in active}
     for target, kind in active:
-        if kind == JobKind.sweep:
+        if kind in (JobKind.sweep, JobKind.autotune):
             chunks.update(all_chunk_targets(target))
     return {keys.BLOBS: shas, keys.PROCESSED: recs, keys.RESULTS: sols, keys.CHUNKS: chunks}
 
