@@ -7,6 +7,7 @@ import {
 } from '../src/lib/sweep';
 import { specToCsv } from '../src/plots/csv';
 import { parcoordsSpec } from '../src/plots/sweep';
+import { missingTraces } from '../src/lib/plotly';
 import { nextAfterSignIn, parseHash } from '../src/router';
 import { sharedLinkUrl } from '../src/views/sharing';
 
@@ -139,6 +140,8 @@ describe('sweep page', () => {
     expect(t.type).toBe('parcoords');
     expect(t.dimensions).toHaveLength(5);
     expect(t.line.color[2]).toBe(0.2);
+    // parcoords is outside plotly's core: the plot asks for its module before drawing
+    expect(missingTraces(spec.data as { type?: string }[])).toEqual(['parcoords']);
     expect(parcoordsSpec({ ...RESULT, rows: [RESULT.rows[3]!] }, 'light')).toBeNull();
     const csv = specToCsv(spec).trim().split('\n');
     expect(csv[0]).toBe('noise.q_position_m (log10),observations,horizontal_rms_m,heading_rms_deg,within_2_sigma');

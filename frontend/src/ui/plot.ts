@@ -1,5 +1,5 @@
 /** A plot on the page: Plotly div plus "PNG" and "CSV" buttons. */
-import { loadPlotly, plotlyNow } from '../lib/plotly';
+import { loadPlotly, missingTraces, plotlyFor } from '../lib/plotly';
 import type { PlotlyHTMLElement } from 'plotly.js';
 import { specToCsv } from '../plots/csv';
 import type { PlotSpec } from '../plots/types';
@@ -41,8 +41,10 @@ export class PlotPanel {
     this.spec = spec;
     this.gd.setAttribute('aria-label', titleOf(spec));
     const t0 = performance.now();
-    // at once once loaded (no extra task between appending the plot and drawing it)
-    const Plotly = plotlyNow() ?? (await loadPlotly());
+    // at once once loaded (no extra task between appending the plot and drawing it); a trace
+    // type outside plotly's core (parcoords, scattergl) is fetched the first time it is drawn
+    const data = spec.data as ReadonlyArray<{ type?: string }>;
+    const Plotly = plotlyFor(data) ?? (await loadPlotly(missingTraces(data)));
     await Plotly.react(this.gd, spec.data, spec.layout, spec.timeAxis ? TIME_CONFIG : CONFIG);
     performance.measure(`plot:${spec.name}`, { start: t0 }); // scripts/bench_dashboard.py
   }
