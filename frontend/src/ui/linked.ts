@@ -121,7 +121,10 @@ export class TimeLink {
     const Plotly = plotlyNow() ?? (await loadPlotly());
     this.syncing = true;
     try {
-      await Promise.all(ps.map((q) => Plotly.relayout(q.gd, update)));
+      await Promise.all(ps.map((q) => {
+        const t0 = performance.now();
+        return Plotly.relayout(q.gd, update).then(() => { performance.measure(`relayout:${q.spec.name}`, { start: t0 }); });
+      }));
     } finally {
       this.syncing = false;
     }

@@ -265,7 +265,8 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   // the overviews of every plot asked for at once (the trajectory's and the time plots')
   const trajP = loader.data(sol, NEEDS.trajectory as Need, null, t0, plotWidth(trajHost));
   const overviewsP = Promise.all(defs.map(([name, , host]) => loader.data(sol, NEEDS[name] ?? {}, null, t0, plotWidth(host))));
-  // the page's own content is painted before plotly is evaluated (over a second on a slow machine)
+  // the page's own content is painted before plotly is evaluated (about half a second on a slow
+  // machine); plotly's files are asked for after the overviews, which the view waits for
   await afterPaint();
   if (signal.aborted) return;
   void loadPlotly();
@@ -325,24 +326,30 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   const link = new TimeLink(async (range) => {
     r = range;
     const my = ++seq;
-    // the plots drawn and on screen first (their fetches together), one render per task; the
-    // drawn plots off screen after them, one per task; plots not drawn yet get theirs when drawn
+    // the drawn plots on screen first: their windows asked for together, then drawn one per
+    // task; the drawn plots off screen after them: their windows asked for together (one round
+    // trip, not one per plot) once those on screen have come, drawn one per task; plots not
+    // drawn yet get theirs when drawn
     const drawn = items.filter((it) => it.drawn);
     const vis = drawn.filter((it) => lazy.onScreen(it.p.el));
     const off = drawn.filter((it) => !vis.includes(it));
-    const ds = vis.map((it) => loader.data(sol, it.need, range, t0, plotWidth(it.p.gd)).catch(() => null));
-    for (const [i, it] of vis.entries()) {
-      const d = await ds[i];
-      if (my !== seq || signal.aborted) return;
-      if (d) await detail(it, d, range);
-      await yieldTask();
-    }
-    for (const it of off) {
-      if (my !== seq || signal.aborted) return;
-      if (it.shows === rangeKey(range)) continue;
-      await refresh(it).catch(() => undefined);
-      await yieldTask();
-    }
+    const fetchAll = (its: Item[]) => its.map((it) => loader.data(sol, it.need, range, t0, plotWidth(it.p.gd)).catch(() => null));
+    const drawAll = async (its: Item[], ds: Promise<SolutionData | null>[]) => {
+      for (const [i, it] of its.entries()) {
+        const d = await ds[i];
+        if (my !== seq || signal.aborted) return false;
+        if (d && it.shows !== rangeKey(range)) await detail(it, d, range);
+        await yieldTask();
+      }
+      return true;
+    };
+    const visData = fetchAll(vis);
+    await Promise.all(visData);
+    if (my !== seq || signal.aborted) return;
+    const rest = off.filter((it) => it.shows !== rangeKey(range));
+    const restData = fetchAll(rest);
+    if (!(await drawAll(vis, visData))) return;
+    await drawAll(rest, restData);
   }, onHover);
   // overview of every plot fetched together; every plot drawn once (when near), on the common range
   const datas = await overviewsP;
