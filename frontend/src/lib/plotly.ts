@@ -2,9 +2,10 @@
  * plotly.js, loaded on demand and only the parts a page draws: the core (the API and the SVG
  * `scatter` trace, all the solution page needs as a rule) first, then each further trace module
  * (`parcoords` for the sweep page, `scattergl` for a trace of GL_MIN_POINTS or more) the first
- * time a plot has a trace of that type. Evaluating the whole of plotly.js took over a second on
- * a slow machine; the core alone is about half of it. The solution page paints its own content
- * (header, metrics, warnings) first and asks for plotly after that paint. `plotlyNow()` is the
+ * time a plot has a trace of that type (the core is 1.07 MB minified, the gl2d bundle used
+ * before 1.6 MB; its evaluation took over a second on a slow machine). The solution page paints
+ * its own content (header, metrics, warnings) first and asks for plotly after that paint.
+ * `plotlyNow()` is the
  * core once loaded (null before); `plotlyFor(data)` the same once every trace type of `data` is
  * registered too.
  */

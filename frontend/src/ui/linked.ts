@@ -122,7 +122,7 @@ export class TimeLink {
     this.syncing = true;
     try {
       await Promise.all(ps.map((q) => {
-        const t0 = performance.now();
+        const t0 = performance.now(); // a User Timing entry per coarse redraw (performance traces)
         return Plotly.relayout(q.gd, update).then(() => { performance.measure(`relayout:${q.spec.name}`, { start: t0 }); });
       }));
     } finally {
