@@ -52,7 +52,7 @@ test: install-dev frontend
 	$(BIN)/ruff check .
 	$(BIN)/mypy fusion backend
 	cd frontend && npm test
-	$(BIN)/pytest -ra
+	$(BIN)/pytest -ra --durations=30
 
 unit: install-dev
 	$(BIN)/pytest -ra tests/fusion tests/backend
