@@ -12,6 +12,7 @@ from backend import ingest
 from backend.config import Settings
 from backend.db import Database
 from backend.main import create_app
+from backend.storage import get_store, keys
 
 
 def test_concurrent_uploads_are_checked_in_parallel(settings: Settings, db: Database,
@@ -40,4 +41,7 @@ def test_concurrent_uploads_are_checked_in_parallel(settings: Settings, db: Data
     pool = ingest._pool
     assert pool is not None and pool._max_workers == 2
     assert len(pool._processes) == 2  # two checks ran at the same time
-    assert len(list((two.processed_dir).glob("*/preprocessed.pkl"))) == 3
+    # the check results where the processing jobs look for them (the data folder or the bucket)
+    cached = [o.key for o in get_store(two).iter_objects(keys.PROCESSED + "/")
+              if o.key.endswith("/preprocessed.pkl")]
+    assert len(cached) == 3, cached
