@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import time
 from typing import Any
 
 from sqlalchemy.engine import make_url
@@ -52,8 +53,6 @@ class JobListener:
         return conn
 
     def wait(self, timeout_s: float) -> list[str]:
-        import time
-
         t_end = time.monotonic() + timeout_s
         try:
             if self._conn is None:
