@@ -387,6 +387,7 @@ def authenticate(request: Request) -> Principal:
         return cached  # type: ignore[no-any-return]
     endpoint = getattr(request.scope.get("route"), "endpoint", None)
     is_public = getattr(endpoint, PUBLIC_ATTR, False)
+    reads_only = getattr(endpoint, READS_ONLY_ATTR, False)
     settings: Settings = request.app.state.settings
     if is_public and settings.AUTH_MODE != "local":
         # public routes (health, info, defaults, sign-in, link viewer) use no principal: any
@@ -396,7 +397,7 @@ def authenticate(request: Request) -> Principal:
         request.state.principal = p
         return p
     p = resolve(request, request.app.state.db, settings, check_csrf=not is_public)
-    if p.read_only and request.method not in SAFE_METHODS and not is_public:
+    if p.read_only and request.method not in SAFE_METHODS and not (is_public or reads_only):
         raise _forbidden("this credential is read-only")
     if p.user_id is None and p.link is None and not is_public:
         raise _unauthorized()
@@ -405,7 +406,16 @@ def authenticate(request: Request) -> Principal:
 
 
 PUBLIC_ATTR = "__auth_public__"
+READS_ONLY_ATTR = "__auth_reads_only__"
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+def reads_only(fn: F) -> F:
+    """Marks a POST route that changes nothing (a query too large for a URL): read-only
+    credentials (read-only tokens, share links) may call it; cookie sessions still send the
+    CSRF header, as on every unsafe method."""
+    setattr(fn, READS_ONLY_ATTR, True)
+    return fn
 
 
 def public(fn: F) -> F:

@@ -219,6 +219,28 @@ class SeriesColumns(BaseModel):
     n_rows: int
 
 
+class SeriesWindowRequest(BaseModel):
+    """One window of a solution table, as the GET series routes take it in their query."""
+    model_config = ConfigDict(extra="forbid")
+
+    table: Literal["series", "gps", "innovations"]
+    fields: list[str] | None = Field(None, min_length=1, max_length=64,
+                                     description="column names (all columns without)")
+    t0: float | None = Field(None, description="window start, t_gps_s (inclusive)")
+    t1: float | None = Field(None, description="window end, t_gps_s (inclusive)")
+    max_points: int = Field(2000, ge=2, le=100_000, description="upper bound of returned points")
+
+
+class SeriesBatchRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    items: list[SeriesWindowRequest] = Field(min_length=1, max_length=64)
+
+
+class SeriesBatch(BaseModel):
+    items: list[Series]
+
+
 class ComparisonCreate(BaseModel):
     model_config = ConfigDict(extra="forbid")
 

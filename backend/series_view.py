@@ -14,6 +14,16 @@ Binary body (``SERIES_MEDIA_TYPE``, chosen by the request's Accept header)::
     columns     one after another in header order, little-endian; t_gps_s as float64 (GPS
                 seconds need more than float32's 24 bits), the other columns as float32;
                 a missing value is NaN (JSON: null)
+
+Batch body (``SERIES_BATCH_MEDIA_TYPE``: several windows of one solution in one response)::
+
+    uint32 LE   item count K
+    uint32 LE   0
+    K times:    uint32 LE length L of the item's series body, uint32 LE 0, the L bytes of the
+                body (as above), zero padding up to a multiple of 8
+
+so every item starts at a multiple of 8 bytes from the start of the response, and its float
+columns can be read in place.
 """
 
 from __future__ import annotations
@@ -35,6 +45,7 @@ from backend.errors import AppError
 
 T = "t_gps_s"
 SERIES_MEDIA_TYPE = "application/vnd.fieldrun.series"
+SERIES_BATCH_MEDIA_TYPE = "application/vnd.fieldrun.series-batch"
 CACHE_BYTES = 96 * 1024 * 1024
 
 
@@ -168,12 +179,40 @@ def from_binary(body: bytes) -> SeriesWindow:
     return SeriesWindow(t, arrays, int(header["n_total"]), bool(header["decimated"]))
 
 
-def wants_binary(accept: str | None) -> bool:
-    """True when the Accept header names the binary series type."""
+def to_binary_batch(windows: list[SeriesWindow]) -> bytes:
+    """The batch body described in the module docstring."""
+    parts = [struct.pack("<II", len(windows), 0)]
+    for w in windows:
+        body = to_binary(w)
+        parts += [struct.pack("<II", len(body), 0), body, b"\0" * ((-len(body)) % 8)]
+    return b"".join(parts)
+
+
+def from_binary_batch(body: bytes) -> list[SeriesWindow]:
+    """Decode a batch body (for Python clients and the tests)."""
+    if len(body) < 8:
+        raise ValueError("series batch body shorter than its item count")
+    (k,) = struct.unpack_from("<I", body, 0)
+    off, out = 8, []
+    for i in range(k):
+        if off + 8 > len(body):
+            raise ValueError(f"series batch body ends before item {i}")
+        (n,) = struct.unpack_from("<I", body, off)
+        off += 8
+        out.append(from_binary(body[off:off + n]))
+        off += n + (-n) % 8
+    if off != len(body):
+        raise ValueError(f"series batch body has {len(body) - off} bytes after its items")
+    return out
+
+
+def wants_binary(accept: str | None, media_type: str = SERIES_MEDIA_TYPE) -> bool:
+    """True when the Accept header names ``media_type`` (the binary series type by default)
+    without q=0."""
     if not accept:
         return False
     for part in accept.split(","):
         media, *params = (p.strip() for p in part.split(";"))
-        if media.lower() == SERIES_MEDIA_TYPE:
+        if media.lower() == media_type:
             return not any(p.replace(" ", "") in ("q=0", "q=0.0") for p in params)
     return False

@@ -84,9 +84,10 @@ WATCH_JS = """() => {
   requestAnimationFrame(tick);
 }"""
 
+SERIES_URL_KEYS = ("/series?", "/gps?", "/innovations?", "/series:batch")
 SERIES_JS = """(since) => performance.getEntriesByType('resource')
-  .filter((e) => /\\/api\\/v1\\/solutions\\/[^/]+\\/(series|gps|innovations)\\?/.test(e.name)
-                 && e.startTime >= since)
+  .filter((e) => /\\/api\\/v1\\/solutions\\/[^/]+\\/(series|gps|innovations)(\\?|:batch)/
+                   .test(e.name) && e.startTime >= since)
   .map((e) => ({wire: e.transferSize, decoded: e.decodedBodySize, start: e.startTime,
                 end: e.responseEnd}))"""
 
@@ -123,7 +124,7 @@ def one_run(browser: Any, base: str, sid: str) -> dict[str, float]:
     page = ctx.new_page()
     types: list[str] = []
     page.on("response", lambda r: types.append(r.headers.get("content-type", ""))
-            if "/series?" in r.url or "/gps?" in r.url or "/innovations?" in r.url else None)
+            if any(k in r.url for k in SERIES_URL_KEYS) else None)
     try:
         page.add_init_script(INIT_JS)
         page.goto(f"/#/solutions/{sid}")

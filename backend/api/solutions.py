@@ -1,4 +1,5 @@
-"""Solutions: create (one or a batch), list, get, delete, series, CSV and Parquet downloads."""
+"""Solutions: create (one or a batch), list, get, delete, series (one window or a batch), CSV
+and Parquet downloads."""
 
 from __future__ import annotations
 
@@ -22,7 +23,14 @@ from backend.api.deps import (
     err_json,
     split_fields,
 )
-from backend.api.series_body import SERIES_RESPONSES, Accept, series_body
+from backend.api.series_body import (
+    SERIES_BATCH_RESPONSES,
+    SERIES_RESPONSES,
+    Accept,
+    BatchAccept,
+    series_batch_body,
+    series_body,
+)
 from backend.auth import CurrentUser, Viewer
 from backend.errors import AppError, fusion_error_body, not_found
 from backend.jobs.dispatch import notify
@@ -32,6 +40,8 @@ from backend.results import TRAJECTORY_COLUMNS, csv_lines, parquet_columns
 from backend.schemas import (
     Page,
     Series,
+    SeriesBatch,
+    SeriesBatchRequest,
     SeriesColumns,
     SolutionBatchCreate,
     SolutionCreate,
@@ -153,6 +163,22 @@ router.add_api_route("/solutions/{sol_id}/gps", _series_route("gps"), methods=["
 router.add_api_route("/solutions/{sol_id}/innovations", _series_route("innovations"),
                      methods=["GET"], response_model=Series, responses=SERIES_RESPONSES,
                      summary="Filter innovations per update (decimated)")
+
+
+@router.post("/solutions/{sol_id}/series:batch", response_model=SeriesBatch,
+             responses=SERIES_BATCH_RESPONSES,
+             summary="Several decimated windows of the solution's tables in one response")
+@auth.reads_only
+def solution_series_batch(sol_id: str, body: SeriesBatchRequest, p: Viewer, db: DbDep,
+                          settings: SettingsDep, response: Response,
+                          accept: BatchAccept = None) -> SeriesBatch | Response:
+    """What the GET series, gps and innovations routes give, for up to 64 windows at once
+    (a page's plots, each with its own columns, width and range): one round trip, one access
+    check. Reading a POST does not change anything."""
+    auth.require(db, p, "solution", sol_id)
+    tables: dict[str, None] = dict.fromkeys(it.table for it in body.items)
+    paths = {t: _table(db, settings, sol_id, t) for t in tables}
+    return series_batch_body(paths, body.items, accept, response)
 
 
 @router.get("/solutions/{sol_id}/trajectory.csv", response_class=StreamingResponse,

@@ -1,5 +1,5 @@
 import { describe, expect, it } from 'vitest';
-import { decodeSeries } from '../src/api/series_binary';
+import { decodeSeries, decodeSeriesBatch } from '../src/api/series_binary';
 
 /** The body as backend/series_view.py writes it: header length, JSON header, padding, columns. */
 function body(t: number[], cols: Record<string, number[]>): ArrayBuffer {
@@ -36,5 +36,44 @@ describe('binary series body', () => {
     const longer = new Uint8Array(b.byteLength + 4);
     longer.set(new Uint8Array(b));
     expect(() => decodeSeries(longer.buffer)).toThrow(/bytes after/);
+  });
+});
+
+/** The batch body as backend/series_view.py writes it: count, then each body with its length, 8-aligned. */
+function batch(bodies: ArrayBuffer[]): ArrayBuffer {
+  const size = 8 + bodies.reduce((n, b) => n + 8 + b.byteLength + ((8 - (b.byteLength % 8)) % 8), 0);
+  const buf = new ArrayBuffer(size);
+  const dv = new DataView(buf);
+  dv.setUint32(0, bodies.length, true);
+  let off = 8;
+  for (const b of bodies) {
+    dv.setUint32(off, b.byteLength, true);
+    new Uint8Array(buf, off + 8, b.byteLength).set(new Uint8Array(b));
+    off += 8 + b.byteLength + ((8 - (b.byteLength % 8)) % 8);
+  }
+  return buf;
+}
+
+describe('binary series batch body', () => {
+  it('gives every item in order, each read in place from its 8-aligned offset', () => {
+    // an odd number of float32 values: the first body's length is not a multiple of 8
+    const a = body([1, 2, 3], { x: [0.5, 1.5, 2.5] });
+    const b = body([10, 20], { y: [-1, Number.NaN], z: [4, 5] });
+    expect(a.byteLength % 8).not.toBe(0);
+    const out = decodeSeriesBatch(batch([a, b, a]));
+    expect(out).toHaveLength(3);
+    expect(out[0]).toEqual({ t_gps_s: [1, 2, 3], x: [0.5, 1.5, 2.5] });
+    expect(out[1]?.t_gps_s).toEqual([10, 20]);
+    expect(Number.isNaN(out[1]?.y?.[1])).toBe(true);
+    expect(out[1]?.z).toEqual([4, 5]);
+    expect(out[2]).toEqual(out[0]);
+  });
+
+  it('refuses a truncated batch and trailing bytes', () => {
+    const full = batch([body([1], { a: [2] })]);
+    expect(() => decodeSeriesBatch(full.slice(0, 12))).toThrow();
+    const longer = new Uint8Array(full.byteLength + 8);
+    longer.set(new Uint8Array(full));
+    expect(() => decodeSeriesBatch(longer.buffer)).toThrow(/after the items/);
   });
 });

@@ -506,6 +506,33 @@ def test_share_link_read_only_and_revocable(ac: TestClient, db: Database, acc: S
     assert ac.get(f"{API}/recordings/{rec['id']}", headers=h).status_code == 404
 
 
+def test_read_only_credentials_may_post_the_series_batch(ac: TestClient, db: Database,
+                                                         acc: Settings, sim_dir: Path) -> None:
+    """The series batch is a POST that changes nothing: a solution's share link and a
+    read-only token may call it (they may not call any other POST); the link stays limited to
+    its solution."""
+    a = bearer(new_token(ac, "a@example.org", PW))
+    ro = bearer(new_token(ac, "a@example.org", PW, read_only=True))
+    rec = _upload(ac, a, sim_dir)
+    assert execute(db, acc, rec["job"]["id"]) == "succeeded"
+    sols = [ac.post(f"{API}/recordings/{rec['id']}/solutions", json={}, headers=a).json()
+            for _ in range(2)]
+    for sol in sols:
+        assert execute(db, acc, sol["job"]["id"]) == "succeeded"
+    link = {auth.SHARE_HEADER: ac.post(f"{API}/solutions/{sols[0]['id']}/links",
+                                       headers=a).json()["token"]}
+    body = {"items": [{"table": "series", "fields": ["fused_north_m"], "max_points": 40}]}
+    for h in (a, ro, link):
+        r = ac.post(f"{API}/solutions/{sols[0]['id']}/series:batch", json=body, headers=h)
+        assert r.status_code == 200, r.text
+        assert len(r.json()["items"][0]["t_gps_s"]) <= 40
+    assert ac.post(f"{API}/solutions/{sols[1]['id']}/series:batch", json=body,
+                   headers=link).status_code == 404
+    for h in (ro, link):
+        assert ac.post(f"{API}/recordings/{rec['id']}/solutions", json={},
+                       headers=h).status_code == 403
+
+
 def test_shares_and_links_go_with_their_object(ac: TestClient, db: Database, acc: Settings,
                                                sim_dir: Path) -> None:
     a = bearer(new_token(ac, "a@example.org", PW))

@@ -14,7 +14,14 @@ from fastapi.testclient import TestClient
 from backend.config import Settings
 from backend.db import Database
 from backend.jobs.tasks import execute
-from backend.series_view import SERIES_MEDIA_TYPE, from_binary, wants_binary
+from backend.series_view import (
+    SERIES_BATCH_MEDIA_TYPE,
+    SERIES_MEDIA_TYPE,
+    from_binary,
+    from_binary_batch,
+    to_binary,
+    wants_binary,
+)
 
 
 @pytest.fixture
@@ -87,3 +94,61 @@ def test_accept_negotiation() -> None:
     assert not wants_binary(f"{SERIES_MEDIA_TYPE};q=0")
     assert not wants_binary("application/json")
     assert not wants_binary(None)
+
+
+def test_batch_gives_each_window_as_its_get(client: TestClient, solved: dict) -> None:
+    """One POST of several windows (tables, columns, widths, ranges) gives, in request order,
+    exactly what each GET gives: as JSON and as the binary batch body."""
+    sid = solved["sol"]["id"]
+    t = client.get(f"/api/v1/solutions/{sid}/series", params={"max_points": 10}).json()["t_gps_s"]
+    t_mid = t[len(t) // 2]
+    items = [
+        {"table": "series", "fields": ["fused_north_m", "sd_heading_deg"], "max_points": 400},
+        {"table": "gps", "fields": ["north_m"], "max_points": 90, "t0": t_mid, "t1": t_mid + 60},
+        {"table": "innovations", "max_points": 50},
+        {"table": "series", "fields": ["err_horizontal_m"], "max_points": 300,
+         "t0": t_mid - 30, "t1": t_mid + 30},
+    ]
+    gets = []
+    for it in items:
+        params = {k: (",".join(v) if k == "fields" else v) for k, v in it.items() if k != "table"}
+        gets.append(client.get(f"/api/v1/solutions/{sid}/{it['table']}", params=params).json())
+    js = client.post(f"/api/v1/solutions/{sid}/series:batch", json={"items": items})
+    assert js.status_code == 200, js.text
+    assert js.json()["items"] == gets
+    b = client.post(f"/api/v1/solutions/{sid}/series:batch", json={"items": items},
+                    headers={"Accept": SERIES_BATCH_MEDIA_TYPE})
+    assert b.status_code == 200 and b.headers["content-type"] == SERIES_BATCH_MEDIA_TYPE
+    windows = from_binary_batch(b.content)
+    assert len(windows) == len(items)
+    for got, want in zip(windows, gets, strict=True):
+        _same(want, to_binary(got))
+    # every item starts 8-aligned, so a client can view its float64 column in place
+    off = 8
+    for _ in items:
+        assert off % 8 == 0
+        (n,) = np.frombuffer(b.content, dtype="<u4", count=1, offset=off)
+        off += 8 + int(n) + (-int(n)) % 8
+    assert off == len(b.content)
+
+
+def test_batch_errors_name_the_item(client: TestClient, solved: dict) -> None:
+    sid = solved["sol"]["id"]
+    url = f"/api/v1/solutions/{sid}/series:batch"
+    ok = {"table": "series", "fields": ["fused_north_m"]}
+    bad = client.post(url, json={"items": [ok, {"table": "gps", "fields": ["nope"]}]},
+                      headers={"Accept": SERIES_BATCH_MEDIA_TYPE})
+    assert bad.status_code == 422
+    body = bad.json()["error"]
+    assert body["message"].startswith("items[1].fields: unknown column 'nope'"), body
+    assert body["details"][0]["field"] == "items[1].fields"
+    for payload, where in (({"items": []}, "items"),
+                           ({"items": [ok] * 65}, "items"),
+                           ({"items": [{"table": "truth"}]}, "items.0.table"),
+                           ({"items": [{**ok, "max_points": 1}]}, "items.0.max_points"),
+                           ({"items": [{**ok, "colour": "red"}]}, "items.0.colour")):
+        r = client.post(url, json=payload)
+        assert r.status_code == 422, payload
+        assert where in r.text, (where, r.text)
+    assert client.post("/api/v1/solutions/nope/series:batch",
+                       json={"items": [ok]}).status_code == 404

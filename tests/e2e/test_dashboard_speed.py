@@ -24,9 +24,11 @@ try {
 } catch (e) {}
 """
 
+SERIES_URL_KEYS = ("/series?", "/gps?", "/innovations?", "/series:batch")
+BINARY_TYPES = ("application/vnd.fieldrun.series", "application/vnd.fieldrun.series-batch")
 SERIES_JS = """(since) => performance.getEntriesByType('resource')
-  .filter((e) => /\\/api\\/v1\\/solutions\\/[^/]+\\/(series|gps|innovations)\\?/.test(e.name)
-                 && e.startTime >= since)
+  .filter((e) => /\\/api\\/v1\\/solutions\\/[^/]+\\/(series|gps|innovations)(\\?|:batch)/
+                   .test(e.name) && e.startTime >= since)
   .map((e) => ({url: e.name, wire: e.transferSize, body: e.encodedBodySize,
                 decoded: e.decodedBodySize, start: e.startTime, end: e.responseEnd}))"""
 
@@ -87,18 +89,21 @@ def test_solution_page_transfer_and_timing(browser, server: str,  # type: ignore
           f"wire ({sum(e['decoded'] for e in load) / 1e6:.2f} MB decoded), largest "
           f"{biggest / 1e3:.0f} kB")
     print(f"zoom to 300 s: detail of every plot {detail_ms:.0f} ms after the relayout "
-          f"(the debounce is 350 ms), {len(zoom)} requests, "
+          f"(asked for at once: no wheel turned), {len(zoom)} requests, "
           f"{sum(e['wire'] for e in zoom) / 1e6:.2f} MB on the wire")
     after = [t for t in long_tasks if t["start"] >= t_zoom]
     print(f"long tasks: {len(long_tasks)} in all, longest "
           f"{max((t['duration'] for t in long_tasks), default=0):.0f} ms; after the zoom "
           f"{len(after)}, longest {max((t['duration'] for t in after), default=0):.0f} ms")
+    # every plot's overview asked for in batches of at most 8 windows, sent in one task
+    assert all(":batch" in e["url"] for e in load + zoom), [e["url"] for e in load + zoom]
+    assert len(load) <= 4, len(load)
     assert biggest <= 500_000  # no series response over 0.5 MB on the wire
     assert all(e["wire"] < e["decoded"] for e in load if e["decoded"] > 2000)  # compressed
     assert not errors
 
 
-SERIES_URL = "**/api/v1/solutions/*/*"
+SERIES_URL = "**/api/v1/solutions/*/series:batch"
 TIME_PLOTS_ON_RANGE_JS = """([a, b]) => [...document.querySelectorAll('.time-plots [data-plot]')]
   .filter((gd) => gd.dataset.plot !== 'north' && gd._fullLayout)
   .filter((gd) => { const r = gd._fullLayout.xaxis.range;
@@ -117,15 +122,15 @@ def test_binary_series_and_coarse_view_before_detail(browser, server: str,  # ty
     with page_of(browser, server, 1500, 1000) as page:
         types: dict[str, str] = {}
         page.on("response", lambda r: types.__setitem__(r.url, r.headers.get("content-type", ""))
-                if "/series?" in r.url or "/gps?" in r.url or "/innovations?" in r.url
+                if any(k in r.url for k in SERIES_URL_KEYS)
                 else None)
         page.goto(f"/#/solutions/{hour_solution}")
         page.wait_for_selector(".view[data-ready='1']", timeout=300_000)
-        assert types and all(t == "application/vnd.fieldrun.series" for t in types.values()), types
+        assert types and all(t in BINARY_TYPES for t in types.values()), types
 
         held: list = []
         page.route(SERIES_URL, lambda route: held.append(route)
-                   if "t0=" in route.request.url else route.continue_())
+                   if '"t0"' in (route.request.post_data or "") else route.continue_())
         draw_plots(page, "sigma_position", "north")  # drawn when they come near the viewport
         page.evaluate("""() => document.querySelector('[data-plot="north"]').emit(
           'plotly_relayout', {'xaxis.range[0]': 1200, 'xaxis.range[1]': 1500})""")
@@ -143,5 +148,5 @@ def test_binary_series_and_coarse_view_before_detail(browser, server: str,  # ty
           const d = document.querySelector('[data-plot="sigma_position"]').data[0].x;
           return d[0] >= 1199 && d[d.length - 1] <= 1501;
         }""", timeout=60_000)
-        assert all(t == "application/vnd.fieldrun.series" for t in types.values()), types
+        assert all(t in BINARY_TYPES for t in types.values()), types
         assert not page.errors  # type: ignore[attr-defined]

@@ -4,10 +4,10 @@
  * request bodies are checked against the generated request schemas with `satisfies`.
  */
 import type { Columns } from '../plots/types';
-import { decodeSeries, SERIES_MEDIA_TYPE } from './series_binary';
+import { decodeSeries, decodeSeriesBatch, SERIES_BATCH_MEDIA_TYPE, SERIES_MEDIA_TYPE } from './series_binary';
 import type {
   ApiErrorBody, ApiToken, ApiTokenCreated, AutotuneRequest, Comparison, ConfigDefaults, FormatInfo, Info, Job,
-  JsonObject, LoginResult, Me, Page, PasswordChanged, Recording, Schemas, SeriesColumns, SeriesQuery, SeriesResponse,
+  JsonObject, LoginResult, Me, Page, PasswordChanged, Recording, Schemas, SeriesColumns, SeriesQuery, SeriesResponse, SeriesWindowRequest,
   ShareKind, ShareLinkCreated, ShareList, SharedObject, Solution, Sweep, SweepDoc, Team, TeamInvitation, TeamShare, MyInvitation,
 } from './types';
 
@@ -121,6 +121,21 @@ async function requestSeries(path: string, query: Record<string, string | number
   return seriesToColumns((await r.json()) as SeriesResponse);
 }
 
+/** Several windows of one solution in one POST (binary batch body, JSON if that comes back). */
+async function requestSeriesBatch(path: string, items: SeriesWindowRequest[]): Promise<Columns[]> {
+  const init: RequestInit = {
+    method: 'POST', credentials: 'same-origin', body: JSON.stringify({ items } satisfies Schemas['SeriesBatchRequest']),
+    headers: { Accept: `${SERIES_BATCH_MEDIA_TYPE}, application/json;q=0.5`, 'Content-Type': 'application/json', ...credentialHeaders('POST') },
+  };
+  const r = await fetch(url(path), init);
+  if (!r.ok) {
+    handleUnauthorized(r.status, path);
+    throw new ApiError(r.status, parseErrorBody(r.status, await r.text()));
+  }
+  if ((r.headers.get('content-type') ?? '').startsWith(SERIES_BATCH_MEDIA_TYPE)) return decodeSeriesBatch(await r.arrayBuffer());
+  return ((await r.json()) as Schemas['SeriesBatch']).items.map(seriesToColumns);
+}
+
 /** Series JSON -> columns with NaN for null, t_gps_s included. */
 export function seriesToColumns(s: SeriesResponse): Columns {
   const out: Columns = { t_gps_s: s.t_gps_s.map((v) => (v === null ? Number.NaN : v)) };
@@ -163,6 +178,7 @@ export const api = {
     request<{ items: Solution[] }>('POST', `/recordings/${recordingId}/solutions:batch`, { configs } satisfies Schemas['SolutionBatchCreate']),
   solutionSeries: async (id: string, table: 'series' | 'gps' | 'innovations', q?: SeriesQuery) =>
     requestSeries(`/solutions/${id}/${table}`, seriesQuery(q)),
+  solutionSeriesBatch: (id: string, items: SeriesWindowRequest[]) => requestSeriesBatch(`/solutions/${id}/series:batch`, items),
   solutionColumns: (id: string, table: 'series' | 'gps' | 'innovations') =>
     request<SeriesColumns>('GET', `/solutions/${id}/${table}/columns`),
   trajectoryCsvUrl: (id: string, which: 'fused' | 'ins') => url(`/solutions/${id}/trajectory.csv`, { which }),

@@ -1082,6 +1082,28 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/api/v1/solutions/{sol_id}/series:batch": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        get?: never;
+        put?: never;
+        /**
+         * Several decimated windows of the solution's tables in one response
+         * @description What the GET series, gps and innovations routes give, for up to 64 windows at once
+         *     (a page's plots, each with its own columns, width and range): one round trip, one access
+         *     check. Reading a POST does not change anything.
+         */
+        post: operations["solution_series_batch_api_v1_solutions__sol_id__series_batch_post"];
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/api/v1/solutions/{sol_id}/trajectory.csv": {
         parameters: {
             query?: never;
@@ -1971,12 +1993,54 @@ export interface components {
             /** T Gps S */
             t_gps_s: (number | null)[];
         };
+        /** SeriesBatch */
+        SeriesBatch: {
+            /** Items */
+            items: components["schemas"]["Series"][];
+        };
+        /** SeriesBatchRequest */
+        SeriesBatchRequest: {
+            /** Items */
+            items: components["schemas"]["SeriesWindowRequest"][];
+        };
         /** SeriesColumns */
         SeriesColumns: {
             /** Columns */
             columns: string[];
             /** N Rows */
             n_rows: number;
+        };
+        /**
+         * SeriesWindowRequest
+         * @description One window of a solution table, as the GET series routes take it in their query.
+         */
+        SeriesWindowRequest: {
+            /**
+             * Fields
+             * @description column names (all columns without)
+             */
+            fields?: string[] | null;
+            /**
+             * Max Points
+             * @description upper bound of returned points
+             * @default 2000
+             */
+            max_points: number;
+            /**
+             * T0
+             * @description window start, t_gps_s (inclusive)
+             */
+            t0?: number | null;
+            /**
+             * T1
+             * @description window end, t_gps_s (inclusive)
+             */
+            t1?: number | null;
+            /**
+             * Table
+             * @enum {string}
+             */
+            table: "series" | "gps" | "innovations";
         };
         /** ShareCreate */
         ShareCreate: {
@@ -6750,6 +6814,83 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["HTTPValidationError"];
+                };
+            };
+            /** @description database unavailable: try again after Retry-After seconds */
+            503: {
+                headers: {
+                    /** @description seconds to wait before retrying (5) */
+                    "Retry-After"?: number;
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+        };
+    };
+    solution_series_batch_api_v1_solutions__sol_id__series_batch_post: {
+        parameters: {
+            query?: never;
+            header?: {
+                /** @description `application/vnd.fieldrun.series-batch` for the binary batch body (a uint32 LE item count, 4 zero bytes, then per item a uint32 LE length, 4 zero bytes, that many bytes of a binary series body and zero padding to a multiple of 8); anything else gets JSON */
+                accept?: string | null;
+            };
+            path: {
+                sol_id: string;
+            };
+            cookie?: never;
+        };
+        requestBody: {
+            content: {
+                "application/json": components["schemas"]["SeriesBatchRequest"];
+            };
+        };
+        responses: {
+            /** @description the windows in request order, as JSON (SeriesBatch) or binary (Accept: application/vnd.fieldrun.series-batch) */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["SeriesBatch"];
+                    "application/vnd.fieldrun.series-batch": string;
+                };
+            };
+            /** @description authentication required (AUTH_MODE=accounts): sign in or send a Bearer token */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description forbidden: a read-only credential, a failed CSRF check or no permission */
+            403: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Not Found */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
+                };
+            };
+            /** @description Unprocessable Entity */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorEnvelope"];
                 };
             };
             /** @description database unavailable: try again after Retry-After seconds */

@@ -108,6 +108,9 @@ export type Comparison = Narrow<Schemas['ComparisonPublic'], {
   config_differences: Record<string, Record<string, Json>>;
 }>;
 
+/** One window of a solution table in a series batch (POST /solutions/{id}/series:batch). */
+export type SeriesWindowRequest = Schemas['SeriesWindowRequest'];
+
 export interface SeriesQuery {
   t0?: number;
   t1?: number;

@@ -1,6 +1,7 @@
 /**
  * Linked time axes, PlotJuggler's habits: zoom or pan one time plot (drag, or the mouse wheel)
- * and the others follow; after a short pause the owner re-fetches the window at full detail.
+ * and the others follow; the owner re-fetches the window at full detail (at once after a drag,
+ * after a short pause while the wheel turns).
  * All linked plots start on the same range (the union of their data); one cursor line follows
  * the mouse across every time plot with the values under it; the zoom window is kept in the
  * URL (`t=a,b`), so a reload or a shared link opens the same window.
@@ -35,6 +36,8 @@ export class TimeLink {
   private later: PlotPanel[] = [];
   private gen = 0;
   private presetDone = false;
+  /** When the mouse wheel last turned over a linked plot (a wheel gesture sends several relayouts). */
+  private lastWheelMs = -Infinity;
   range: Range = null;
   /** The range every plot starts on and returns to on reset (union of the data). */
   home: Range = null;
@@ -50,6 +53,7 @@ export class TimeLink {
   add(p: PlotPanel): void {
     this.panels.push(p);
     const gd = p.plotly;
+    p.gd.addEventListener('wheel', () => { this.lastWheelMs = performance.now(); }, { capture: true, passive: true });
     gd.on('plotly_relayout', (ev) => {
       if (this.syncing) return;
       const r = xRangeFromRelayout(ev as unknown as Record<string, unknown>);
@@ -137,9 +141,11 @@ export class TimeLink {
 
   async setRange(r: Range, source?: PlotPanel): Promise<void> {
     this.range = r;
-    // the detail is asked for after the pause, while the coarse view is drawn
+    // the detail is asked for while the coarse view is drawn: at once after a drag (one
+    // relayout), after a short pause during a wheel gesture (one relayout per wheel step)
     window.clearTimeout(this.timer);
-    this.timer = window.setTimeout(() => this.onWindow(r), this.debounceMs);
+    const wheeling = performance.now() - this.lastWheelMs < 2 * this.debounceMs;
+    this.timer = window.setTimeout(() => this.onWindow(r), wheeling ? this.debounceMs : 0);
     if (this.urlKey && typeof history !== 'undefined') {
       const next = hashWithRange(location.hash, r, this.urlKey);
       if (next !== location.hash) history.replaceState(history.state, '', next);

@@ -2,6 +2,7 @@
 import { loadPlotly, missingTraces, plotlyFor } from '../lib/plotly';
 import type { PlotlyHTMLElement } from 'plotly.js';
 import { specToCsv } from '../plots/csv';
+import { thinLines } from '../plots/thin';
 import type { PlotSpec } from '../plots/types';
 import { h } from './dom';
 
@@ -45,7 +46,9 @@ export class PlotPanel {
     // type outside plotly's core (parcoords, scattergl) is fetched the first time it is drawn
     const data = spec.data as ReadonlyArray<{ type?: string }>;
     const Plotly = plotlyFor(data) ?? (await loadPlotly(missingTraces(data)));
-    await Plotly.react(this.gd, spec.data, spec.layout, spec.timeAxis ? TIME_CONFIG : CONFIG);
+    // time plots: each line thinned to its own extremes per pixel column (the CSV keeps all)
+    const drawn = spec.timeAxis ? thinLines(spec.data, this.gd.clientWidth || window.innerWidth) : spec.data;
+    await Plotly.react(this.gd, drawn, spec.layout, spec.timeAxis ? TIME_CONFIG : CONFIG);
     performance.measure(`plot:${spec.name}`, { start: t0 }); // scripts/bench_dashboard.py
   }
 

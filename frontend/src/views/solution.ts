@@ -4,7 +4,7 @@
  * the position on the trajectory; zooming re-fetches the window at full detail.
  */
 import { api, authState, credentialHeaders } from '../api/client';
-import type { Json, Metrics, Solution } from '../api/types';
+import type { Json, Metrics, SeriesWindowRequest, Solution } from '../api/types';
 import { alignmentText, coverageText, solutionWarnings } from '../lib/checks';
 import { forwardVsSmoothed, metricAt, outageRows, readDiagnostics, restFloorsText, sigmaHonestyRows, withheldRows } from '../lib/diagnostics';
 import { biasSpec, forwardMinusSmoothedSpec, nisSpec, whitenessSpec } from '../plots/diagnostics';
@@ -56,12 +56,17 @@ export const NEEDS: Record<string, Need> = {
 
 /**
  * Fetches the columns of one plot at its pixel width (min/max per pixel column), keeping what
- * was fetched: the overview for good, the current zoom window until the next one.
+ * was fetched: the overview for good, the current zoom window until the next one. The windows
+ * asked for in one task (every plot's overview, the drawn plots' windows after a zoom) go out
+ * together as one series batch: one round trip and one access check for the whole page.
  */
 export class SeriesLoader {
   private readonly overview = new Map<string, Promise<Columns | null>>();
   private window = new Map<string, Promise<Columns | null>>();
   private windowKey = '';
+  private pending: { item: SeriesWindowRequest; resolve: (c: Columns | null) => void }[] = [];
+  /** Windows per request (at most the API's 64): the batch is split evenly into requests of at most this many. */
+  static perRequest = 8;
 
   constructor(private readonly solId: string, private readonly available: Record<Table, Set<string>>) {}
 
@@ -84,10 +89,36 @@ export class SeriesLoader {
     const cache = r ? this.window : this.overview;
     let p = cache.get(key);
     if (!p) {
-      p = api.solutionSeries(this.solId, table, { max_points, fields, ...(r ? { t0: r[0] + t0, t1: r[1] + t0 } : {}) }).catch(() => null);
+      p = this.enqueue({ table, fields, max_points, ...(r ? { t0: r[0] + t0, t1: r[1] + t0 } : {}) });
       cache.set(key, p);
     }
     return p;
+  }
+
+  /** One window, sent with the others asked for in the same task (a failed batch: null each). */
+  private enqueue(item: SeriesWindowRequest): Promise<Columns | null> {
+    return new Promise((resolve) => {
+      if (this.pending.length === 0) queueMicrotask(() => this.flush());
+      this.pending.push({ item, resolve });
+    });
+  }
+
+  /** Send the windows asked for so far now, as their own batch (the next ones go in another). */
+  send(): void {
+    if (this.pending.length) this.flush();
+  }
+
+  private flush(): void {
+    const all = this.pending;
+    this.pending = [];
+    const n = Math.ceil(all.length / SeriesLoader.perRequest);
+    const size = Math.ceil(all.length / n);
+    for (let i = 0; i < all.length; i += size) {
+      const part = all.slice(i, i + size);
+      api.solutionSeriesBatch(this.solId, part.map((x) => x.item))
+        .then((cols) => part.forEach((x, j) => x.resolve(cols[j] ?? null)))
+        .catch(() => part.forEach((x) => x.resolve(null)));
+    }
   }
 
   async data(sol: Solution, need: Need, r: Range, t0: number, widthPx: number): Promise<SolutionData> {
@@ -186,10 +217,11 @@ export function outageTable(sol: Solution, t0: number): HTMLElement | null {
 }
 
 export async function solutionView(root: HTMLElement, id: string, signal: AbortSignal, opts: { readOnly?: boolean; recordingHref?: (id: string) => string } = {}): Promise<void> {
+  // the solution's table columns asked for with the solution itself (one round trip less
+  // before the plots' data; a solution not solved yet gets no columns and does not use them)
+  const loaderP = SeriesLoader.open(id);
   let sol: Solution;
   try { sol = await api.solution(id); } catch (e) { showError(root, e); return; }
-  // the recording and the solution's table columns in parallel (columns only once solved)
-  const loaderP = sol.status === 'succeeded' ? SeriesLoader.open(sol.id) : null;
   const rec = await api.recording(sol.recording_id).catch(() => null);
   const badge = statusBadge(sol.status);
   root.append(h('h1', {}, sol.name || sol.id.slice(0, 8), ' ', badge),
@@ -209,7 +241,7 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
     href: url,
     onclick: authState.shareToken ? (e: Event) => { e.preventDefault(); void downloadWithHeaders(url, file); } : undefined,
   }, text);
-  const loader = await (loaderP ?? SeriesLoader.open(sol.id));
+  const loader = await loaderP;
   if (signal.aborted) return;
 
   const checks = checksBox(solutionWarnings(sol.metrics as Json | undefined));
@@ -326,10 +358,9 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
   const link = new TimeLink(async (range) => {
     r = range;
     const my = ++seq;
-    // the drawn plots on screen first: their windows asked for together, then drawn one per
-    // task; the drawn plots off screen after them: their windows asked for together (one round
-    // trip, not one per plot) once those on screen have come, drawn one per task; plots not
-    // drawn yet get theirs when drawn
+    // the drawn plots on screen first: their windows asked for together (one batch), then drawn
+    // one per task; the drawn plots off screen: their windows in the batches sent right after,
+    // drawn one per task once those on screen are; plots not drawn yet get theirs when drawn
     const drawn = items.filter((it) => it.drawn);
     const vis = drawn.filter((it) => lazy.onScreen(it.p.el));
     const off = drawn.filter((it) => !vis.includes(it));
@@ -344,8 +375,7 @@ export async function solutionView(root: HTMLElement, id: string, signal: AbortS
       return true;
     };
     const visData = fetchAll(vis);
-    await Promise.all(visData);
-    if (my !== seq || signal.aborted) return;
+    loader.send(); // the plots on screen in a batch of their own, sent first
     const rest = off.filter((it) => it.shows !== rangeKey(range));
     const restData = fetchAll(rest);
     if (!(await drawAll(vis, visData))) return;
