@@ -55,7 +55,8 @@ try {
 # watch every animation frame for the coarse view (every other time plot on the new range) and
 # the detail (every time plot's first trace inside the window).
 WATCH_JS = """() => {
-  const w = {release: null, coarse: null, coarseAll: null, detail: null, range: null};
+  const w = {release: null, coarse: null, coarseAll: null, detailOnScreen: null, detail: null,
+             range: null};
   window.__zoom = w;
   const plots = () => Array.from(document.querySelectorAll('.time-plots .plot, .diag-plots .plot'))
     .filter((gd) => gd._fullLayout && gd.data && gd.data.length);
@@ -74,10 +75,12 @@ WATCH_JS = """() => {
       const ps = plots();
       if (w.coarse === null && ps.filter(onScreen).every(onRange)) w.coarse = now;
       if (w.coarseAll === null && ps.every(onRange)) w.coarseAll = now;
-      if (w.detail === null && ps.every((gd) => {
+      const inWindow = (gd) => {
         const x = gd.data[0].x; if (!x || !x.length) return true;
         return x[0] >= r[0] - 0.02 * span && x[x.length - 1] <= r[1] + 0.02 * span;
-      })) w.detail = now;
+      };
+      if (w.detailOnScreen === null && ps.filter(onScreen).every(inWindow)) w.detailOnScreen = now;
+      if (w.detail === null && ps.every(inWindow)) w.detail = now;
     }
     if (w.detail === null || w.coarseAll === null) requestAnimationFrame(tick);
   };
@@ -151,6 +154,12 @@ def one_run(browser: Any, base: str, sid: str) -> dict[str, float]:
         page.wait_for_function("() => window.__zoom.detail !== null"
                                " && window.__zoom.coarseAll !== null", timeout=60_000)
         z = page.evaluate("() => window.__zoom")
+        n_drawn, n_on_screen = page.evaluate("""() => {
+          const ps = Array.from(document.querySelectorAll('.time-plots .plot, .diag-plots .plot'))
+            .filter((gd) => gd._fullLayout);
+          const on = ps.filter((gd) => { const b = gd.getBoundingClientRect();
+            return b.bottom > 0 && b.top < window.innerHeight; });
+          return [ps.length, on.length]; }""")
         zoom = page.evaluate(SERIES_JS, z["release"])
         tasks = page.evaluate("() => window.__longTasks")
         # a repeat visit: the bundle from the HTTP cache (immutable), compiled code cached
@@ -168,7 +177,9 @@ def one_run(browser: Any, base: str, sid: str) -> dict[str, float]:
         "interactive_again_ms": again,
         "coarse_ms": z["coarse"] - z["release"],
         "coarse_all_ms": z["coarseAll"] - z["release"],
+        "detail_on_screen_ms": z["detailOnScreen"] - z["release"],
         "detail_ms": z["detail"] - z["release"],
+        "n_drawn": n_drawn, "n_on_screen": n_on_screen,
         "long_task_load_ms": max(before, default=0.0),
         "long_task_zoom_ms": max(after, default=0.0),
         "series_bytes": max(e["wire"] for e in load + zoom),
@@ -258,7 +269,8 @@ def report(runs: list[dict[str, float]], minutes: float) -> None:
          TARGETS["interactive_ms"], "ms"),
         ("zoom: coarse view on screen", med["coarse_ms"], TARGETS["coarse_ms"], "ms"),
         ("zoom: coarse view, every plot", med["coarse_all_ms"], TARGETS["coarse_ms"], "ms"),
-        ("zoom: full detail after release", med["detail_ms"], TARGETS["detail_ms"], "ms"),
+        ("zoom: full detail on screen", med["detail_on_screen_ms"], TARGETS["detail_ms"], "ms"),
+        ("zoom: full detail, every drawn plot", med["detail_ms"], TARGETS["detail_ms"], "ms"),
         ("longest task after release", med["long_task_zoom_ms"], TARGETS["long_task_ms"], "ms"),
         ("longest task during the load", med["long_task_load_ms"], TARGETS["long_task_ms"],
          "ms"),
@@ -269,7 +281,8 @@ def report(runs: list[dict[str, float]], minutes: float) -> None:
         verdict = "ok" if v <= target else f"missed by {v - target:.0f} {unit}"
         print(f"  {label:<36s} {v:8.0f} {unit:<3s} target <= {target:.0f} {unit}   {verdict}")
     print(f"  series requests: {med['n_load']:.0f} on load ({med['load_bytes'] / 1e3:.0f} kB on "
-          f"the wire), {med['n_zoom']:.0f} per zoom")
+          f"the wire), {med['n_zoom']:.0f} per zoom; {med['n_drawn']:.0f} time plots drawn at the "
+          f"zoom, {med['n_on_screen']:.0f} of them on screen")
 
 
 if __name__ == "__main__":

@@ -44,5 +44,8 @@ describe('per-trace thinning of time-plot lines', () => {
     expect((a as typeof line).x.length).toBeLessThanOrEqual(402);
     expect(b).toBe(markers);
     expect(line.x).toHaveLength(5000); // the spec itself is not changed (the CSV keeps all)
+    // a WebGL line thinned below the WebGL threshold becomes an SVG one
+    const [gl] = thinLines([{ ...line, type: 'scattergl' }], 200);
+    expect((gl as typeof line).type).toBe('scatter');
   });
 });

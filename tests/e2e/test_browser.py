@@ -137,12 +137,12 @@ def test_solution_and_comparison(  # type: ignore[no-untyped-def]
       return r && Math.abs(r[0] - 300) < 1e-6 && Math.abs(r[1] - 400) < 1e-6;
     }""", timeout=10_000)
     # 100 s at 25 Hz = 2500 samples fit under max_points: all of them come back, and each line
-    # is drawn with every sample or, when wider than 3 per pixel column, with its own minimum
+    # is drawn with every sample or, above 2.5 per pixel column, with its own minimum
     # and maximum in every pixel column (frontend/src/plots/thin.ts)
     page.wait_for_function("""() => {
       const gd = document.querySelector('[data-plot="sigma_position"]');
       const x = gd.data[0].x;
-      const want = 2500 <= 3 * gd.clientWidth ? 2400 : 1.5 * gd.clientWidth;
+      const want = 2500 <= 2.5 * gd.clientWidth ? 2400 : 1.5 * gd.clientWidth;
       return x.length >= want && x[0] >= 299 && x[x.length - 1] <= 401;
     }""", timeout=30_000)
     # hovering a time marks the position on the trajectory

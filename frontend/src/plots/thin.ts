@@ -6,8 +6,11 @@
  * column where 2 draw the same picture. Here every line trace keeps, per pixel column of its
  * own x extent, only the rows of its own minimum and maximum (and of its first NaN, so a gap
  * stays a gap), plus its first and last point: the line drawn is the same to the pixel, with
- * a k-th of the points for plotly to lay out. Markers are left alone (each is drawn).
+ * a k-th of the points for plotly to lay out (and as SVG when that leaves fewer than
+ * GL_MIN_POINTS of a WebGL trace). Markers are left alone (each is drawn).
  */
+
+import { traceType } from './traces';
 
 interface LineTrace { type?: string; mode?: string; x?: ArrayLike<number>; y?: ArrayLike<number> }
 
@@ -15,7 +18,7 @@ interface LineTrace { type?: string; mode?: string; x?: ArrayLike<number>; y?: A
 export function thinIndices(x: ArrayLike<number>, y: ArrayLike<number>, columns: number): Int32Array | null {
   const n = Math.min(x.length, y.length);
   const cols = Math.max(1, Math.floor(columns));
-  if (n <= 3 * cols) return null;
+  if (n <= 2.5 * cols) return null; // about as many as it would keep
   const x0 = x[0] as number;
   const x1 = x[n - 1] as number;
   if (!(x1 > x0)) return null; // not an increasing time axis
@@ -47,7 +50,7 @@ export function thinIndices(x: ArrayLike<number>, y: ArrayLike<number>, columns:
   return out.subarray(0, m);
 }
 
-/** The traces to draw: line traces of more than 3 points per pixel column thinned (new objects), the others as they are. */
+/** The traces to draw: line traces of more than 2.5 points per pixel column thinned (new objects), the others as they are. */
 export function thinLines<T extends object>(data: ReadonlyArray<T>, widthPx: number): T[] {
   return data.map((t) => {
     const tr = t as LineTrace;
@@ -56,6 +59,8 @@ export function thinLines<T extends object>(data: ReadonlyArray<T>, widthPx: num
     if (!idx) return t;
     const xs = tr.x;
     const ys = tr.y;
-    return { ...t, x: Array.from(idx, (i) => xs[i] as number), y: Array.from(idx, (i) => ys[i] as number) };
+    // a WebGL trace thinned below GL_MIN_POINTS is drawn as SVG like any short trace
+    const type = tr.type === 'scattergl' ? traceType(idx.length) : tr.type;
+    return { ...t, ...(type !== undefined ? { type } : {}), x: Array.from(idx, (i) => xs[i] as number), y: Array.from(idx, (i) => ys[i] as number) };
   });
 }

@@ -145,7 +145,8 @@ export class TimeLink {
     // relayout), after a short pause during a wheel gesture (one relayout per wheel step)
     window.clearTimeout(this.timer);
     const wheeling = performance.now() - this.lastWheelMs < 2 * this.debounceMs;
-    this.timer = window.setTimeout(() => this.onWindow(r), wheeling ? this.debounceMs : 0);
+    if (wheeling) this.timer = window.setTimeout(() => this.onWindow(r), this.debounceMs);
+    else this.onWindow(r); // the requests go out before the coarse redraws, which overlap them
     if (this.urlKey && typeof history !== 'undefined') {
       const next = hashWithRange(location.hash, r, this.urlKey);
       if (next !== location.hash) history.replaceState(history.state, '', next);

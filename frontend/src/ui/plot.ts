@@ -44,10 +44,10 @@ export class PlotPanel {
     const t0 = performance.now();
     // at once once loaded (no extra task between appending the plot and drawing it); a trace
     // type outside plotly's core (parcoords, scattergl) is fetched the first time it is drawn
-    const data = spec.data as ReadonlyArray<{ type?: string }>;
-    const Plotly = plotlyFor(data) ?? (await loadPlotly(missingTraces(data)));
     // time plots: each line thinned to its own extremes per pixel column (the CSV keeps all)
     const drawn = spec.timeAxis ? thinLines(spec.data, this.gd.clientWidth || window.innerWidth) : spec.data;
+    const data = drawn as ReadonlyArray<{ type?: string }>;
+    const Plotly = plotlyFor(data) ?? (await loadPlotly(missingTraces(data)));
     await Plotly.react(this.gd, drawn, spec.layout, spec.timeAxis ? TIME_CONFIG : CONFIG);
     performance.measure(`plot:${spec.name}`, { start: t0 }); // scripts/bench_dashboard.py
   }
