@@ -3,7 +3,10 @@
     .venv/bin/python scripts/bench_chain.py [--minutes 60]
 
 Times: simulate (not part of the chain), read, preprocess (sync, calibration, GPS), solve with
-the paper's LKF (1 s and 4 s updates), and with RTS smoothing; each after a warm-up run.
+the paper's LKF (1 s and 4 s updates), and with RTS smoothing, and writing what `python -m
+fusion process` writes (fused.csv, ins.csv and the JSON files); each the best of 3 after a
+warm-up run. The whole chain (read + preprocess + 1 s solve + write) is printed against the
+speed issue's target of 0.8 s for 60 minutes.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from fusion.cli import write_process_outputs  # noqa: E402
 from fusion.pipeline import load_recording, load_truth, parse_config, preprocess, solve  # noqa: E402
 from fusion.simulate import SimParams, simulate_run  # noqa: E402
 
@@ -57,9 +61,14 @@ def main() -> None:
         sol, t_s1 = timed("solve: paper LKF, 1 s CP updates", lambda: solve(pre, cfg1, truth), 3)
         sol4, t_s4 = timed("solve: paper LKF, 4 s CP updates + RTS",
                            lambda: solve(pre, cfg4s, truth), 3)
-        total = t_read + t_pre + t_s1
-        print(f"{'whole chain (read + preprocess + 1 s solve)':<44s} {total:8.3f} s"
-              f"   target < 2 s after warm-up")
+        out = Path(tmp) / "out"
+        _, t_write = timed("write fused.csv, ins.csv and the JSON files",
+                           lambda: write_process_outputs(out, pre, sol), 3)
+        total = t_read + t_pre + t_s1 + t_write
+        target = 0.8 * args.minutes / 60.0
+        verdict = "ok" if total <= target else f"missed by {total / target:.1f}x"
+        print(f"{'whole chain (read, preprocess, 1 s solve, write)':<44s} {total:8.3f} s"
+              f"   target <= {target:.2f} s: {verdict}")
         print(f"horizontal RMS vs truth: 1 s {sol.metrics['horizontal_rms_m']:.3f} m, "
               f"4 s + RTS {sol4.metrics['horizontal_rms_m']:.3f} m")
 

@@ -492,41 +492,75 @@ def _chi2_rows(th: NDArray[np.float64], k_s: NDArray[np.float64], n_s: NDArray[n
     the low and high levels marginalised: f = low + gain * model, (low, gain) fitted by least
     squares per draw (flat priors), plus sigma^2 log det of that 2x2 normal matrix.
 
-    th: (N, 5) draws of (a, b, c, tau_r, tau_f) (samples); k_s (K,), n_s, f_s, w_s (K, M)."""
+    th: (N, 5) draws of (a, b, c, tau_r, tau_f) (samples); k_s (K,), n_s, f_s, w_s (K, M),
+    every row's used samples first and in increasing order (``_edge_windows``).
+
+    The sums of the samples alone (count, sum f, sum f^2) are the same for every draw; per draw
+    only the samples where the model is not 0 are visited (a row ends at its first padding
+    sample or past the edge's reach). The rise is 1 - exp(-dx / tau) rather than
+    -expm1(-dx / tau): numba inlines exp and calls the library for expm1, several times
+    slower, and the difference in the model is below 2e-16 in absolute terms (the sums differ
+    by about 1e-15 of their range). Along a run of consecutive samples of one side the
+    exponential is carried by one multiplication (exp(-1/tau) per draw)."""
     nd = th.shape[0]
     out = np.zeros(nd)
+    n_rows = n_s.shape[0]
+    n_cols = n_s.shape[1]
+    s1 = 0.0
+    sf = 0.0
+    sff = 0.0
+    for r in range(n_rows):
+        for j in range(n_cols):
+            if w_s[r, j] != 0.0:
+                fv = f_s[r, j]
+                s1 += 1.0
+                sf += fv
+                sff += fv * fv
     for i in range(nd):
         a, b, c, tr, tf = th[i, 0], th[i, 1], th[i, 2], th[i, 3], th[i, 4]
         lev = 1.0 if sharp_rise else -math.expm1(-c / tr)
-        s1 = 0.0
+        q_r = 0.0 if sharp_rise else math.exp(-1.0 / tr)
+        q_f = math.exp(-1.0 / tf) if tail else 0.0
         sm = 0.0
         smm = 0.0
-        sf = 0.0
         sfm = 0.0
-        sff = 0.0
-        for r in range(n_s.shape[0]):
+        for r in range(n_rows):
             x = a + b * k_s[r]
             y = x + c
-            for j in range(n_s.shape[1]):
+            last_r = -1.0e300  # the previous rise sample and its exp(-dx / tau_r)
+            e_r = 0.0
+            last_f = -1.0e300  # the previous tail sample and its exp(-(n - y) / tau_f)
+            e_f = 0.0
+            for j in range(n_cols):
                 if w_s[r, j] == 0.0:
-                    continue
+                    break  # padding: the row's used samples are done
                 nn = n_s[r, j]
                 if nn < x:
-                    m = 0.0
-                elif nn < y:
+                    continue  # model 0
+                if nn < y:
                     dx = nn - x
-                    m = 1.0 if (sharp_rise or dx > 40.0 * tr) else -math.expm1(-dx / tr)
+                    if sharp_rise or dx > 40.0 * tr:
+                        m = 1.0
+                    elif nn == last_r + 1.0:
+                        e_r *= q_r
+                        m = 1.0 - e_r
+                    else:
+                        e_r = math.exp(-dx / tr)
+                        m = 1.0 - e_r
+                    last_r = nn
                 elif tail and nn - y < 40.0 * tf:
-                    m = lev * math.exp(-(nn - y) / tf)
+                    if nn == last_f + 1.0:
+                        e_f *= q_f
+                    else:
+                        e_f = math.exp(-(nn - y) / tf)
+                    last_f = nn
+                    m = lev * e_f
                 else:
-                    m = 0.0
+                    break  # past the fall (and its tail): model 0 from here on
                 fv = f_s[r, j]
-                s1 += 1.0
                 sm += m
                 smm += m * m
-                sf += fv
                 sfm += fv * m
-                sff += fv * fv
         det = s1 * smm - sm * sm
         if det <= 1e-12:
             out[i] = sff - sf * sf / max(s1, 1.0)

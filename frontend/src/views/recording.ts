@@ -161,12 +161,15 @@ export async function recordingView(root: HTMLElement, id: string, signal: Abort
       panels.push({ panel: { p, build }, series, fields });
     } catch (e) { showError(host, e); }
   };
+  let refetchSeq = 0;
   const refetch = async (r: Range) => {
+    const my = ++refetchSeq; // a newer window (or reset) supersedes this one
     for (const { panel, series, fields } of panels) {
       try {
         const c = await fetchSeries(series, fields, r);
+        if (my !== refetchSeq || signal.aborted) return;
         const spec = panel.build(c);
-        if (spec && !signal.aborted) await panel.p.render(link.applyRange(spec));
+        if (spec) await panel.p.render(link.applyRange(spec));
       } catch { /* keep the overview */ }
     }
   };
