@@ -35,6 +35,10 @@ PW = "correct horse battery"
 #   upload  : B's upload of A's bundle is a new recording of B
 #   object  : path parameters are A's objects: B gets 404, A gets 200 (GET)
 #   refs    : the body names A's objects: B gets 404
+# POSTs that change nothing (a query too large for a URL): read-only credentials may call them,
+# and the owner gets 200 like on a GET
+READING_POSTS = {("POST", "/solutions/{sol_id}/series:batch")}
+
 RULES: dict[tuple[str, str], str] = {
     ("GET", "/health"): "public",
     ("GET", "/ready"): "public",
@@ -84,6 +88,7 @@ RULES: dict[tuple[str, str], str] = {
     ("GET", "/solutions/{sol_id}"): "object",
     ("DELETE", "/solutions/{sol_id}"): "object",
     ("GET", "/solutions/{sol_id}/series"): "object",
+    ("POST", "/solutions/{sol_id}/series:batch"): "object",
     ("GET", "/solutions/{sol_id}/gps"): "object",
     ("GET", "/solutions/{sol_id}/innovations"): "object",
     ("GET", "/solutions/{sol_id}/trajectory.csv"): "object",
@@ -225,6 +230,7 @@ def _body(method: str, path: str, w: World) -> dict[str, Any]:
         "/recordings/{rec_id}": {"name": "renamed by B"},
         "/recordings/{rec_id}/solutions": {},
         "/recordings/{rec_id}/solutions:batch": {"configs": [{}]},
+        "/solutions/{sol_id}/series:batch": {"items": [{"table": "series", "max_points": 20}]},
         "/recordings/{rec_id}/sweeps": {"sweep": {"grid": {"update.every_s": [1]}}},
         "/recordings/{rec_id}/autotune": {"max_evaluations": 5},
         "/sweeps/{sweep_id}/solutions": {"rows": [0]},
@@ -282,7 +288,8 @@ def test_user_b_cannot_touch_user_a(world: World) -> None:
         rule = RULES[(method, path)]
         url = _url(path, ids)
         kw = _body(method, path, w)
-        if rule == "object" and method == "GET":  # the owner can: B's 404 is the access rule
+        reads = method == "GET" or (method, path) in READING_POSTS
+        if rule == "object" and reads:  # the owner can: B's 404 is the access rule
             r = c.request(method, url, headers=w.a, **kw)
             assert r.status_code == 200, f"A: {method} {path}: {r.status_code} {r.text}"
         r = c.request(method, url, headers=w.b, **kw)
@@ -338,9 +345,9 @@ def test_anonymous_and_read_only(world: World) -> None:
         else:
             assert r.status_code == 401, f"anonymous {method} {path}: {r.status_code}"
             assert r.json()["error"]["code"] == "unauthorized"
-        if method in UNSAFE and rule != "public":
+        if method in UNSAFE and rule != "public" and (method, path) not in READING_POSTS:
             r = c.request(method, url, headers=w.a_ro, **kw)
             assert r.status_code == 403, f"read-only {method} {path}: {r.status_code}"
         elif rule == "object":
             r = c.request(method, url, headers=w.a_ro, **kw)
-            assert r.status_code == 200, f"read-only GET {path}: {r.status_code}"
+            assert r.status_code == 200, f"read-only {method} {path}: {r.status_code}"
