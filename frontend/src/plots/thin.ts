@@ -5,8 +5,9 @@
  * minimum and maximum per bucket), so with k columns each trace gets 2k points per pixel
  * column where 2 draw the same picture. Here every line trace keeps, per pixel column of its
  * own x extent, only the rows of its own minimum and maximum (and of its first NaN, so a gap
- * stays a gap), plus its first and last point: the line drawn is the same to the pixel, with
- * a k-th of the points for plotly to lay out (and as SVG when that leaves fewer than
+ * stays a gap), plus its first and last point: every pixel column spans the same range of
+ * values as before (the segments between columns may join at other points), with about a k-th
+ * of the points for plotly to lay out (and as SVG when that leaves fewer than
  * GL_MIN_POINTS of a WebGL trace). Markers are left alone (each is drawn).
  */
 
